@@ -1,0 +1,138 @@
+"""The optnav exception family.
+
+Every error optnav raises on purpose derives from :class:`OptnavError`, so a caller can catch
+them all at once; each also derives from the builtin it refines (``ValueError`` for bad input,
+``ImportError`` for a missing optional dependency) so that generic handlers keep working.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+__all__ = [
+    "InfeasibleError",
+    "InvalidParameterError",
+    "MissingDependencyError",
+    "OptnavError",
+    "ProblemTooLargeError",
+    "SolverError",
+    "VerificationError",
+]
+
+
+class OptnavError(Exception):
+    """Base class of every error raised on purpose by optnav."""
+
+
+class InvalidParameterError(OptnavError, ValueError):
+    """A parameter has an invalid value.
+
+    Parameters
+    ----------
+    parameter : str
+        Name of the offending parameter, as the user spelled it.
+    value : Any
+        The value that was rejected.
+    reason : str
+        What is wrong, e.g. ``"must be > 0"``.
+    context : str, optional
+        Other values the reason refers to, e.g. ``"D2=110.0"``.
+    """
+
+    def __init__(self, parameter: str, value: Any, reason: str, *, context: str = "") -> None:
+        self.parameter = parameter
+        self.value = value
+        self.reason = reason
+        shown = value if not isinstance(value, float) else float(value)
+        msg = f"{parameter} {reason}, got {parameter}={shown!r}"
+        super().__init__(msg + (f", {context}" if context else ""))
+
+
+class ProblemTooLargeError(OptnavError, ValueError):
+    """A requested computation exceeds a size limit the caller can raise.
+
+    Parameters
+    ----------
+    what : str
+        What was counted (e.g. ``"candidate profiles"``).
+    count : int
+        How many the request needs.
+    limit : int
+        The current limit.
+    hint : str
+        How to raise the limit or what to use instead.
+    """
+
+    def __init__(self, what: str, count: int, limit: int, hint: str = "") -> None:
+        self.what = what
+        self.count = count
+        self.limit = limit
+        msg = f"{count:.4g} {what} exceed the limit of {limit:.4g}"
+        super().__init__(msg + (f"; {hint}" if hint else ""))
+
+
+class InfeasibleError(OptnavError):
+    """No admissible profile satisfies the risk budget.
+
+    Parameters
+    ----------
+    eps : float
+        The budget that was asked for.
+    min_risk : float
+        The smallest risk integral achievable in the searched class; any ``eps >= min_risk``
+        is feasible.
+    where : str
+        The class that was searched (e.g. ``"rate profiles with n_e=5, N_e=5"``).
+    """
+
+    def __init__(self, eps: float, min_risk: float, where: str = "the admissible class") -> None:
+        self.eps = eps
+        self.min_risk = min_risk
+        super().__init__(
+            f"risk budget eps={eps:.10g} is infeasible in {where}: the smallest achievable "
+            f"risk is {min_risk:.10g}; choose eps >= {min_risk:.10g}"
+        )
+
+
+class SolverError(OptnavError):
+    """A numerical backend failed or returned an unusable status.
+
+    Parameters
+    ----------
+    backend : str
+        The backend that failed (e.g. ``"clarabel"``).
+    status : str
+        The status it reported.
+    detail : str
+        Anything else worth knowing.
+    """
+
+    def __init__(self, backend: str, status: str, detail: str = "") -> None:
+        self.backend = backend
+        self.status = status
+        msg = f"backend {backend!r} failed with status {status!r}"
+        super().__init__(msg + (f": {detail}" if detail else ""))
+
+
+class VerificationError(OptnavError):
+    """A solver's answer failed the independent evaluator's re-check."""
+
+
+class MissingDependencyError(OptnavError, ImportError):
+    """An optional dependency is not installed.
+
+    Parameters
+    ----------
+    package : str
+        The import name that is missing.
+    extra : str
+        The optnav extra that provides it (``pip install 'optnav[extra]'``).
+    """
+
+    def __init__(self, package: str, extra: str) -> None:
+        self.package = package
+        self.extra = extra
+        super().__init__(
+            f"optional dependency {package!r} is not installed; "
+            f"install it with: pip install 'optnav[{extra}]'"
+        )

@@ -1,0 +1,241 @@
+"""Exact evaluation of a distance profile: the independent checker every plan passes.
+
+A profile is piecewise linear in time (knots ``(t_i, D_i)``). Its value is the sum of
+``P`` at the ``N + 1`` sample times; its risk is the integral of the cut-off risk rate
+``C(D(t))`` (zero at ``D >= D2``), taken exactly piece by piece: on a linear piece from ``a``
+to ``b`` lasting ``tau`` seconds,
+
+    integral_0^tau C(D(t)) dt = tau / (b - a) * integral_{min(a,b)}^{min(max(a,b), D2)} C(x) dx
+
+(``tau * C(a)`` when ``a = b``), with the model's closed-form integral where it has one.
+
+Nothing here is shared with the solvers' search code: they build profiles their own way and
+this module recomputes every number from the returned knots.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .errors import InvalidParameterError
+from .problem import DistanceProblem
+
+__all__ = [
+    "FEASIBILITY_RTOL",
+    "Evaluation",
+    "evaluate_path",
+    "evaluate_rates",
+    "piece_risk",
+    "rates_to_knots",
+]
+
+FloatArray = NDArray[np.float64]
+
+#: Relative tolerance on ``risk <= eps`` and ``|rate| <= h`` shared by all solvers and the
+#: evaluator, so that every method agrees on which profiles are feasible.
+FEASIBILITY_RTOL = 1e-12
+
+_GL_SHORT = np.polynomial.legendre.leggauss(12)
+
+
+@dataclasses.dataclass(frozen=True)
+class Evaluation:
+    """Exact numbers of one profile.
+
+    Attributes
+    ----------
+    value : float
+        ``sum_k P(D(t_k))`` over the ``N + 1`` samples (expected messages received per unit
+        transmit probability).
+    risk : float
+        Exact ``integral_0^T C(D(t)) dt`` with the ``D2`` cut-off.
+    min_distance : float
+        ``min_t D(t)``, metres.
+    max_abs_rate : float
+        ``max_t |dD/dt|``, m/s.
+    distance : (N+1,) ndarray
+        ``D`` at the sample times, metres.
+    feasible : bool
+        All constraints hold (within ``FEASIBILITY_RTOL``).
+    violations : tuple of str
+        Human-readable list of violated constraints (empty when feasible).
+    """
+
+    value: float
+    risk: float
+    min_distance: float
+    max_abs_rate: float
+    distance: FloatArray
+    feasible: bool
+    violations: tuple[str, ...]
+
+
+def piece_risk(problem: DistanceProblem, a: ArrayLike, b: ArrayLike, duration: ArrayLike) -> FloatArray:
+    """Exact risk integral of linear pieces of ``D(t)``.
+
+    Parameters
+    ----------
+    problem : DistanceProblem
+    a, b : array_like
+        Distance at the start and at the end of each piece, metres (broadcast together).
+    duration : array_like
+        Length of each piece, seconds.
+
+    Returns
+    -------
+    ndarray
+        Risk of each piece (broadcast shape).
+    """
+    a_, b_, tau = np.broadcast_arrays(
+        np.asarray(a, dtype=float), np.asarray(b, dtype=float), np.asarray(duration, dtype=float)
+    )
+    lo = np.minimum(a_, b_)
+    hi = np.maximum(a_, b_)
+    top = np.minimum(hi, problem.D2)
+    out = np.zeros(lo.shape)
+    active = lo < problem.D2
+    if not active.any():
+        return out
+    lo_a, hi_a, top_a, tau_a = lo[active], hi[active], top[active], tau[active]
+    width = hi_a - lo_a
+    flat = width <= 1e-13 * np.maximum(lo_a, 1.0)
+    res = np.empty(lo_a.shape)
+    model = problem.risk
+    if flat.any():
+        res[flat] = tau_a[flat] * model(0.5 * (lo_a[flat] + hi_a[flat]))
+    slope = ~flat
+    if slope.any():
+        l_, t_, w_ = lo_a[slope], top_a[slope], width[slope]
+        if model.exact_integral:
+            integ = model.integral(l_, t_)
+        else:
+            integ = np.empty(l_.shape)
+            short = (t_ - l_) <= 1e-3 * np.maximum(l_, 1.0)
+            if (~short).any():
+                integ[~short] = model.integral(l_[~short], t_[~short])
+            if short.any():
+                nodes, weights = _GL_SHORT
+                half = 0.5 * (t_[short] - l_[short])
+                pts = l_[short][:, None] + half[:, None] * (nodes + 1.0)
+                integ[short] = half * np.sum(weights * model(pts), axis=1)
+        res[slope] = tau_a[slope] / w_ * integ
+    out[active] = res
+    return out
+
+
+def rates_to_knots(problem: DistanceProblem, rates: ArrayLike) -> tuple[FloatArray, FloatArray]:
+    """Knots of the profile ``D(t) = d0 + integral e`` for ``e`` constant on ``N_e`` equal intervals.
+
+    Parameters
+    ----------
+    problem : DistanceProblem
+    rates : (N_e,) array_like
+        Rate on each interval, m/s.
+
+    Returns
+    -------
+    times : (N_e+1,) ndarray
+        Interval boundaries ``i*T/N_e``, seconds.
+    values : (N_e+1,) ndarray
+        ``D`` at the boundaries, metres.
+    """
+    e = np.asarray(rates, dtype=float)
+    if e.ndim != 1 or e.size < 1:
+        raise InvalidParameterError("rates", rates, "must be a non-empty 1-D array of rates (m/s)")
+    if not np.all(np.isfinite(e)):
+        raise InvalidParameterError("rates", rates, "must be finite")
+    n_e = e.size
+    times = np.linspace(0.0, problem.T, n_e + 1)
+    values = problem.d0 + np.concatenate([[0.0], np.cumsum(e * (problem.T / n_e))])
+    return times, values
+
+
+def evaluate_path(
+    problem: DistanceProblem, knot_times: ArrayLike, knot_values: ArrayLike
+) -> Evaluation:
+    """Evaluate the piecewise-linear profile through the given knots exactly.
+
+    Parameters
+    ----------
+    problem : DistanceProblem
+    knot_times : (M,) array_like
+        Strictly increasing, from 0 to ``T``, seconds.
+    knot_values : (M,) array_like
+        ``D`` at the knots, metres.
+
+    Returns
+    -------
+    Evaluation
+    """
+    t = np.asarray(knot_times, dtype=float)
+    v = np.asarray(knot_values, dtype=float)
+    if t.ndim != 1 or v.shape != t.shape or t.size < 2:
+        raise InvalidParameterError(
+            "knot_times", t.shape, "must be a 1-D array of at least 2 times matching knot_values"
+        )
+    if not (np.all(np.isfinite(t)) and np.all(np.isfinite(v))):
+        raise InvalidParameterError("knot_values", v, "must be finite")
+    dt = np.diff(t)
+    if np.any(dt <= 0) or abs(t[0]) > 1e-12 * problem.T or abs(t[-1] - problem.T) > 1e-9 * problem.T:
+        raise InvalidParameterError(
+            "knot_times", t, "must increase strictly from 0 to T", context=f"T={problem.T!r}"
+        )
+    samples = np.interp(problem.times, t, v)
+    value = float(np.sum(problem.reception(samples)))
+    risk = float(np.sum(piece_risk(problem, v[:-1], v[1:], dt)))
+    slopes = np.diff(v) / dt
+    max_rate = float(np.max(np.abs(slopes)))
+    min_d = float(np.min(v))
+    tol = FEASIBILITY_RTOL
+    violations: list[str] = []
+    if abs(v[0] - problem.d0) > 1e-9 * max(1.0, problem.d0):
+        violations.append(f"D(0)={v[0]:.12g} differs from d0={problem.d0:.12g}")
+    if min_d < problem.D1 * (1 - tol):
+        violations.append(f"min D={min_d:.12g} < D1={problem.D1:.12g}")
+    if max_rate > problem.h * (1 + 1e-9):
+        violations.append(f"max |dD/dt|={max_rate:.12g} > h={problem.h:.12g}")
+    if risk > problem.eps * (1 + 1e-9):
+        violations.append(f"risk={risk:.12g} > eps={problem.eps:.12g}")
+    if problem.rate_bound is not None:
+        ok = np.asarray(problem.rate_bound.admissible(v[:-1], v[1:], slopes), dtype=bool)
+        if not ok.all():
+            i = int(np.argmin(ok))
+            violations.append(
+                f"rate {slopes[i]:.6g} m/s on piece {i} exceeds the distance-dependent rate bound"
+            )
+    return Evaluation(
+        value=value,
+        risk=risk,
+        min_distance=min_d,
+        max_abs_rate=max_rate,
+        distance=samples,
+        feasible=not violations,
+        violations=tuple(violations),
+    )
+
+
+def evaluate_rates(problem: DistanceProblem, rates: ArrayLike) -> Evaluation:
+    """Evaluate the profile of a piecewise-constant rate ``e`` on ``N_e`` equal intervals.
+
+    Parameters
+    ----------
+    problem : DistanceProblem
+    rates : (N_e,) array_like
+        Rate on each interval, m/s (eqs. 11-13 of the paper).
+
+    Returns
+    -------
+    Evaluation
+
+    Examples
+    --------
+    >>> import optnav
+    >>> ev = optnav.evaluate_rates(optnav.paper_problem(), [0.3, 0.3, -0.24, -0.24, -0.18])
+    >>> round(ev.value, 10), ev.feasible
+    (0.9484233723, True)
+    """
+    times, values = rates_to_knots(problem, rates)
+    return evaluate_path(problem, times, values)

@@ -1,0 +1,231 @@
+"""The distance-profile planning problem of Savkin, Verma and Anstee (2022), section 3.
+
+Over one planning window ``[0, T]`` (time measured from the window start ``t0``) with ``N``
+samples ``t_k = k*T/N``, choose a distance profile ``D(t)`` with ``D(0) = d0`` to maximise
+
+    F(D) = sum_{k=0}^{N} P(D(t_k))                                   (eq. 14)
+
+subject to ``D(t) >= D1`` (eq. 4), ``|dD/dt| <= h`` (eq. 6) and
+``integral_0^T C(D(t)) dt <= eps`` (eq. 5), where ``C(d) = 0`` for ``d >= D2``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import numbers
+from collections.abc import Mapping
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .errors import InvalidParameterError
+from .models import Model, ReceptionModel, ReciprocalReception, ReciprocalRisk, RiskModel, model_from_dict
+
+__all__ = ["DistanceProblem", "RateBound", "paper_problem"]
+
+FloatArray = NDArray[np.float64]
+
+
+@runtime_checkable
+class RateBound(Protocol):
+    """A distance-dependent bound on the rate ``e = dD/dt`` (beyond the constant ``h``).
+
+    Used for speed-feasible planning: the rate a USV can realise with NL2 depends on the
+    distance and on whether it is opening or closing (see :mod:`optnav.control`).
+    """
+
+    def max_rate(self, d: ArrayLike, direction: ArrayLike) -> FloatArray:
+        """Largest admissible ``|e|`` (m/s) at distance ``d`` moving in ``direction`` (+1 opening,
+        -1 closing)."""
+        ...
+
+    def admissible(self, a: ArrayLike, b: ArrayLike, e: ArrayLike) -> NDArray[np.bool_]:
+        """Whether the constant rate ``e`` is admissible all along the piece from ``a`` to ``b``."""
+        ...
+
+
+def _real(name: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise InvalidParameterError(name, value, "must be a real number")
+    v = float(value)
+    if not math.isfinite(v):
+        raise InvalidParameterError(name, value, "must be finite")
+    return v
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True, eq=True)
+class DistanceProblem:
+    """One planning window of the distance-profile problem (immutable, validated).
+
+    Parameters
+    ----------
+    d0 : float
+        Measured distance at the window start, metres; ``d0 >= D1``.
+    T : float
+        Window length, seconds; ``T > 0``.
+    N : int
+        Number of sampling intervals; messages are sent at the ``N + 1`` instants ``k*T/N``.
+    D1 : float
+        Collision distance, metres: ``D(t) >= D1`` always; ``0 < D1 < D2``.
+    D2 : float
+        Safe distance, metres: the risk rate is zero at ``d >= D2``.
+    h : float
+        Bound on ``|dD/dt|``, metres per second; ``h > 0``.
+    eps : float
+        Risk budget, the bound on ``integral_0^T C(D(t)) dt``; ``eps > 0``.
+    reception : ReceptionModel, default ReciprocalReception(offset=1.2)
+        ``P(d)``, the probability a message sent at distance ``d`` is received.
+    risk : RiskModel, default ReciprocalRisk()
+        ``C(d)`` below ``D2`` (the problem applies the cut-off at ``D2``).
+    rate_bound : RateBound, optional
+        An extra distance-dependent bound on ``|dD/dt|`` (speed-feasible planning).
+
+    Raises
+    ------
+    InvalidParameterError
+        Naming the parameter and the value, for any invalid field.
+    """
+
+    d0: float
+    T: float
+    N: int
+    D1: float
+    D2: float
+    h: float
+    eps: float
+    reception: ReceptionModel = dataclasses.field(default_factory=ReciprocalReception)
+    risk: RiskModel = dataclasses.field(default_factory=ReciprocalRisk)
+    rate_bound: RateBound | None = None
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        for name in ("d0", "T", "D1", "D2", "h", "eps"):
+            set_(self, name, _real(name, getattr(self, name)))
+        if isinstance(self.N, bool) or not isinstance(self.N, numbers.Integral):
+            raise InvalidParameterError("N", self.N, "must be an integer")
+        set_(self, "N", int(self.N))
+        if self.N < 1:
+            raise InvalidParameterError("N", self.N, "must be >= 1")
+        for name in ("T", "D1", "h", "eps"):
+            if getattr(self, name) <= 0:
+                raise InvalidParameterError(name, getattr(self, name), "must be > 0")
+        if not self.D1 < self.D2:
+            raise InvalidParameterError(
+                "D1", self.D1, "must be < D2", context=f"D2={self.D2!r}"
+            )
+        if self.d0 < self.D1:
+            raise InvalidParameterError(
+                "d0", self.d0, "must be >= D1 (Assumption 1, eq. 17)", context=f"D1={self.D1!r}"
+            )
+        if not isinstance(self.reception, ReceptionModel):
+            raise InvalidParameterError(
+                "reception", self.reception, "must be a ReceptionModel (e.g. CallableReception(f))"
+            )
+        if not isinstance(self.risk, RiskModel):
+            raise InvalidParameterError(
+                "risk", self.risk, "must be a RiskModel (e.g. CallableRisk(f))"
+            )
+        if self.rate_bound is not None and not isinstance(self.rate_bound, RateBound):
+            raise InvalidParameterError(
+                "rate_bound", self.rate_bound, "must provide max_rate(d, direction) and admissible(a, b, e)"
+            )
+        self.reception.check(self.D1, self.d_max)
+        self.risk.check(self.D1, max(self.D1, min(self.D2, self.d_max)))
+
+    # -- derived quantities --------------------------------------------------------------
+    @property
+    def delta(self) -> float:
+        """Sampling interval ``T / N``, seconds."""
+        return self.T / self.N
+
+    @property
+    def times(self) -> FloatArray:
+        """Sample times ``k*T/N``, shape ``(N+1,)``, seconds from the window start."""
+        return np.linspace(0.0, self.T, self.N + 1)
+
+    @property
+    def d_max(self) -> float:
+        """Largest reachable distance ``d0 + h*T``, metres."""
+        return self.d0 + self.h * self.T
+
+    def risk_rate(self, d: ArrayLike) -> FloatArray:
+        """``C(d)`` with the problem's cut-off: zero at ``d >= D2``.
+
+        Parameters
+        ----------
+        d : array_like
+            Distances, metres.
+        """
+        x = np.asarray(d, dtype=np.float64)
+        out = np.zeros(x.shape)
+        below = x < self.D2
+        if below.any():
+            out[below] = self.risk(x[below])
+        return out
+
+    def replace(self, **changes: Any) -> DistanceProblem:
+        """A copy with some fields changed (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+    # -- serialisation -------------------------------------------------------------------
+    def to_dict(self) -> dict[str, Any]:
+        """The fields as plain data (models as ``{kind = ..., ...}`` tables)."""
+        out: dict[str, Any] = {
+            f.name: getattr(self, f.name)
+            for f in dataclasses.fields(self)
+            if f.name not in ("reception", "risk", "rate_bound")
+        }
+        out["reception"] = self.reception.to_dict()
+        out["risk"] = self.risk.to_dict()
+        if self.rate_bound is not None and hasattr(self.rate_bound, "to_dict"):
+            out["rate_bound"] = self.rate_bound.to_dict()
+        return out
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> DistanceProblem:
+        """Build a problem from plain data (e.g. a parsed TOML file).
+
+        Unknown keys are rejected, not ignored.
+
+        Raises
+        ------
+        InvalidParameterError
+            For unknown keys, missing fields or invalid values.
+        """
+        if not isinstance(data, Mapping):
+            raise InvalidParameterError("problem", data, "must be a table of DistanceProblem fields")
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - names)
+        if unknown:
+            raise InvalidParameterError(
+                unknown[0], data[unknown[0]], "is not a DistanceProblem field",
+                context=f"known fields: {sorted(names)}",
+            )
+        required = {f.name for f in dataclasses.fields(cls)
+                    if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING}
+        missing = sorted(required - set(data))
+        if missing:
+            raise InvalidParameterError(missing[0], None, "is required")
+        kwargs = dict(data)
+        for role in ("reception", "risk"):
+            if role in kwargs and not isinstance(kwargs[role], Model):
+                kwargs[role] = model_from_dict(role, kwargs[role])
+        if "rate_bound" in kwargs and isinstance(kwargs["rate_bound"], Mapping):
+            from .ratebound import rate_bound_from_dict  # local: optional feature
+
+            kwargs["rate_bound"] = rate_bound_from_dict(kwargs["rate_bound"])
+        return cls(**kwargs)
+
+
+def paper_problem(**changes: Any) -> DistanceProblem:
+    """The section 5 instance of the paper (one window), with optional changes.
+
+    ``d0 = 50 m, T = 50 s, N = 50, D1 = 10 m, D2 = 110 m, h = 0.3 m/s, eps = 0.95``,
+    ``P(d) = 1/(1.2 + d)``, ``C(d) = 1/d``. The paper never states ``d0`` or ``eps`` for a
+    single window; these are the values used throughout optnav's references.
+    """
+    base: dict[str, Any] = dict(d0=50.0, T=50.0, N=50, D1=10.0, D2=110.0, h=0.3, eps=0.95)
+    base.update(changes)
+    return DistanceProblem(**base)
