@@ -188,8 +188,8 @@ class Model:
                 self.role, self, f"must return an array of the input's shape {d.shape}, got {v.shape}"
             )
         if not np.all(np.isfinite(v)):
-            bad = d[~np.isfinite(v)][0]
-            raise InvalidParameterError(self.role, self, f"must be finite, is {v[~np.isfinite(v)][0]} at d={bad:.6g}")
+            i = int(np.argmin(np.isfinite(v)))
+            raise InvalidParameterError(self.role, self, f"must be finite, is {v[i]} at d={d[i]:.6g}")
         self._check_range(d, v)
         rises = np.diff(v) > 1e-12 * np.maximum(1.0, np.abs(v[:-1]))
         if rises.any():

@@ -19,7 +19,7 @@ __all__ = ["CERTIFIED", "Plan", "Status"]
 FloatArray = NDArray[np.float64]
 
 
-class Status(str, enum.Enum):
+class Status(enum.StrEnum):
     """How much is known about a plan's optimality.
 
     ``OPTIMAL``
@@ -35,9 +35,6 @@ class Status(str, enum.Enum):
     OPTIMAL = "optimal"
     BRACKETED = "bracketed"
     LOCAL = "local"
-
-    def __str__(self) -> str:
-        return self.value
 
 
 #: Statuses that carry a rigorous upper bound.

@@ -21,7 +21,14 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .errors import InvalidParameterError
-from .models import Model, ReceptionModel, ReciprocalReception, ReciprocalRisk, RiskModel, model_from_dict
+from .models import (
+    Model,
+    ReceptionModel,
+    ReciprocalReception,
+    ReciprocalRisk,
+    RiskModel,
+    model_from_dict,
+)
 
 __all__ = ["DistanceProblem", "RateBound", "paper_problem"]
 

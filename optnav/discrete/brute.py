@@ -15,8 +15,8 @@ import numpy as np
 
 from ..errors import InfeasibleError, ProblemTooLargeError
 from ..evaluate import piece_risk
-from ..problem import DistanceProblem
 from ..plan import Plan
+from ..problem import DistanceProblem
 from ._common import DISTANCE_SLACK, RISK_SLACK, plan_from_rates, rate_grid, sample_layout
 
 __all__ = ["DEFAULT_MAX_CANDIDATES", "solve_brute"]
