@@ -117,17 +117,22 @@ class Model:
         a_, b_ = np.broadcast_arrays(_as_float_array(a), _as_float_array(b))
         if a_.size == 0:
             return np.zeros(a_.shape)
-        return self._antiderivative(b_) - self._antiderivative(a_)
+        table = self._table_covering(
+            min(float(a_.min()), float(b_.min())), max(float(a_.max()), float(b_.max()))
+        )
+        return self._antiderivative(b_, table) - self._antiderivative(a_, table)
 
-    def _antiderivative(self, x: FloatArray) -> FloatArray:
+    def _table_covering(self, lo: float, hi: float) -> tuple[FloatArray, FloatArray]:
         table = getattr(self, "_table", None)
-        lo, hi = float(np.min(x)), float(np.max(x))
         if table is None or lo < table[0][0] or hi > table[0][-1]:
             if table is not None:
                 lo, hi = min(lo, table[0][0]), max(hi, table[0][-1])
             span = max(hi - lo, 1.0)
             table = self._build_table(max(lo - 1e-9 * span, 1e-300), hi + 1e-9 * span)
             object.__setattr__(self, "_table", table)
+        return table
+
+    def _antiderivative(self, x: FloatArray, table: tuple[FloatArray, FloatArray]) -> FloatArray:
         edges, cumulative = table
         idx = np.clip(np.searchsorted(edges, x, side="right") - 1, 0, len(edges) - 2)
         left = edges[idx]
