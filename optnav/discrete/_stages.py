@@ -1,0 +1,258 @@
+"""Stage tables of the discrete class on its level lattice, and exact dynamic programmes over them.
+
+With the rate constant on each of the ``N_e`` intervals (length ``tau = T/N_e``) and equal to
+``j*h/n_e``, the distance at an interval boundary lies on the lattice
+
+    D_L = d0 + L * s,    s = (h / n_e) * tau,    |L| <= n_e * N_e.
+
+An interval's contribution to the objective (``P`` summed over its samples) and its exact risk
+depend only on the interval, the level ``L`` it starts from and the rate index ``j``. The
+discrete problem is thus a longest path with one resource (the risk) on a layered DAG whose
+layer ``i`` (boundary ``i*tau``) holds the levels, and whose edges are the admissible
+``(level, rate)`` pairs. This module builds those tables and runs the label-free dynamic
+programmes that the exact solver needs: Lagrangian longest paths (value minus ``lambda`` times
+risk) forward and backward, and shortest-risk paths forward and backward.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..evaluate import piece_risk
+from ..problem import DistanceProblem
+from ._common import DISTANCE_SLACK, rate_grid, sample_layout
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+__all__ = ["StageTables", "build_stages"]
+
+
+@dataclasses.dataclass(frozen=True)
+class StageTables:
+    """Per-edge data of the layered DAG of one discrete class.
+
+    Attributes
+    ----------
+    n_e, N_e : int
+        The class (rate resolution, number of intervals).
+    level_min : int
+        Lattice index ``L`` of level index 0 (levels are stored as ``m = L - level_min``).
+    distance : (M,) ndarray
+        ``D`` of each stored level, metres (all ``>= D1`` up to ``DISTANCE_SLACK``).
+    start : int
+        Level index of ``d0`` (``L = 0``).
+    rates : (K,) ndarray
+        The ``K = 2 n_e + 1`` rates ``j*h/n_e``, m/s; column ``k`` is ``j = k - n_e``.
+    admissible : (M, K) bool ndarray
+        Edge from level ``m`` with rate index ``k`` stays on stored levels (``D >= D1``) and
+        satisfies the problem's ``rate_bound``.
+    dest : (M, K) int ndarray
+        End level index ``m + k - n_e`` (clipped into range where inadmissible).
+    risk : (M, K) ndarray
+        Exact risk integral of the edge (``+inf`` where inadmissible).
+    value : (N_e, M, K) ndarray
+        Sum of ``P`` over the samples of interval ``i`` (``-inf`` where inadmissible).
+    """
+
+    n_e: int
+    N_e: int
+    level_min: int
+    distance: FloatArray
+    start: int
+    rates: FloatArray
+    admissible: NDArray[np.bool_]
+    dest: IntArray
+    risk: FloatArray
+    value: FloatArray
+
+    @property
+    def n_levels(self) -> int:
+        """Number of stored levels ``M``."""
+        return int(self.distance.size)
+
+    @property
+    def n_rates(self) -> int:
+        """Number of rates ``K = 2 n_e + 1``."""
+        return int(self.rates.size)
+
+    def path_totals(self, ks: IntArray) -> tuple[float, float, bool]:
+        """Value, risk and admissibility of the path with rate indices ``ks`` (shape (N_e,))."""
+        m = self.start
+        v = r = 0.0
+        ok = True
+        for i, k in enumerate(ks):
+            ok = ok and bool(self.admissible[m, k])
+            v += float(self.value[i, m, k])
+            r += float(self.risk[m, k])
+            m = int(self.dest[m, k])
+        return v, r, ok
+
+    def lagrangian_weights(self, i: int, lams: FloatArray) -> FloatArray:
+        """Edge weights ``value - lambda*risk`` of interval ``i``, shape (nl, M, K), ``-inf`` where
+        inadmissible."""
+        finite_risk = np.where(self.admissible, self.risk, 0.0)
+        return self.value[i][None] - np.asarray(lams, dtype=float)[:, None, None] * finite_risk[None]
+
+    # -- label-free dynamic programmes -----------------------------------------------------
+    def lagrangian_backward(self, lams: FloatArray) -> FloatArray:
+        """``G[l, i, m]``: best ``sum(value - lams[l]*risk)`` from level ``m`` at layer ``i`` to the end.
+
+        Parameters
+        ----------
+        lams : (nl,) ndarray
+            Multipliers ``lambda >= 0``.
+
+        Returns
+        -------
+        (nl, N_e + 1, M) ndarray
+            ``-inf`` where no admissible completion exists.
+        """
+        lams = np.asarray(lams, dtype=float)
+        M, N_e = self.n_levels, self.N_e
+        G = np.full((lams.size, N_e + 1, M), -np.inf)
+        G[:, N_e, :] = 0.0
+        for i in range(N_e - 1, -1, -1):
+            w = self.lagrangian_weights(i, lams)
+            G[:, i, :] = np.max(w + G[:, i + 1, :][:, self.dest], axis=2)
+        return G
+
+    def lagrangian_forward(self, lams: FloatArray) -> FloatArray:
+        """``F[l, i, m]``: best ``sum(value - lams[l]*risk)`` from ``d0`` to level ``m`` at layer ``i``.
+
+        Returns
+        -------
+        (nl, N_e + 1, M) ndarray
+            ``-inf`` where level ``m`` is unreachable at layer ``i``.
+        """
+        lams = np.asarray(lams, dtype=float)
+        M, N_e = self.n_levels, self.N_e
+        F = np.full((lams.size, N_e + 1, M), -np.inf)
+        F[:, 0, self.start] = 0.0
+        for i in range(N_e):
+            w = self.lagrangian_weights(i, lams)
+            cand = F[:, i, :, None] + w  # (nl, M, K), indexed by the source level
+            out = np.full((lams.size, M), -np.inf)
+            for k in range(self.n_rates):
+                j = k - self.n_e
+                lo, hi = max(0, -j), M - max(0, j)
+                if hi > lo:
+                    np.maximum(out[:, lo + j : hi + j], cand[:, lo:hi, k], out=out[:, lo + j : hi + j])
+            F[:, i + 1, :] = out
+        return F
+
+    def lagrangian_path(self, lam: float) -> tuple[IntArray, float, float]:
+        """A path maximising ``sum(value - lam*risk)``: its rate indices, value and risk."""
+        M, N_e = self.n_levels, self.N_e
+        G = np.zeros(M)
+        choice = np.zeros((N_e, M), dtype=np.int64)
+        for i in range(N_e - 1, -1, -1):
+            w = self.lagrangian_weights(i, np.array([lam]))[0] + G[self.dest]
+            choice[i] = np.argmax(w, axis=1)
+            G = w[np.arange(M), choice[i]]
+        ks = np.empty(N_e, dtype=np.int64)
+        m = self.start
+        for i in range(N_e):
+            ks[i] = choice[i, m]
+            m = int(self.dest[m, ks[i]])
+        v, r, _ = self.path_totals(ks)
+        return ks, v, r
+
+    def min_risk_backward(self) -> tuple[FloatArray, IntArray]:
+        """``R[i, m]``: smallest risk from level ``m`` at layer ``i`` to the end, and the argmin rates.
+
+        Returns
+        -------
+        R : (N_e + 1, M) ndarray
+            ``+inf`` where no admissible completion exists.
+        choice : (N_e, M) int ndarray
+            Rate index of a minimising first edge.
+        """
+        M, N_e = self.n_levels, self.N_e
+        R = np.full((N_e + 1, M), np.inf)
+        R[N_e] = 0.0
+        choice = np.zeros((N_e, M), dtype=np.int64)
+        for i in range(N_e - 1, -1, -1):
+            w = self.risk + R[i + 1][self.dest]
+            choice[i] = np.argmin(w, axis=1)
+            R[i] = w[np.arange(M), choice[i]]
+        return R, choice
+
+    def min_risk_forward(self) -> FloatArray:
+        """``R[i, m]``: smallest risk from ``d0`` to level ``m`` at layer ``i`` (``+inf``: unreachable).
+
+        Returns
+        -------
+        (N_e + 1, M) ndarray
+        """
+        M, N_e = self.n_levels, self.N_e
+        R = np.full((N_e + 1, M), np.inf)
+        R[0, self.start] = 0.0
+        for i in range(N_e):
+            cand = R[i][:, None] + self.risk
+            out = np.full(M, np.inf)
+            for k in range(self.n_rates):
+                j = k - self.n_e
+                lo, hi = max(0, -j), M - max(0, j)
+                if hi > lo:
+                    np.minimum(out[lo + j : hi + j], cand[lo:hi, k], out=out[lo + j : hi + j])
+            R[i + 1] = out
+        return R
+
+
+def build_stages(problem: DistanceProblem, n_e: int, N_e: int) -> StageTables:
+    """Tabulate value, risk and admissibility of every (interval, level, rate) edge.
+
+    Uses the same sample layout as the complete search (:func:`._common.sample_layout`: a sample
+    on an interval boundary belongs to the interval that starts there) and the same ``D1``
+    slack, so that both methods search exactly the same class.
+
+    Parameters
+    ----------
+    problem : DistanceProblem
+    n_e, N_e : int
+        The class.
+
+    Returns
+    -------
+    StageTables
+    """
+    tau = problem.T / N_e
+    step = (problem.h / n_e) * tau
+    L_all = np.arange(-n_e * N_e, n_e * N_e + 1)
+    D_all = problem.d0 + L_all * step
+    keep = D_all >= problem.D1 * (1 - DISTANCE_SLACK)
+    keep[L_all == 0] = True  # d0 >= D1 is validated; never lose the start to rounding
+    first = int(np.argmax(keep))  # levels above D1 form a contiguous top range
+    L = L_all[first:]
+    D = D_all[first:]
+    M = L.size
+    start = int(-L[0])
+    rates = rate_grid(problem, n_e)
+    K = rates.size
+    js = np.arange(K) - n_e
+    dest_raw = np.arange(M)[:, None] + js[None, :]
+    inside = (dest_raw >= 0) & (dest_raw < M)
+    dest = np.clip(dest_raw, 0, M - 1)
+    a = np.broadcast_to(D[:, None], (M, K))
+    b = np.where(inside, D[dest], a)
+    e = np.broadcast_to(rates[None, :], (M, K))
+    adm = inside.copy()
+    if problem.rate_bound is not None:
+        adm &= np.asarray(problem.rate_bound.admissible(a, b, e), dtype=bool).reshape(M, K)
+    risk = np.where(adm, piece_risk(problem, a, b, tau), np.inf)
+    seg, offset = sample_layout(problem, N_e)
+    value = np.zeros((N_e, M, K))
+    for i in range(N_e):
+        off = offset[seg == i]
+        if off.size:
+            pts = a[:, :, None] + e[:, :, None] * off[None, None, :]
+            value[i] = problem.reception(pts).sum(axis=2)
+    value = np.where(adm[None], value, -np.inf)
+    return StageTables(
+        n_e=n_e, N_e=N_e, level_min=int(L[0]), distance=D, start=start, rates=rates,
+        admissible=adm, dest=dest, risk=risk, value=value,
+    )

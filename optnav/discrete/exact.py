@@ -1,0 +1,476 @@
+"""Exact solver for the discrete class: bidirectional label search with Lagrangian bounds.
+
+The class of section 4 of the paper (rates ``j*h/n_e`` constant on ``N_e`` equal intervals) is a
+resource-constrained longest path on a layered DAG (see :mod:`._stages`): layer ``i`` holds the
+lattice levels ``D = d0 + L*s`` at time ``i*T/N_e``, an edge is a (level, rate) pair with a
+value (``P`` summed over the interval's samples) and a risk (the exact integral of ``C``).
+
+Why not plain Pareto labels: on the paper's models ``P/C`` is nearly constant, so value and
+risk are almost proportional and nearly every partial path is Pareto-optimal (NOTES.md
+section 5). The solver therefore combines
+
+1. **Lagrangian relaxation** solved exactly by dynamic programming over the levels: for a
+   multiplier ``lambda >= 0`` the best path of ``value - lambda*(risk - eps)`` is a plain
+   longest path; minimising over ``lambda`` (exactly, by intersecting the lines of the
+   paths found) gives the dual bound and feasible incumbents, and the backward/forward DP
+   tables ``G_lambda(i, L)`` / ``F_lambda(i, L)`` give, for several multipliers, an upper
+   bound on every completion of a partial path.
+2. **Label search from both ends** (meet in the middle): forward labels (prefix value, prefix
+   risk) from ``d0`` and backward labels (suffix value, suffix risk) from every end level,
+   extending whichever side is smaller, with three prunings, all vectorised in numpy:
+   *feasibility* (prefix risk + least risk to finish ``> eps``), *bound* (the Lagrangian
+   bound of the best completion is below the incumbent) and *dominance* per level (sort by
+   risk, keep strict running maxima of value).
+3. **Combination** at the meeting layer: per level, each forward label is paired with the
+   best backward label that fits the remaining budget (a sorted search), which is exact.
+
+The result is the optimum of the class, the same as complete search (:mod:`.brute`), with the
+same feasibility slacks. When a time or label limit stops the search, the best plan found is
+returned as ``BRACKETED`` with a rigorous upper bound: the smaller of the Lagrangian dual bound
+and the largest completion bound over the last complete layer of labels, plus a rounding margin.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import numbers
+import time
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import InfeasibleError, InvalidParameterError
+from ..plan import Plan, Status
+from ..problem import DistanceProblem
+from ._common import RISK_SLACK, check_class, plan_from_rates
+from ._stages import StageTables, build_stages
+
+__all__ = ["DEFAULT_MAX_LABELS", "LAMBDA_FACTORS", "solve_exact"]
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+#: Default cap on the labels held at once (about 40 bytes each): beyond it the plan is bracketed.
+DEFAULT_MAX_LABELS = 5_000_000
+#: Multipliers used for completion bounds, as multiples of the optimal dual multiplier.
+LAMBDA_FACTORS = (0.0, 0.5, 0.8, 0.9, 0.95, 1.0, 1.05, 1.1, 1.25, 1.6, 2.5, 5.0)
+#: Relative rounding margin added to every floating-point bound (sums of at most a few
+#: hundred terms of size <= the scale, each rounded to 1e-16 relative).
+BOUND_RTOL = 1e-11
+
+
+class _Limit(Exception):
+    """Internal: a time or label limit was hit."""
+
+
+@dataclasses.dataclass
+class _Side:
+    """Labels of one search direction at its current layer, with the history for backtracking."""
+
+    layer: int
+    level: IntArray
+    value: FloatArray
+    risk: FloatArray
+    bound: FloatArray
+    parents: list[IntArray] = dataclasses.field(default_factory=list)
+    choices: list[NDArray[np.int8]] = dataclasses.field(default_factory=list)
+    total: int = 0
+
+    @property
+    def size(self) -> int:
+        return int(self.level.size)
+
+
+def _check_options(time_limit: Any, max_labels: Any) -> tuple[float, int]:
+    if time_limit is None:
+        limit = math.inf
+    elif isinstance(time_limit, bool) or not isinstance(time_limit, numbers.Real) or not (
+        float(time_limit) > 0
+    ):
+        raise InvalidParameterError("time_limit", time_limit, "must be a positive number of seconds")
+    else:
+        limit = float(time_limit)
+    if max_labels is None:
+        labels = DEFAULT_MAX_LABELS
+    elif isinstance(max_labels, bool) or not isinstance(max_labels, numbers.Integral) or max_labels < 1:
+        raise InvalidParameterError("max_labels", max_labels, "must be a positive integer")
+    else:
+        labels = int(max_labels)
+    return limit, labels
+
+
+def _dominance(level: IntArray, value: FloatArray, risk: FloatArray) -> IntArray:
+    """Indices of the labels not dominated at their level (value >= and risk <=), sorted by
+    (level, risk ascending); within a level the kept values then increase strictly."""
+    if level.size == 0:
+        return np.zeros(0, dtype=np.int64)
+    order = np.lexsort((-value, risk, level))
+    lv, vv = level[order], value[order]
+    _, vrank = np.unique(vv, return_inverse=True)  # dense ranks: ties get equal ranks
+    n = np.int64(vv.size + 1)
+    key = lv.astype(np.int64) * n + vrank.astype(np.int64)
+    best = np.maximum.accumulate(key)
+    keep = np.empty(order.size, dtype=bool)
+    keep[0] = True
+    keep[1:] = key[1:] > best[:-1]
+    return order[keep]
+
+
+class _Search:
+    """Bidirectional label search on the stage tables of one problem (see the module text)."""
+
+    def __init__(
+        self,
+        st: StageTables,
+        eps: float,
+        eps_tol: float,
+        lams: FloatArray,
+        incumbent: float,
+        scale: float,
+        deadline: float,
+        max_labels: int,
+        progress: Any,
+    ) -> None:
+        self.st = st
+        self.eps = eps
+        self.eps_tol = eps_tol
+        self.lams = lams
+        self.G = st.lagrangian_backward(lams)  # (nl, N_e+1, M) completion bounds
+        self.F = st.lagrangian_forward(lams)  # (nl, N_e+1, M) prefix bounds
+        self.Rsuf, _ = st.min_risk_backward()
+        self.Rpre = st.min_risk_forward()
+        self.incumbent = incumbent
+        self.margin = BOUND_RTOL * scale
+        self.deadline = deadline
+        self.max_labels = max_labels
+        self.progress = progress
+        self.labels_created = 0
+        self.peak_labels = 0
+        self.pruned_bound = 0
+        self.pruned_dominance = 0
+        self.pruned_feasibility = 0
+
+    # -- bounds --------------------------------------------------------------------------
+    def _ub(self, table: FloatArray, layer: int, level: IntArray, value: FloatArray,
+            risk: FloatArray) -> FloatArray:
+        """min over multipliers of value + lambda*(eps - risk) + table[lambda, layer, level]."""
+        slack = self.eps - risk
+        out = np.full(level.shape, np.inf)
+        for li, lam in enumerate(self.lams):
+            np.minimum(out, value + lam * slack + table[li, layer, level], out=out)
+        return out
+
+    def _check_limits(self, side: _Side, extra: int) -> None:
+        if time.perf_counter() > self.deadline:
+            raise _Limit("time limit")
+        if side.total + extra > self.max_labels:
+            raise _Limit("label limit")
+
+    # -- sides ---------------------------------------------------------------------------
+    def forward_start(self) -> _Side:
+        st = self.st
+        lev = np.array([st.start], dtype=np.int64)
+        z = np.zeros(1)
+        ub = self._ub(self.G, 0, lev, z, z)
+        return _Side(0, lev, z, z.copy(), ub, total=1)
+
+    def backward_start(self) -> _Side:
+        st = self.st
+        last = st.N_e
+        lev = np.flatnonzero(self.Rpre[last] <= self.eps_tol).astype(np.int64)
+        z = np.zeros(lev.size)
+        ub = self._ub(self.F, last, lev, z, z)
+        keep = ub + self.margin >= self.incumbent
+        lev = lev[keep]
+        return _Side(last, lev, z[keep], z[keep].copy(), ub[keep], total=int(lev.size))
+
+    def _finish_layer(self, side: _Side, layer: int, parts: list[tuple[Any, ...]]) -> None:
+        if parts:
+            lev, val, rsk, ub, par, ch = (np.concatenate(x) for x in zip(*parts, strict=True))
+        else:
+            lev = par = np.zeros(0, dtype=np.int64)
+            val = rsk = ub = np.zeros(0)
+            ch = np.zeros(0, dtype=np.int8)
+        # the incumbent may have improved during the layer: prune again, then dominance
+        keep = ub + self.margin >= self.incumbent
+        self.pruned_bound += int(keep.size - keep.sum())
+        lev, val, rsk, ub, par, ch = lev[keep], val[keep], rsk[keep], ub[keep], par[keep], ch[keep]
+        idx = _dominance(lev, val, rsk)
+        self.pruned_dominance += int(lev.size - idx.size)
+        side.layer = layer
+        side.level, side.value, side.risk, side.bound = lev[idx], val[idx], rsk[idx], ub[idx]
+        side.parents.append(par[idx].astype(np.int64))
+        side.choices.append(ch[idx])
+        side.total += int(idx.size)
+        self.labels_created += int(idx.size)
+
+    def extend_forward(self, side: _Side) -> None:
+        st, i = self.st, side.layer
+        parts = []
+        for k in range(st.n_rates):
+            self._check_limits(side, sum(p[0].size for p in parts))
+            ok = st.admissible[side.level, k]
+            src = np.flatnonzero(ok)
+            m = side.level[src]
+            lev = st.dest[m, k]
+            rsk = side.risk[src] + st.risk[m, k]
+            feas = rsk + self.Rsuf[i + 1, lev] <= self.eps_tol * (1 + 1e-14)
+            self.pruned_feasibility += int(feas.size - feas.sum())
+            src, m, lev, rsk = src[feas], m[feas], lev[feas], rsk[feas]
+            val = side.value[src] + st.value[i, m, k]
+            ub = self._ub(self.G, i + 1, lev, val, rsk)
+            good = ub + self.margin >= self.incumbent
+            self.pruned_bound += int(good.size - good.sum())
+            parts.append((lev[good], val[good], rsk[good], ub[good], src[good],
+                          np.full(int(good.sum()), k, dtype=np.int8)))
+        self._finish_layer(side, i + 1, parts)
+
+    def extend_backward(self, side: _Side) -> None:
+        st, i = self.st, side.layer - 1  # edges of interval i end at layer i + 1 = side.layer
+        parts = []
+        M = st.n_levels
+        for k in range(st.n_rates):
+            self._check_limits(side, sum(p[0].size for p in parts))
+            j = k - st.n_e
+            m_all = side.level - j
+            inside = (m_all >= 0) & (m_all < M)
+            src = np.flatnonzero(inside)
+            m = m_all[src]
+            ok = st.admissible[m, k]
+            src, m = src[ok], m[ok]
+            rsk = side.risk[src] + st.risk[m, k]
+            feas = rsk + self.Rpre[i, m] <= self.eps_tol * (1 + 1e-14)
+            self.pruned_feasibility += int(feas.size - feas.sum())
+            src, m, rsk = src[feas], m[feas], rsk[feas]
+            val = side.value[src] + st.value[i, m, k]
+            ub = self._ub(self.F, i, m, val, rsk)
+            good = ub + self.margin >= self.incumbent
+            self.pruned_bound += int(good.size - good.sum())
+            parts.append((m[good], val[good], rsk[good], ub[good], src[good],
+                          np.full(int(good.sum()), k, dtype=np.int8)))
+        self._finish_layer(side, i, parts)
+
+    # -- reconstruction ------------------------------------------------------------------
+    @staticmethod
+    def forward_path(side: _Side, index: int) -> list[int]:
+        """Rate indices of the prefix ending at label ``index`` of the current forward layer."""
+        ks: list[int] = []
+        for par, ch in zip(reversed(side.parents), reversed(side.choices), strict=True):
+            ks.append(int(ch[index]))
+            index = int(par[index])
+        return ks[::-1]
+
+    @staticmethod
+    def backward_path(side: _Side, index: int) -> list[int]:
+        """Rate indices of the suffix starting at label ``index`` of the current backward layer."""
+        ks: list[int] = []
+        for par, ch in zip(reversed(side.parents), reversed(side.choices), strict=True):
+            ks.append(int(ch[index]))
+            index = int(par[index])
+        return ks
+
+    def combine(self, fwd: _Side, bwd: _Side) -> tuple[float, int, int]:
+        """Best pair (forward label, backward label) at the same level within the budget."""
+        best, bf, bb = -np.inf, -1, -1
+        if fwd.size == 0 or bwd.size == 0:
+            return best, bf, bb
+        # both sides are sorted by (level, risk) with strictly increasing value per level
+        f_levels, f_start = np.unique(fwd.level, return_index=True)
+        f_end = np.append(f_start[1:], fwd.size)
+        b_levels, b_start = np.unique(bwd.level, return_index=True)
+        b_end = np.append(b_start[1:], bwd.size)
+        common, fi, bi = np.intersect1d(f_levels, b_levels, assume_unique=True, return_indices=True)
+        for a, b in zip(fi, bi, strict=True):
+            fs, fe, bs, be = f_start[a], f_end[a], b_start[b], b_end[b]
+            rb = bwd.risk[bs:be]
+            pos = np.searchsorted(rb, self.eps_tol - fwd.risk[fs:fe], side="right") - 1
+            ok = pos >= 0
+            if not ok.any():
+                continue
+            tot = np.where(ok, fwd.value[fs:fe] + bwd.value[bs:be][np.maximum(pos, 0)], -np.inf)
+            t = int(np.argmax(tot))
+            if tot[t] > best:
+                best, bf, bb = float(tot[t]), int(fs + t), int(bs + pos[t])
+        del common
+        return best, bf, bb
+
+
+def _dual(st: StageTables, eps: float, eps_tol: float) -> dict[str, Any]:
+    """Minimise the Lagrangian dual ``g(lam) = max_path [value - lam*(risk - eps)]`` exactly.
+
+    ``g`` is the upper envelope of one line per path; starting from the best unconstrained path
+    (risk above ``eps``) and the least-risk path (feasible), each step evaluates ``g`` by dynamic
+    programming at the intersection of the current two lines and keeps the new path on the
+    side of ``eps`` it falls; it stops when the new path lies on the intersection.
+
+    Returns
+    -------
+    dict
+        ``lam`` (best multiplier), ``bound`` (smallest ``g`` evaluated, before rounding margin),
+        ``incumbent`` (rate indices, value, risk of the best feasible path seen), ``steps``.
+    """
+    ks0, v0, r0 = st.lagrangian_path(0.0)
+    if r0 <= eps_tol:
+        return {"lam": 0.0, "bound": v0, "incumbent": (ks0, v0, r0), "steps": 1, "optimal": True}
+    R, choice = st.min_risk_backward()
+    ksm = np.empty(st.N_e, dtype=np.int64)
+    m = st.start
+    for i in range(st.N_e):
+        ksm[i] = choice[i, m]
+        m = int(st.dest[m, ksm[i]])
+    vm, rm, _ = st.path_totals(ksm)
+    inc = (ksm, vm, rm)
+    lo, hi = (v0, r0), (vm, rm)
+    bound, lam, steps = v0, 0.0, 1
+    for _ in range(200):
+        if lo[1] - hi[1] <= 0:
+            break
+        lam = max(0.0, (lo[0] - hi[0]) / (lo[1] - hi[1]))
+        ks, v, r = st.lagrangian_path(lam)
+        steps += 1
+        g = v - lam * (r - eps)
+        bound = min(bound, g)
+        if r <= eps_tol and v > inc[1]:
+            inc = (ks, v, r)
+        line = hi[0] - lam * (hi[1] - eps)
+        if g <= line + 1e-13 * max(1.0, abs(line)):
+            break
+        if r > eps:
+            lo = (v, r)
+        else:
+            hi = (v, r)
+    return {"lam": lam, "bound": bound, "incumbent": inc, "steps": steps, "optimal": False}
+
+
+def solve_exact(
+    problem: DistanceProblem,
+    n_e: int,
+    N_e: int,
+    *,
+    time_limit: float | None = None,
+    max_labels: int | None = None,
+    progress: bool | None = None,
+) -> Plan:
+    """Optimum of the discrete class without complete search. See :func:`optnav.solve_discrete`.
+
+    Parameters
+    ----------
+    problem : DistanceProblem
+    n_e, N_e : int
+        The class: rates ``j*h/n_e``, ``|j| <= n_e``, constant on ``N_e`` equal intervals.
+    time_limit : float, optional
+        Seconds; when exceeded the best plan found is returned as ``BRACKETED``.
+    max_labels : int, optional
+        Cap on the labels held (default :data:`DEFAULT_MAX_LABELS`); when exceeded the plan is
+        ``BRACKETED``.
+    progress : bool, optional
+        Show a progress bar over the label layers (default: never).
+
+    Returns
+    -------
+    Plan
+        ``OPTIMAL`` with ``upper_bound == value``, or ``BRACKETED`` with a rigorous
+        ``upper_bound``. ``info`` holds label counts and the dual bound.
+
+    Raises
+    ------
+    InfeasibleError
+        When no profile of the class meets the budget, with the exact least risk of the class.
+    """
+    t0 = time.perf_counter()
+    n_e, N_e = check_class(n_e, N_e)
+    limit, label_cap = _check_options(time_limit, max_labels)
+    deadline = t0 + limit
+    st = build_stages(problem, n_e, N_e)
+    eps = problem.eps
+    eps_tol = eps * (1 + RISK_SLACK)
+    Rsuf, _ = st.min_risk_backward()
+    min_risk = float(Rsuf[0, st.start])
+    if not min_risk <= eps_tol:
+        raise InfeasibleError(eps, min_risk, f"rate profiles with n_e={n_e}, N_e={N_e}")
+    dual = _dual(st, eps, eps_tol)
+    ks_inc, v_inc, r_inc = dual["incumbent"]
+    finite_values = np.where(st.admissible[None], st.value, 0.0)
+    value_scale = float(np.abs(finite_values).max(axis=(1, 2)).sum())
+    risk_scale = float(np.where(st.admissible, st.risk, 0.0).max()) * N_e
+    scale = max(1.0, value_scale + dual["lam"] * (eps + risk_scale))
+    info: dict[str, Any] = {
+        "candidates": (2 * n_e + 1) ** N_e,
+        "levels": st.n_levels,
+        "lambda": dual["lam"],
+        "dual_bound": dual["bound"] + BOUND_RTOL * scale,
+        "dual_steps": dual["steps"],
+        "min_risk": min_risk,
+    }
+    if dual["optimal"]:
+        info.update(labels=0, peak_labels=0)
+        return plan_from_rates(
+            problem, st.rates[ks_inc], method="exact", n_e=n_e, N_e=N_e,
+            seconds=time.perf_counter() - t0, claimed_value=v_inc, status=Status.OPTIMAL,
+            upper_bound=None, message="unconstrained optimum meets the budget", info=info,
+        )
+    lams = np.unique(np.asarray(LAMBDA_FACTORS) * dual["lam"])
+    search = _Search(st, eps, eps_tol, lams, v_inc, scale, deadline, label_cap, progress)
+    fwd = search.forward_start()
+    bwd = search.backward_start()
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=N_e, unit="layer", desc="exact", leave=False)
+    stopped = ""
+    try:
+        while fwd.layer < bwd.layer:
+            if fwd.size <= bwd.size:
+                search.extend_forward(fwd)
+            else:
+                search.extend_backward(bwd)
+            search.peak_labels = max(search.peak_labels, fwd.size + bwd.size)
+            if bar is not None:
+                bar.update(1)
+    except _Limit as exc:
+        stopped = str(exc)
+    finally:
+        if bar is not None:
+            bar.close()
+    ks_best = np.asarray(ks_inc, dtype=np.int64)
+    v_best = v_inc
+    if not stopped:
+        best, bf, bb = search.combine(fwd, bwd)
+        if bf >= 0 and best > v_best:
+            ks_best = np.asarray(
+                search.forward_path(fwd, bf) + search.backward_path(bwd, bb), dtype=np.int64
+            )
+            v_best = best
+    info.update(
+        labels=search.labels_created,
+        peak_labels=search.peak_labels,
+        pruned_bound=search.pruned_bound,
+        pruned_dominance=search.pruned_dominance,
+        pruned_feasibility=search.pruned_feasibility,
+        meet_layer=fwd.layer,
+    )
+    v_chk, r_chk, ok = st.path_totals(ks_best)
+    seconds = time.perf_counter() - t0
+    if stopped:
+        side_bounds = [dual["bound"]]
+        for side in (fwd, bwd):
+            side_bounds.append(max(v_best, float(side.bound.max()) if side.size else -np.inf))
+        upper = min(side_bounds) + BOUND_RTOL * scale
+        info["stopped"] = stopped
+        return plan_from_rates(
+            problem, st.rates[ks_best], method="exact", n_e=n_e, N_e=N_e, seconds=seconds,
+            claimed_value=v_chk, status=Status.BRACKETED, upper_bound=max(upper, v_chk),
+            iterations=search.labels_created,
+            message=f"{stopped} reached after {seconds:.3g} s; best plan with a rigorous bound",
+            info=info,
+        )
+    return plan_from_rates(
+        problem, st.rates[ks_best], method="exact", n_e=n_e, N_e=N_e, seconds=seconds,
+        claimed_value=v_chk, status=Status.OPTIMAL, upper_bound=None,
+        iterations=search.labels_created,
+        message=f"label search met at layer {fwd.layer}; {search.labels_created} labels",
+        info=info,
+    )
