@@ -9,6 +9,7 @@ a continuous trajectory optimisation with a certified global optimality gap.
 
 from __future__ import annotations
 
+from .acoustic import AcousticReception
 from .discrete import DISCRETE_METHODS, solve_discrete
 from .errors import (
     InfeasibleError,
@@ -34,11 +35,13 @@ from .models import (
 )
 from .plan import Plan, Status
 from .problem import DistanceProblem, RateBound, paper_problem
+from .tabulated import TableReception, TableRisk
 
 __version__ = "0.1.0"
 
 __all__ = [
     "DISCRETE_METHODS",
+    "AcousticReception",
     "CallableReception",
     "CallableRisk",
     "DistanceProblem",
@@ -58,6 +61,8 @@ __all__ = [
     "RiskModel",
     "SolverError",
     "Status",
+    "TableReception",
+    "TableRisk",
     "VerificationError",
     "__version__",
     "evaluate_path",

@@ -164,8 +164,9 @@ def _gamma_for_ber(ber: float, modulation: str) -> float:
     return -2.0 * math.log(2.0 * ber)
 
 
-def _real(name: str, value: Any, *, lo: float | None = None, hi: float | None = None,
-          lo_open: bool = False) -> float:
+def _real(
+    name: str, value: Any, *, lo: float | None = None, hi: float | None = None, lo_open: bool = False
+) -> float:
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise InvalidParameterError(name, value, "must be a real number")
     v = float(value)
@@ -187,21 +188,42 @@ PRESETS: dict[str, dict[str, Any]] = {
     # ~1 km nominal range, tens of kbit/s (e.g. the EvoLogics S2C R 48/78 class); coherent
     # PSK at 1 bit/s/Hz, a 128-byte packet.
     "short-range-hf": dict(
-        frequency_khz=63.0, bandwidth_khz=30.0, source_level_db=175.0, bit_rate_bps=None,
-        modulation="bpsk", packet_bits=1024, shipping=0.5, wind_speed=5.0, nominal_range=1000.0,
+        frequency_khz=63.0,
+        bandwidth_khz=30.0,
+        source_level_db=175.0,
+        bit_rate_bps=None,
+        modulation="bpsk",
+        packet_bits=1024,
+        shipping=0.5,
+        wind_speed=5.0,
+        nominal_range=1000.0,
     ),
     # Medium-range telemetry modems around 25 kHz (WHOI Micro-Modem class: bands from 3 to
     # 30 kHz, PSK bandwidth 5 kHz, 80-5400 bit/s; acomms.whoi.edu/micro-modem), here its coherent
     # PSK mode at 5000 bit/s with a 128-byte frame.
     "medium-range-telemetry": dict(
-        frequency_khz=25.0, bandwidth_khz=5.0, source_level_db=185.0, bit_rate_bps=5000.0,
-        modulation="bpsk", packet_bits=1024, shipping=0.5, wind_speed=5.0, nominal_range=3000.0,
+        frequency_khz=25.0,
+        bandwidth_khz=5.0,
+        source_level_db=185.0,
+        bit_rate_bps=5000.0,
+        modulation="bpsk",
+        packet_bits=1024,
+        shipping=0.5,
+        wind_speed=5.0,
+        nominal_range=3000.0,
     ),
     # Long-range low-frequency modems: 9-14 kHz class bands, several km, robust non-coherent
     # FSK at a few hundred bit/s (the low-frequency band options of commercial telemetry modems).
     "long-range-lf": dict(
-        frequency_khz=11.5, bandwidth_khz=5.0, source_level_db=185.0, bit_rate_bps=800.0,
-        modulation="bfsk", packet_bits=256, shipping=0.5, wind_speed=5.0, nominal_range=6000.0,
+        frequency_khz=11.5,
+        bandwidth_khz=5.0,
+        source_level_db=185.0,
+        bit_rate_bps=800.0,
+        modulation="bfsk",
+        packet_bits=256,
+        shipping=0.5,
+        wind_speed=5.0,
+        nominal_range=6000.0,
     ),
 }
 
@@ -264,9 +286,18 @@ class AcousticReception(ReceptionModel):
     exact_integral = False
 
     _DEFAULTS: ClassVar[dict[str, Any]] = dict(
-        frequency_khz=25.0, bandwidth_khz=5.0, source_level_db=180.0, spreading=1.5,
-        shipping=0.5, wind_speed=0.0, packet_bits=256, modulation="bpsk", bit_rate_bps=None,
-        margin_db=0.0, detection_threshold_db=None, band_method="narrowband",
+        frequency_khz=25.0,
+        bandwidth_khz=5.0,
+        source_level_db=180.0,
+        spreading=1.5,
+        shipping=0.5,
+        wind_speed=0.0,
+        packet_bits=256,
+        modulation="bpsk",
+        bit_rate_bps=None,
+        margin_db=0.0,
+        detection_threshold_db=None,
+        band_method="narrowband",
     )
 
     def __init__(
@@ -288,10 +319,18 @@ class AcousticReception(ReceptionModel):
         nominal_range: float | None = None,
     ) -> None:
         given = dict(
-            frequency_khz=frequency_khz, bandwidth_khz=bandwidth_khz, source_level_db=source_level_db,
-            spreading=spreading, shipping=shipping, wind_speed=wind_speed, packet_bits=packet_bits,
-            modulation=modulation, bit_rate_bps=bit_rate_bps, margin_db=margin_db,
-            detection_threshold_db=detection_threshold_db, band_method=band_method,
+            frequency_khz=frequency_khz,
+            bandwidth_khz=bandwidth_khz,
+            source_level_db=source_level_db,
+            spreading=spreading,
+            shipping=shipping,
+            wind_speed=wind_speed,
+            packet_bits=packet_bits,
+            modulation=modulation,
+            bit_rate_bps=bit_rate_bps,
+            margin_db=margin_db,
+            detection_threshold_db=detection_threshold_db,
+            band_method=band_method,
         )
         params = dict(self._DEFAULTS)
         nominal = None
@@ -304,7 +343,9 @@ class AcousticReception(ReceptionModel):
         if nominal_range is not None:
             if margin_db is not None:
                 raise InvalidParameterError(
-                    "reception.nominal_range", nominal_range, "cannot be combined with margin_db",
+                    "reception.nominal_range",
+                    nominal_range,
+                    "cannot be combined with margin_db",
                     context=f"margin_db={margin_db!r}",
                 )
             nominal = _real("reception.nominal_range", nominal_range, lo=0.0, lo_open=True)
@@ -338,7 +379,8 @@ class AcousticReception(ReceptionModel):
         self.band_method: str = params["band_method"]
         if self.band_method == "band" and self.bandwidth_khz >= 2.0 * self.frequency_khz:
             raise InvalidParameterError(
-                "reception.bandwidth_khz", self.bandwidth_khz,
+                "reception.bandwidth_khz",
+                self.bandwidth_khz,
                 "must be < 2 * frequency_khz for band_method='band' (the band must stay above 0 Hz)",
                 context=f"frequency_khz={self.frequency_khz!r}",
             )
@@ -484,8 +526,15 @@ class AcousticReception(ReceptionModel):
         if self.detection_threshold_db is None:
             return ()
         try:
-            return (self._snr_crossing(self.detection_threshold_db, 1e-6, 1e8, "detection_threshold_db",
-                                       self.detection_threshold_db),)
+            return (
+                self._snr_crossing(
+                    self.detection_threshold_db,
+                    1e-6,
+                    1e8,
+                    "detection_threshold_db",
+                    self.detection_threshold_db,
+                ),
+            )
         except InvalidParameterError:
             return ()
 
