@@ -1,0 +1,126 @@
+"""Theorem 1 benchmark: V(n_e, N_e) against the certified continuous optimum on three instances.
+
+Instances
+---------
+``paper``
+    The section 5 window (d0 = 50 m, eps = 0.95): the risk budget binds.
+``d1_binds``
+    d0 = 20 m, eps = 6: the budget is slack and the optimum runs down to the collision
+    distance D1 = 10 m and stays there, so D1 is the binding constraint.
+``d2_matters``
+    d0 = 115 m, eps = 0.2: the window starts beyond the safe distance D2 = 110 m; the optimum
+    dips below D2 for as long as the budget allows, so the risk cut-off at D2 shapes it.
+
+Writes ``convergence.csv/.json`` (every cell), ``convergence_rates.csv/.json`` (fitted
+log-log slopes), ``convergence.md`` (Markdown tables) and per instance
+``convergence_<instance>_loglog.png`` and ``..._heatmap.png`` into ``--out``.
+
+Usage: ``python benchmarks/convergence.py [--quick | --full] [--out DIR] [--time-limit S]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+if __package__ in (None, ""):  # run as a script: make the benchmarks package importable
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+import pandas as pd
+
+import optnav
+from benchmarks import DEFAULT_OUT, markdown_table, write_rows
+from optnav.convergence import convergence_study, fit_rates, to_markdown
+
+#: The three instances (DistanceProblem changes to the paper's window).
+INSTANCES: dict[str, dict[str, Any]] = {
+    "paper": {},
+    "d1_binds": {"d0": 20.0, "eps": 6.0},
+    "d2_matters": {"d0": 115.0, "eps": 0.2},
+}
+
+QUICK_GRID = {"n_e": (1, 2, 4), "N_e": (1, 2, 5)}
+FULL_GRID = {"n_e": (1, 2, 4, 8), "N_e": (1, 2, 5, 10, 25, 50)}
+
+
+def run(
+    out: Path, quick: bool, *, time_limit: float | None = None, progress: bool = False,
+    instances: tuple[str, ...] | None = None,
+) -> pd.DataFrame:
+    """Run the study on every instance; write the tables and figures into ``out``.
+
+    Parameters
+    ----------
+    out : Path
+        Results folder.
+    quick : bool
+        Small grid (n_e in 1, 2, 4; N_e in 1, 2, 5) for CI; else the full grid.
+    time_limit : float, optional
+        Seconds per cell for the exact solver (default 2 quick, 20 full).
+    progress : bool
+        Progress bars over the cells.
+    instances : tuple of str, optional
+        A subset of :data:`INSTANCES`.
+
+    Returns
+    -------
+    DataFrame
+        Every cell of every instance (columns of ``optnav.convergence.CELL_COLUMNS``).
+    """
+    from optnav.convergence_plots import save_convergence_figures
+
+    grid = QUICK_GRID if quick else FULL_GRID
+    limit = time_limit if time_limit is not None else (2.0 if quick else 20.0)
+    names = instances or tuple(INSTANCES)
+    tables: list[pd.DataFrame] = []
+    continuous: dict[str, Any] = {}
+    md = ["# Theorem 1 study", ""]
+    t0 = time.perf_counter()
+    for name in names:
+        problem = optnav.paper_problem(**INSTANCES[name])
+        table = convergence_study(
+            problem, grid["n_e"], grid["N_e"], instance=name, time_limit_per_cell=limit,
+            progress=progress,
+        )
+        continuous[name] = table.attrs["continuous"]
+        save_convergence_figures(table, out, prefix=f"convergence_{name}", title=name)
+        rates = fit_rates(table)
+        md += [f"## {name} ({INSTANCES[name] or 'paper window'})", "", to_markdown(table)]
+        if not rates.empty:
+            md += ["Fitted log-log slopes of the gap:", "", markdown_table(rates), ""]
+        tables.append(table)
+    cells = pd.concat(tables, ignore_index=True)
+    rates = fit_rates(cells)
+    meta = {"quick": quick, "grid": grid, "time_limit_per_cell": limit,
+            "instances": {n: INSTANCES[n] for n in names}, "continuous": continuous,
+            "seconds_total": time.perf_counter() - t0}
+    write_rows(out, "convergence", cells, meta=meta)
+    write_rows(out, "convergence_rates", rates, meta=meta)
+    from optnav.io import atomic_write
+
+    with atomic_write(Path(out) / "convergence.md") as fh:
+        fh.write("\n".join(md) + "\n")
+    return cells
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    size = parser.add_mutually_exclusive_group()
+    size.add_argument("--quick", action="store_true", help="small grid (seconds)")
+    size.add_argument("--full", action="store_true", help="published grid (default)")
+    parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
+    parser.add_argument("--time-limit", type=float, default=None, help="exact solver seconds per cell")
+    parser.add_argument("--instance", action="append", choices=sorted(INSTANCES), default=None)
+    args = parser.parse_args(argv)
+    cells = run(args.out, args.quick, time_limit=args.time_limit, progress=True,
+                instances=tuple(args.instance) if args.instance else None)
+    print((args.out / "convergence.md").read_text())
+    print(f"{len(cells)} cells written to {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
