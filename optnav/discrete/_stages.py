@@ -28,7 +28,27 @@ from ._common import DISTANCE_SLACK, rate_grid, sample_layout
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
-__all__ = ["StageTables", "build_stages"]
+__all__ = ["LagrangianTable", "StageTables", "build_stages"]
+
+
+@dataclasses.dataclass(frozen=True)
+class LagrangianTable:
+    """Dynamic-programme table of ``sum(value - lambda*risk)`` for several multipliers.
+
+    Attributes
+    ----------
+    score : (nl, N_e + 1, M) ndarray
+        Best Lagrangian score per multiplier, layer and level.
+    value, risk : (nl, N_e + 1, M) ndarray
+        Value and risk of the maximising partial path.
+    choice : (nl, N_e, M) int ndarray
+        Rate index of the first (backward table) or last (forward table) edge of that path.
+    """
+
+    score: FloatArray
+    value: FloatArray
+    risk: FloatArray
+    choice: IntArray
 
 
 @dataclasses.dataclass(frozen=True)
@@ -98,8 +118,8 @@ class StageTables:
         return self.value[i][None] - np.asarray(lams, dtype=float)[:, None, None] * finite_risk[None]
 
     # -- label-free dynamic programmes -----------------------------------------------------
-    def lagrangian_backward(self, lams: FloatArray) -> FloatArray:
-        """``G[l, i, m]``: best ``sum(value - lams[l]*risk)`` from level ``m`` at layer ``i`` to the end.
+    def lagrangian_backward(self, lams: FloatArray) -> LagrangianTable:
+        """Best ``sum(value - lams[l]*risk)`` from each level of each layer to the end.
 
         Parameters
         ----------
@@ -108,41 +128,86 @@ class StageTables:
 
         Returns
         -------
-        (nl, N_e + 1, M) ndarray
-            ``-inf`` where no admissible completion exists.
+        LagrangianTable
+            ``score[l, i, m]`` (``-inf`` where no admissible completion exists), the value and
+            risk of the maximising completion, and its first rate index.
         """
         lams = np.asarray(lams, dtype=float)
-        M, N_e = self.n_levels, self.N_e
-        G = np.full((lams.size, N_e + 1, M), -np.inf)
+        M, N_e, nl = self.n_levels, self.N_e, lams.size
+        G = np.full((nl, N_e + 1, M), -np.inf)
+        Gv = np.zeros((nl, N_e + 1, M))
+        Gr = np.zeros((nl, N_e + 1, M))
+        choice = np.zeros((nl, N_e, M), dtype=np.int64)
         G[:, N_e, :] = 0.0
+        rows = np.arange(M)[None, :]
+        lidx = np.arange(nl)[:, None]
         for i in range(N_e - 1, -1, -1):
-            w = self.lagrangian_weights(i, lams)
-            G[:, i, :] = np.max(w + G[:, i + 1, :][:, self.dest], axis=2)
-        return G
+            w = self.lagrangian_weights(i, lams) + G[:, i + 1, :][:, self.dest]
+            ch = np.argmax(w, axis=2)
+            choice[:, i, :] = ch
+            G[:, i, :] = np.take_along_axis(w, ch[:, :, None], axis=2)[:, :, 0]
+            nxt = self.dest[rows, ch]
+            Gv[:, i, :] = self.value[i][rows, ch] + Gv[:, i + 1, :][lidx, nxt]
+            Gr[:, i, :] = np.where(self.admissible, self.risk, 0.0)[rows, ch] + Gr[:, i + 1, :][lidx, nxt]
+        return LagrangianTable(score=G, value=Gv, risk=Gr, choice=choice)
 
-    def lagrangian_forward(self, lams: FloatArray) -> FloatArray:
-        """``F[l, i, m]``: best ``sum(value - lams[l]*risk)`` from ``d0`` to level ``m`` at layer ``i``.
+    def lagrangian_forward(self, lams: FloatArray) -> LagrangianTable:
+        """Best ``sum(value - lams[l]*risk)`` from ``d0`` to each level of each layer.
 
         Returns
         -------
-        (nl, N_e + 1, M) ndarray
-            ``-inf`` where level ``m`` is unreachable at layer ``i``.
+        LagrangianTable
+            ``score[l, i, m]`` (``-inf`` where level ``m`` is unreachable at layer ``i``), the
+            value and risk of the maximising prefix, and the rate index of its last edge.
         """
         lams = np.asarray(lams, dtype=float)
-        M, N_e = self.n_levels, self.N_e
-        F = np.full((lams.size, N_e + 1, M), -np.inf)
+        M, N_e, nl = self.n_levels, self.N_e, lams.size
+        F = np.full((nl, N_e + 1, M), -np.inf)
+        Fv = np.zeros((nl, N_e + 1, M))
+        Fr = np.zeros((nl, N_e + 1, M))
+        choice = np.zeros((nl, N_e, M), dtype=np.int64)
         F[:, 0, self.start] = 0.0
+        finite_risk = np.where(self.admissible, self.risk, 0.0)
         for i in range(N_e):
             w = self.lagrangian_weights(i, lams)
             cand = F[:, i, :, None] + w  # (nl, M, K), indexed by the source level
-            out = np.full((lams.size, M), -np.inf)
+            out = np.full((nl, M), -np.inf)
+            outv = np.zeros((nl, M))
+            outr = np.zeros((nl, M))
+            arg = np.zeros((nl, M), dtype=np.int64)
             for k in range(self.n_rates):
                 j = k - self.n_e
                 lo, hi = max(0, -j), M - max(0, j)
-                if hi > lo:
-                    np.maximum(out[:, lo + j : hi + j], cand[:, lo:hi, k], out=out[:, lo + j : hi + j])
-            F[:, i + 1, :] = out
-        return F
+                if hi <= lo:
+                    continue
+                c = cand[:, lo:hi, k]
+                tgt = slice(lo + j, hi + j)
+                better = c > out[:, tgt]
+                out[:, tgt] = np.where(better, c, out[:, tgt])
+                outv[:, tgt] = np.where(better, Fv[:, i, lo:hi] + self.value[i, lo:hi, k], outv[:, tgt])
+                outr[:, tgt] = np.where(better, Fr[:, i, lo:hi] + finite_risk[lo:hi, k], outr[:, tgt])
+                arg[:, tgt] = np.where(better, k, arg[:, tgt])
+            F[:, i + 1, :], Fv[:, i + 1, :], Fr[:, i + 1, :] = out, outv, outr
+            choice[:, i, :] = arg
+        return LagrangianTable(score=F, value=Fv, risk=Fr, choice=choice)
+
+    def backward_completion(self, table: LagrangianTable, li: int, layer: int, m: int) -> list[int]:
+        """Rate indices of the maximising completion of ``table`` (from :meth:`lagrangian_backward`)."""
+        ks = []
+        for i in range(layer, self.N_e):
+            k = int(table.choice[li, i, m])
+            ks.append(k)
+            m = int(self.dest[m, k])
+        return ks
+
+    def forward_completion(self, table: LagrangianTable, li: int, layer: int, m: int) -> list[int]:
+        """Rate indices of the maximising prefix of ``table`` (from :meth:`lagrangian_forward`)."""
+        ks = []
+        for i in range(layer - 1, -1, -1):
+            k = int(table.choice[li, i, m])
+            ks.append(k)
+            m -= k - self.n_e
+        return ks[::-1]
 
     def lagrangian_path(self, lam: float) -> tuple[IntArray, float, float]:
         """A path maximising ``sum(value - lam*risk)``: its rate indices, value and risk."""

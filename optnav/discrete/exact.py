@@ -52,8 +52,9 @@ __all__ = ["DEFAULT_MAX_LABELS", "LAMBDA_FACTORS", "solve_exact"]
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
-#: Default cap on the labels held at once (about 40 bytes each): beyond it the plan is bracketed.
-DEFAULT_MAX_LABELS = 5_000_000
+#: Default cap on the labels stored (all layers; about 5 bytes each for the history plus 40 for
+#: the current layers): beyond it the plan is bracketed.
+DEFAULT_MAX_LABELS = 30_000_000
 #: Multipliers used for completion bounds, as multiples of the optimal dual multiplier.
 LAMBDA_FACTORS = (0.0, 0.5, 0.8, 0.9, 0.95, 1.0, 1.05, 1.1, 1.25, 1.6, 2.5, 5.0)
 #: Relative rounding margin added to every floating-point bound (sums of at most a few
@@ -137,11 +138,15 @@ class _Search:
         self.eps = eps
         self.eps_tol = eps_tol
         self.lams = lams
-        self.G = st.lagrangian_backward(lams)  # (nl, N_e+1, M) completion bounds
-        self.F = st.lagrangian_forward(lams)  # (nl, N_e+1, M) prefix bounds
+        self.Gt = st.lagrangian_backward(lams)  # completions: bounds and incumbents
+        self.Ft = st.lagrangian_forward(lams)  # prefixes: bounds and incumbents
+        self.G = self.Gt.score  # (nl, N_e+1, M)
+        self.F = self.Ft.score
         self.Rsuf, _ = st.min_risk_backward()
         self.Rpre = st.min_risk_forward()
         self.incumbent = incumbent
+        self.incumbent_path: list[int] | None = None  # set when the search improves on it
+        self.improvements = 0
         self.margin = BOUND_RTOL * scale
         self.deadline = deadline
         self.max_labels = max_labels
@@ -201,10 +206,35 @@ class _Search:
         self.pruned_dominance += int(lev.size - idx.size)
         side.layer = layer
         side.level, side.value, side.risk, side.bound = lev[idx], val[idx], rsk[idx], ub[idx]
-        side.parents.append(par[idx].astype(np.int64))
+        side.parents.append(par[idx].astype(np.int32))
         side.choices.append(ch[idx])
         side.total += int(idx.size)
         self.labels_created += int(idx.size)
+
+    def improve_incumbent(self, side: _Side, forward: bool) -> None:
+        """Complete every label of ``side`` by the Lagrangian-optimal completion of each
+        multiplier; a feasible completion better than the incumbent replaces it."""
+        if side.size == 0:
+            return
+        table = self.Gt if forward else self.Ft
+        lev = side.level
+        tv = side.value[None, :] + table.value[:, side.layer, lev]
+        tr = side.risk[None, :] + table.risk[:, side.layer, lev]
+        ok = np.isfinite(table.score[:, side.layer, lev]) & (tr <= self.eps_tol)
+        tv = np.where(ok, tv, -np.inf)
+        flat = int(np.argmax(tv))
+        li, idx = divmod(flat, side.size)
+        if not tv[li, idx] > self.incumbent:
+            return
+        m = int(lev[idx])
+        if forward:
+            ks = self.forward_path(side, idx) + self.st.backward_completion(table, li, side.layer, m)
+        else:
+            ks = self.st.forward_completion(table, li, side.layer, m) + self.backward_path(side, idx)
+        v, r, adm = self.st.path_totals(np.asarray(ks, dtype=np.int64))
+        if adm and r <= self.eps_tol and v > self.incumbent:
+            self.incumbent, self.incumbent_path = v, ks
+            self.improvements += 1
 
     def extend_forward(self, side: _Side) -> None:
         st, i = self.st, side.layer
@@ -226,6 +256,7 @@ class _Search:
             parts.append((lev[good], val[good], rsk[good], ub[good], src[good],
                           np.full(int(good.sum()), k, dtype=np.int8)))
         self._finish_layer(side, i + 1, parts)
+        self.improve_incumbent(side, forward=True)
 
     def extend_backward(self, side: _Side) -> None:
         st, i = self.st, side.layer - 1  # edges of interval i end at layer i + 1 = side.layer
@@ -251,6 +282,7 @@ class _Search:
             parts.append((m[good], val[good], rsk[good], ub[good], src[good],
                           np.full(int(good.sum()), k, dtype=np.int8)))
         self._finish_layer(side, i, parts)
+        self.improve_incumbent(side, forward=False)
 
     # -- reconstruction ------------------------------------------------------------------
     @staticmethod
@@ -314,7 +346,7 @@ def _dual(st: StageTables, eps: float, eps_tol: float) -> dict[str, Any]:
     ks0, v0, r0 = st.lagrangian_path(0.0)
     if r0 <= eps_tol:
         return {"lam": 0.0, "bound": v0, "incumbent": (ks0, v0, r0), "steps": 1, "optimal": True}
-    R, choice = st.min_risk_backward()
+    _, choice = st.min_risk_backward()
     ksm = np.empty(st.N_e, dtype=np.int64)
     m = st.start
     for i in range(st.N_e):
@@ -391,7 +423,7 @@ def solve_exact(
     if not min_risk <= eps_tol:
         raise InfeasibleError(eps, min_risk, f"rate profiles with n_e={n_e}, N_e={N_e}")
     dual = _dual(st, eps, eps_tol)
-    ks_inc, v_inc, r_inc = dual["incumbent"]
+    ks_inc, v_inc, _ = dual["incumbent"]
     finite_values = np.where(st.admissible[None], st.value, 0.0)
     value_scale = float(np.abs(finite_values).max(axis=(1, 2)).sum())
     risk_scale = float(np.where(st.admissible, st.risk, 0.0).max()) * N_e
@@ -437,6 +469,9 @@ def solve_exact(
             bar.close()
     ks_best = np.asarray(ks_inc, dtype=np.int64)
     v_best = v_inc
+    if search.incumbent_path is not None:
+        ks_best = np.asarray(search.incumbent_path, dtype=np.int64)
+        v_best = search.incumbent
     if not stopped:
         best, bf, bb = search.combine(fwd, bwd)
         if bf >= 0 and best > v_best:
@@ -450,9 +485,10 @@ def solve_exact(
         pruned_bound=search.pruned_bound,
         pruned_dominance=search.pruned_dominance,
         pruned_feasibility=search.pruned_feasibility,
+        incumbent_improvements=search.improvements,
         meet_layer=fwd.layer,
     )
-    v_chk, r_chk, ok = st.path_totals(ks_best)
+    v_chk, _, _ = st.path_totals(ks_best)
     seconds = time.perf_counter() - t0
     if stopped:
         side_bounds = [dual["bound"]]
