@@ -101,18 +101,20 @@ def test_exact_equals_brute_random(case):
 
 
 def test_random_instances_cover_both_outcomes_and_binding_constraints():
-    """The random family above really contains infeasible budgets and binding D1/D2 cases."""
-    seen = {"infeasible": 0, "D1": 0, "D2": 0}
+    """The random family above really contains infeasible budgets, binding D1/D2 cases and
+    instances that need the label search (not just the Lagrangian shortcut)."""
+    seen = {"infeasible": 0, "D1": 0, "D2": 0, "label search": 0}
 
     @settings(derandomize=True, max_examples=120, deadline=None, database=None,
               suppress_health_check=[HealthCheck.too_slow])
     @given(instances())
     def probe(case):
         prob, n_e, N_e = case
-        brute, _ = _compare(prob, n_e, N_e)
+        brute, exact = _compare(prob, n_e, N_e)
         if isinstance(brute, optnav.InfeasibleError):
             seen["infeasible"] += 1
             return
+        seen["label search"] += exact.info["labels"] > 0
         ev = brute.evaluate()
         if ev.min_distance <= prob.D1 * (1 + 1e-9):
             seen["D1"] += 1
@@ -158,7 +160,7 @@ def test_infeasible_states_the_least_risk():
     assert str(round(min_risk, 6))[:6] in str(info.value)
 
 
-@pytest.mark.parametrize("options", [{"time_limit": 1e-9}, {"max_labels": 1}, {"max_labels": 300}])
+@pytest.mark.parametrize("options", [{"time_limit": 1e-9}, {"max_labels": 1}, {"max_labels": 100}])
 def test_bracketed_under_limits_has_a_valid_bound(options):
     prob = optnav.paper_problem()
     best = optnav.solve_discrete(prob, 5, 5, method="brute").value

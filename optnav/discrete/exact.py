@@ -170,7 +170,7 @@ class _Search:
     def _check_limits(self, side: _Side, extra: int) -> None:
         if time.perf_counter() > self.deadline:
             raise _Limit("time limit")
-        if side.total + extra > self.max_labels:
+        if self.labels_created + extra > self.max_labels:
             raise _Limit("label limit")
 
     # -- sides ---------------------------------------------------------------------------
