@@ -10,6 +10,7 @@ a continuous trajectory optimisation with a certified global optimality gap.
 from __future__ import annotations
 
 from .acoustic import AcousticReception
+from .budget import FixedEps, FractionEps, MissionBudget
 from .discrete import DISCRETE_METHODS, solve_discrete
 from .errors import (
     InfeasibleError,
@@ -35,21 +36,31 @@ from .models import (
 )
 from .plan import Plan, Status
 from .problem import DistanceProblem, RateBound, paper_problem
+from .ratebound import SpeedRateBound
+from .scenarios import ScenarioConfig, scenario
+from .simulate import SimulationResult, simulate
 from .tabulated import TableReception, TableRisk
+from .tracking import TrackingConfig
+from .vehicles import AUV, USV
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "AUV",
     "DISCRETE_METHODS",
+    "USV",
     "AcousticReception",
     "CallableReception",
     "CallableRisk",
     "DistanceProblem",
     "Evaluation",
     "ExponentialReception",
+    "FixedEps",
+    "FractionEps",
     "InfeasibleError",
     "InvalidParameterError",
     "MissingDependencyError",
+    "MissionBudget",
     "Model",
     "OptnavError",
     "Plan",
@@ -59,10 +70,14 @@ __all__ = [
     "ReciprocalReception",
     "ReciprocalRisk",
     "RiskModel",
+    "ScenarioConfig",
+    "SimulationResult",
     "SolverError",
+    "SpeedRateBound",
     "Status",
     "TableReception",
     "TableRisk",
+    "TrackingConfig",
     "VerificationError",
     "__version__",
     "evaluate_path",
@@ -71,5 +86,7 @@ __all__ = [
     "paper_problem",
     "piece_risk",
     "register_model",
+    "scenario",
+    "simulate",
     "solve_discrete",
 ]
