@@ -1,0 +1,156 @@
+"""Theorem 1 study: cells against independent solves, brackets, nesting checks, fitted rates, CLI."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import optnav
+from optnav.cli import main as cli_main
+from optnav.convergence import (
+    CELL_COLUMNS,
+    RATE_COLUMNS,
+    check_nesting,
+    convergence_study,
+    fit_rates,
+    to_markdown,
+)
+
+GRID_N = (1, 2, 4)
+GRID_M = (1, 2, 5)
+
+
+@pytest.fixture(scope="module")
+def paper_table() -> pd.DataFrame:
+    return convergence_study(optnav.paper_problem(), GRID_N, GRID_M, instance="paper",
+                             time_limit_per_cell=20.0)
+
+
+def test_cells_match_complete_search(paper_table: pd.DataFrame) -> None:
+    assert list(paper_table.columns) == list(CELL_COLUMNS)
+    assert len(paper_table) == len(GRID_N) * len(GRID_M)
+    problem = optnav.paper_problem()
+    for _, r in paper_table.iterrows():
+        assert r["status"] == "optimal"
+        ref = optnav.solve_discrete(problem, int(r["n_e"]), int(r["N_e"]), method="brute")
+        assert math.isclose(r["V"], ref.value, rel_tol=1e-12)
+        assert r["V_lower"] == r["V"] == r["V_upper"]
+
+
+def test_brackets_are_consistent(paper_table: pd.DataFrame) -> None:
+    t = paper_table
+    # every discrete class is admissible: the best cell is a lower bound on the supremum
+    assert (t["V_star_lower"] >= t["V_lower"].max() - 1e-12).all()
+    assert (t["gap_lower"] >= 0).all()
+    cont = t.attrs["continuous"]
+    if not math.isnan(cont["upper_bound"]):  # the certified continuous solver is installed
+        assert (t["V_star_upper"] >= t["V_star_lower"] * (1 - 1e-9)).all()
+        assert (t["gap_upper"] >= t["gap_lower"] - 1e-12).all()
+        assert ((t["gap"] >= t["gap_lower"] - 1e-12) & (t["gap"] <= t["gap_upper"] + 1e-12)).all()
+    else:
+        assert t["gap"].isna().all()  # no point gap without a continuous solve
+        assert not t["gap_resolved"].any()
+
+
+def test_paper_grid_is_monotone_along_nested_classes(paper_table: pd.DataFrame) -> None:
+    t = paper_table.set_index(["n_e", "N_e"])
+    assert t.loc[(1, 1), "monotone_n_e"] == "" and t.loc[(1, 1), "monotone_N_e"] == ""
+    assert t.loc[(4, 5), "monotone_n_e"] == "ok"  # against n_e = 1 and 2
+    assert t.loc[(4, 5), "monotone_N_e"] == "ok"  # against N_e = 1 (5 is not a multiple of 2)
+    assert not (paper_table[["monotone_n_e", "monotone_N_e"]] == "VIOLATED").any().any()
+    # the check is not vacuous: the values really increase along nested classes
+    assert t.loc[(2, 5), "V"] >= t.loc[(1, 5), "V"] and t.loc[(1, 2), "V"] >= t.loc[(1, 1), "V"]
+
+
+def _synthetic(rows: list[tuple[int, int, str, float, float]]) -> pd.DataFrame:
+    return pd.DataFrame(
+        [{"n_e": n, "N_e": m, "status": s, "V_lower": lo, "V_upper": hi} for n, m, s, lo, hi in rows]
+    )
+
+
+@pytest.mark.parametrize(
+    "small, big, expected",
+    [
+        (("optimal", 1.0, 1.0), ("optimal", 1.1, 1.1), "ok"),
+        (("optimal", 1.2, 1.2), ("optimal", 1.1, 1.1), "VIOLATED"),
+        (("optimal", 1.0, 1.0), ("bracketed", 0.9, 1.5), "undetermined"),
+        (("bracketed", 0.5, 0.8), ("bracketed", 0.9, 1.5), "ok"),
+        (("infeasible", math.nan, math.nan), ("optimal", 1.0, 1.0), "ok"),
+        (("optimal", 1.0, 1.0), ("infeasible", math.nan, math.nan), "VIOLATED"),
+    ],
+)
+def test_check_nesting_verdicts(small: tuple, big: tuple, expected: str) -> None:
+    t = check_nesting(_synthetic([(2, 5, *small), (4, 5, *big), (2, 10, *big), (3, 5, *big)]))
+    by = t.set_index(["n_e", "N_e"])
+    assert by.loc[(4, 5), "monotone_n_e"] == expected  # 2 divides 4
+    assert by.loc[(2, 10), "monotone_N_e"] == expected  # 5 divides 10
+    assert by.loc[(3, 5), "monotone_n_e"] == ""  # 2 does not divide 3: not nested
+
+
+def test_fit_rates_recovers_a_power_law() -> None:
+    rows = []
+    for n in (1, 2, 4, 8):
+        for m in (1, 2, 4):
+            rows.append({"instance": "synthetic", "n_e": n, "N_e": m, "gap_resolved": True,
+                         "gap": 0.3 * n ** -2.0 * m ** -1.0})
+    rates = fit_rates(pd.DataFrame(rows))
+    assert list(rates.columns) == list(RATE_COLUMNS)
+    along_n = rates[rates["along"] == "n_e"]
+    along_m = rates[rates["along"] == "N_e"]
+    assert len(along_n) == 3 and len(along_m) == 4
+    np.testing.assert_allclose(along_n["slope"], -2.0, atol=1e-9)
+    np.testing.assert_allclose(along_m["slope"], -1.0, atol=1e-9)
+
+
+def test_fit_rates_skips_unresolved_cells() -> None:
+    frame = pd.DataFrame([{"instance": "x", "n_e": n, "N_e": 1, "gap_resolved": n < 2,
+                           "gap": 1.0 / n} for n in (1, 2, 4)])
+    assert fit_rates(frame).empty  # only one resolved cell on the line
+
+
+def test_bracketed_cell_is_stated_as_such() -> None:
+    """A cell the exact solver cannot finish within its label cap is a bracket, never a value."""
+    problem = optnav.paper_problem()
+    table = convergence_study(problem, (1,), (1,), method="brute")
+    frame = table.copy()
+    frame.loc[0, ["status", "V", "V_lower", "V_upper"]] = ["bracketed", math.nan, 0.9, 0.95]
+    md = to_markdown(frame)
+    assert "[0.9, 0.95] (bracket)" in md
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"n_e_values": ()}, "must not be empty"),
+        ({"n_e_values": (0, 1)}, "positive integers"),
+        ({"N_e_values": (2, 2)}, "must not repeat"),
+        ({"method": "magic"}, "must be 'auto' or one of"),
+        ({"time_limit_per_cell": -1.0}, "must be > 0"),
+    ],
+)
+def test_invalid_arguments(kwargs: dict, match: str) -> None:
+    with pytest.raises(optnav.InvalidParameterError, match=match):
+        convergence_study(optnav.paper_problem(), **kwargs)
+
+
+def test_cli_converge_writes_outputs(tmp_path, capsys) -> None:
+    code = cli_main(["converge", "examples/paper.toml", "--n-e", "1,2", "--N-e", "1,2",
+                     "--method", "brute", "--out", str(tmp_path), "--name", "p"])
+    assert code == 0
+    out = capsys.readouterr().out
+    assert "| p | 2 | 2 | optimal |" in out
+    csv = pd.read_csv(tmp_path / "p_convergence.csv")
+    assert len(csv) == 4 and set(csv["status"]) == {"optimal"}
+    for name in ("p_convergence.md", "p_rates.csv", "p_continuous.json",
+                 "p_convergence_loglog.png", "p_convergence_heatmap.png"):
+        assert (tmp_path / name).stat().st_size > 0
+
+
+def test_cli_converge_rejects_bad_lists(capsys) -> None:
+    with pytest.raises(SystemExit) as exc:
+        cli_main(["converge", "examples/paper.toml", "--n-e", "1,x"])
+    assert exc.value.code == 2
+    assert "comma-separated integers" in capsys.readouterr().err
