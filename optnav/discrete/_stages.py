@@ -21,6 +21,7 @@ import dataclasses
 import numpy as np
 from numpy.typing import NDArray
 
+from ..errors import ProblemTooLargeError
 from ..evaluate import piece_risk
 from ..problem import DistanceProblem
 from ._common import DISTANCE_SLACK, rate_grid, sample_layout
@@ -28,7 +29,11 @@ from ._common import DISTANCE_SLACK, rate_grid, sample_layout
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
-__all__ = ["LagrangianTable", "StageTables", "build_stages"]
+__all__ = ["MAX_TABLE_ENTRIES", "LagrangianTable", "StageTables", "build_stages"]
+
+#: Largest number of (pattern, level, rate) value entries tabulated (8 bytes each); the
+#: Lagrangian tables and temporaries are a small multiple of ``levels x rates`` on top.
+MAX_TABLE_ENTRIES = 40_000_000
 
 
 @dataclasses.dataclass(frozen=True)
@@ -74,8 +79,11 @@ class StageTables:
         End level index ``m + k - n_e`` (clipped into range where inadmissible).
     risk : (M, K) ndarray
         Exact risk integral of the edge (``+inf`` where inadmissible).
-    value : (N_e, M, K) ndarray
-        Sum of ``P`` over the samples of interval ``i`` (``-inf`` where inadmissible).
+    patterns : (P, M, K) ndarray
+        Sum of ``P`` over the samples of an interval, for each distinct pattern of sample
+        offsets inside an interval (``-inf`` where inadmissible).
+    pattern : (N_e,) int ndarray
+        Offset pattern of each interval: interval ``i`` has value table ``patterns[pattern[i]]``.
     """
 
     n_e: int
@@ -87,7 +95,12 @@ class StageTables:
     admissible: NDArray[np.bool_]
     dest: IntArray
     risk: FloatArray
-    value: FloatArray
+    patterns: FloatArray
+    pattern: IntArray
+
+    def value(self, i: int) -> FloatArray:
+        """Value table of interval ``i``, shape (M, K): sum of ``P`` over its samples."""
+        return self.patterns[self.pattern[i]]
 
     @property
     def n_levels(self) -> int:
@@ -106,7 +119,7 @@ class StageTables:
         ok = True
         for i, k in enumerate(ks):
             ok = ok and bool(self.admissible[m, k])
-            v += float(self.value[i, m, k])
+            v += float(self.patterns[self.pattern[i], m, k])
             r += float(self.risk[m, k])
             m = int(self.dest[m, k])
         return v, r, ok
@@ -115,7 +128,7 @@ class StageTables:
         """Edge weights ``value - lambda*risk`` of interval ``i``, shape (nl, M, K), ``-inf`` where
         inadmissible."""
         finite_risk = np.where(self.admissible, self.risk, 0.0)
-        return self.value[i][None] - np.asarray(lams, dtype=float)[:, None, None] * finite_risk[None]
+        return self.value(i)[None] - np.asarray(lams, dtype=float)[:, None, None] * finite_risk[None]
 
     # -- label-free dynamic programmes -----------------------------------------------------
     def lagrangian_backward(self, lams: FloatArray) -> LagrangianTable:
@@ -147,9 +160,19 @@ class StageTables:
             choice[:, i, :] = ch
             G[:, i, :] = np.take_along_axis(w, ch[:, :, None], axis=2)[:, :, 0]
             nxt = self.dest[rows, ch]
-            Gv[:, i, :] = self.value[i][rows, ch] + Gv[:, i + 1, :][lidx, nxt]
+            Gv[:, i, :] = self.value(i)[rows, ch] + Gv[:, i + 1, :][lidx, nxt]
             Gr[:, i, :] = np.where(self.admissible, self.risk, 0.0)[rows, ch] + Gr[:, i + 1, :][lidx, nxt]
         return LagrangianTable(score=G, value=Gv, risk=Gr, choice=choice)
+
+    @property
+    def predecessors(self) -> tuple[IntArray, NDArray[np.bool_]]:
+        """``pred[m, k]``: start level of the edge with rate index ``k`` ending at level ``m``, and
+        whether that edge exists and is admissible; both (M, K)."""
+        M, K = self.n_levels, self.n_rates
+        raw = np.arange(M)[:, None] - (np.arange(K)[None, :] - self.n_e)
+        inside = (raw >= 0) & (raw < M)
+        pred = np.clip(raw, 0, M - 1)
+        return pred, inside & self.admissible[pred, np.arange(K)[None, :]]
 
     def lagrangian_forward(self, lams: FloatArray) -> LagrangianTable:
         """Best ``sum(value - lams[l]*risk)`` from ``d0`` to each level of each layer.
@@ -168,27 +191,19 @@ class StageTables:
         choice = np.zeros((nl, N_e, M), dtype=np.int64)
         F[:, 0, self.start] = 0.0
         finite_risk = np.where(self.admissible, self.risk, 0.0)
+        pred, valid = self.predecessors
+        kidx = np.broadcast_to(np.arange(self.n_rates)[None, :], pred.shape)
+        rows = np.arange(M)[None, :]
+        lidx = np.arange(nl)[:, None]
         for i in range(N_e):
-            w = self.lagrangian_weights(i, lams)
-            cand = F[:, i, :, None] + w  # (nl, M, K), indexed by the source level
-            out = np.full((nl, M), -np.inf)
-            outv = np.zeros((nl, M))
-            outr = np.zeros((nl, M))
-            arg = np.zeros((nl, M), dtype=np.int64)
-            for k in range(self.n_rates):
-                j = k - self.n_e
-                lo, hi = max(0, -j), M - max(0, j)
-                if hi <= lo:
-                    continue
-                c = cand[:, lo:hi, k]
-                tgt = slice(lo + j, hi + j)
-                better = c > out[:, tgt]
-                out[:, tgt] = np.where(better, c, out[:, tgt])
-                outv[:, tgt] = np.where(better, Fv[:, i, lo:hi] + self.value[i, lo:hi, k], outv[:, tgt])
-                outr[:, tgt] = np.where(better, Fr[:, i, lo:hi] + finite_risk[lo:hi, k], outr[:, tgt])
-                arg[:, tgt] = np.where(better, k, arg[:, tgt])
-            F[:, i + 1, :], Fv[:, i + 1, :], Fr[:, i + 1, :] = out, outv, outr
-            choice[:, i, :] = arg
+            w = self.lagrangian_weights(i, lams)[:, pred, kidx]  # (nl, M, K) by end level
+            cand = np.where(valid[None], F[:, i, :][:, pred] + w, -np.inf)
+            ch = np.argmax(cand, axis=2)
+            choice[:, i, :] = ch
+            F[:, i + 1, :] = np.take_along_axis(cand, ch[:, :, None], axis=2)[:, :, 0]
+            src = pred[rows, ch]
+            Fv[:, i + 1, :] = Fv[:, i, :][lidx, src] + self.value(i)[src, ch]
+            Fr[:, i + 1, :] = Fr[:, i, :][lidx, src] + finite_risk[src, ch]
         return LagrangianTable(score=F, value=Fv, risk=Fr, choice=choice)
 
     def backward_completion(self, table: LagrangianTable, li: int, layer: int, m: int) -> list[int]:
@@ -256,15 +271,10 @@ class StageTables:
         M, N_e = self.n_levels, self.N_e
         R = np.full((N_e + 1, M), np.inf)
         R[0, self.start] = 0.0
+        pred, valid = self.predecessors
+        edge = np.where(valid, self.risk[pred, np.arange(self.n_rates)[None, :]], np.inf)
         for i in range(N_e):
-            cand = R[i][:, None] + self.risk
-            out = np.full(M, np.inf)
-            for k in range(self.n_rates):
-                j = k - self.n_e
-                lo, hi = max(0, -j), M - max(0, j)
-                if hi > lo:
-                    np.minimum(out[lo + j : hi + j], cand[lo:hi, k], out=out[lo + j : hi + j])
-            R[i + 1] = out
+            R[i + 1] = np.min(R[i][pred] + edge, axis=1)
         return R
 
 
@@ -310,14 +320,29 @@ def build_stages(problem: DistanceProblem, n_e: int, N_e: int) -> StageTables:
         adm &= np.asarray(problem.rate_bound.admissible(a, b, e), dtype=bool).reshape(M, K)
     risk = np.where(adm, piece_risk(problem, a, b, tau), np.inf)
     seg, offset = sample_layout(problem, N_e)
-    value = np.zeros((N_e, M, K))
+    keys: dict[bytes, int] = {}
+    pattern = np.empty(N_e, dtype=np.int64)
+    offsets: list[FloatArray] = []
     for i in range(N_e):
         off = offset[seg == i]
-        if off.size:
-            pts = a[:, :, None] + e[:, :, None] * off[None, None, :]
-            value[i] = problem.reception(pts).sum(axis=2)
-    value = np.where(adm[None], value, -np.inf)
+        pattern[i] = keys.setdefault(off.tobytes(), len(keys))
+        if pattern[i] == len(offsets):
+            offsets.append(off)
+    entries = M * K * len(offsets)
+    if entries > MAX_TABLE_ENTRIES:
+        raise ProblemTooLargeError(
+            "stage-table entries", entries, MAX_TABLE_ENTRIES,
+            f"the lattice has {M} levels x {K} rates x {len(offsets)} sample patterns; "
+            "use a coarser class or the continuous solver",
+        )
+    patterns = np.zeros((len(offsets), M, K))
+    for p, off in enumerate(offsets):
+        for chunk in np.array_split(off, max(1, off.size * M * K // 2**22)):
+            if chunk.size:
+                pts = a[:, :, None] + e[:, :, None] * chunk[None, None, :]
+                patterns[p] += problem.reception(pts).sum(axis=2)
+    patterns = np.where(adm[None], patterns, -np.inf)
     return StageTables(
         n_e=n_e, N_e=N_e, level_min=int(L[0]), distance=D, start=start, rates=rates,
-        admissible=adm, dest=dest, risk=risk, value=value,
+        admissible=adm, dest=dest, risk=risk, patterns=patterns, pattern=pattern,
     )

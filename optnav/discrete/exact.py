@@ -60,6 +60,8 @@ LAMBDA_FACTORS = (0.0, 0.5, 0.8, 0.9, 0.95, 1.0, 1.05, 1.1, 1.25, 1.6, 2.5, 5.0)
 #: Relative rounding margin added to every floating-point bound (sums of at most a few
 #: hundred terms of size <= the scale, each rounded to 1e-16 relative).
 BOUND_RTOL = 1e-11
+#: Candidate labels generated per vectorised block (bounds the temporaries: ~100 MiB).
+_BLOCK = 2**20
 
 
 class _Limit(Exception):
@@ -76,7 +78,7 @@ class _Side:
     risk: FloatArray
     bound: FloatArray
     parents: list[IntArray] = dataclasses.field(default_factory=list)
-    choices: list[NDArray[np.int8]] = dataclasses.field(default_factory=list)
+    choices: list[NDArray[np.integer[Any]]] = dataclasses.field(default_factory=list)
     total: int = 0
 
     @property
@@ -147,6 +149,7 @@ class _Search:
         self.incumbent = incumbent
         self.incumbent_path: list[int] | None = None  # set when the search improves on it
         self.improvements = 0
+        self.choice_dtype = np.int8 if st.n_rates <= 127 else np.int16
         self.margin = BOUND_RTOL * scale
         self.deadline = deadline
         self.max_labels = max_labels
@@ -161,13 +164,12 @@ class _Search:
     def _ub(self, table: FloatArray, layer: int, level: IntArray, value: FloatArray,
             risk: FloatArray) -> FloatArray:
         """min over multipliers of value + lambda*(eps - risk) + table[lambda, layer, level]."""
-        slack = self.eps - risk
-        out = np.full(level.shape, np.inf)
-        for li, lam in enumerate(self.lams):
-            np.minimum(out, value + lam * slack + table[li, layer, level], out=out)
-        return out
+        if level.size == 0:
+            return np.zeros(0)
+        out = value + self.lams[:, None] * (self.eps - risk)[None, :] + table[:, layer, level]
+        return out.min(axis=0)
 
-    def _check_limits(self, side: _Side, extra: int) -> None:
+    def _check_limits(self, extra: int) -> None:
         if time.perf_counter() > self.deadline:
             raise _Limit("time limit")
         if self.labels_created + extra > self.max_labels:
@@ -197,7 +199,7 @@ class _Search:
         else:
             lev = par = np.zeros(0, dtype=np.int64)
             val = rsk = ub = np.zeros(0)
-            ch = np.zeros(0, dtype=np.int8)
+            ch = np.zeros(0, dtype=self.choice_dtype)
         # the incumbent may have improved during the layer: prune again, then dominance
         keep = ub + self.margin >= self.incumbent
         self.pruned_bound += int(keep.size - keep.sum())
@@ -237,52 +239,53 @@ class _Search:
             self.improvements += 1
 
     def extend_forward(self, side: _Side) -> None:
-        st, i = self.st, side.layer
+        """Replace the labels of layer ``i`` by their pruned extensions to layer ``i + 1``."""
+        self._extend(side, forward=True)
+
+    def extend_backward(self, side: _Side) -> None:
+        """Replace the labels of layer ``i + 1`` by their pruned extensions back to layer ``i``."""
+        self._extend(side, forward=False)
+
+    def _extend(self, side: _Side, forward: bool) -> None:
+        st = self.st
+        i = side.layer if forward else side.layer - 1  # the interval whose edges are added
+        new_layer = i + 1 if forward else i
+        M, K, n = st.n_levels, st.n_rates, side.size
+        vt = st.value(i)
+        rest = self.Rsuf[i + 1] if forward else self.Rpre[i]
+        table = self.G if forward else self.F
+        budget = self.eps_tol * (1 + 1e-14)
+        block = max(1, _BLOCK // max(n, 1))  # rates per vectorised block
         parts = []
-        for k in range(st.n_rates):
-            self._check_limits(side, sum(p[0].size for p in parts))
-            ok = st.admissible[side.level, k]
-            src = np.flatnonzero(ok)
-            m = side.level[src]
-            lev = st.dest[m, k]
-            rsk = side.risk[src] + st.risk[m, k]
-            feas = rsk + self.Rsuf[i + 1, lev] <= self.eps_tol * (1 + 1e-14)
+        for k0 in range(0, K, block):
+            self._check_limits(sum(p[0].size for p in parts))
+            ks = np.arange(k0, min(K, k0 + block))
+            src = np.repeat(np.arange(n), ks.size)
+            kk = np.tile(ks, n)
+            if forward:
+                m = side.level[src]  # edge start level
+                ok = st.admissible[m, kk]
+                src, kk, m = src[ok], kk[ok], m[ok]
+                lev = st.dest[m, kk]  # the new label's level
+            else:
+                m = side.level[src] - (kk - st.n_e)
+                inside = (m >= 0) & (m < M)
+                src, kk, m = src[inside], kk[inside], m[inside]
+                ok = st.admissible[m, kk]
+                src, kk, m = src[ok], kk[ok], m[ok]
+                lev = m
+            rsk = side.risk[src] + st.risk[m, kk]
+            feas = rsk + rest[lev] <= budget
             self.pruned_feasibility += int(feas.size - feas.sum())
-            src, m, lev, rsk = src[feas], m[feas], lev[feas], rsk[feas]
-            val = side.value[src] + st.value[i, m, k]
-            ub = self._ub(self.G, i + 1, lev, val, rsk)
+            src, kk, m, lev, rsk = src[feas], kk[feas], m[feas], lev[feas], rsk[feas]
+            val = side.value[src] + vt[m, kk]
+            ub = self._ub(table, new_layer, lev, val, rsk)
             good = ub + self.margin >= self.incumbent
             self.pruned_bound += int(good.size - good.sum())
             parts.append((lev[good], val[good], rsk[good], ub[good], src[good],
-                          np.full(int(good.sum()), k, dtype=np.int8)))
-        self._finish_layer(side, i + 1, parts)
-        self.improve_incumbent(side, forward=True)
-
-    def extend_backward(self, side: _Side) -> None:
-        st, i = self.st, side.layer - 1  # edges of interval i end at layer i + 1 = side.layer
-        parts = []
-        M = st.n_levels
-        for k in range(st.n_rates):
-            self._check_limits(side, sum(p[0].size for p in parts))
-            j = k - st.n_e
-            m_all = side.level - j
-            inside = (m_all >= 0) & (m_all < M)
-            src = np.flatnonzero(inside)
-            m = m_all[src]
-            ok = st.admissible[m, k]
-            src, m = src[ok], m[ok]
-            rsk = side.risk[src] + st.risk[m, k]
-            feas = rsk + self.Rpre[i, m] <= self.eps_tol * (1 + 1e-14)
-            self.pruned_feasibility += int(feas.size - feas.sum())
-            src, m, rsk = src[feas], m[feas], rsk[feas]
-            val = side.value[src] + st.value[i, m, k]
-            ub = self._ub(self.F, i, m, val, rsk)
-            good = ub + self.margin >= self.incumbent
-            self.pruned_bound += int(good.size - good.sum())
-            parts.append((m[good], val[good], rsk[good], ub[good], src[good],
-                          np.full(int(good.sum()), k, dtype=np.int8)))
-        self._finish_layer(side, i, parts)
-        self.improve_incumbent(side, forward=False)
+                          kk[good].astype(self.choice_dtype)))
+        self._finish_layer(side, new_layer, parts)
+        self.improve_incumbent(side, forward=forward)
 
     # -- reconstruction ------------------------------------------------------------------
     @staticmethod
@@ -424,8 +427,8 @@ def solve_exact(
         raise InfeasibleError(eps, min_risk, f"rate profiles with n_e={n_e}, N_e={N_e}")
     dual = _dual(st, eps, eps_tol)
     ks_inc, v_inc, _ = dual["incumbent"]
-    finite_values = np.where(st.admissible[None], st.value, 0.0)
-    value_scale = float(np.abs(finite_values).max(axis=(1, 2)).sum())
+    finite_values = np.where(st.admissible[None], st.patterns, 0.0)
+    value_scale = float(np.abs(finite_values).max(axis=(1, 2))[st.pattern].sum())
     risk_scale = float(np.where(st.admissible, st.risk, 0.0).max()) * N_e
     scale = max(1.0, value_scale + dual["lam"] * (eps + risk_scale))
     info: dict[str, Any] = {
