@@ -82,8 +82,11 @@ def _scenario_batch(number: int, seeds: tuple[int, ...], overrides: dict[str, An
     for seed in seeds:
         t0 = time.perf_counter()
         result = simulate(config, seed=int(seed))
-        row = {"scenario": int(number), "seed": int(seed)}
-        row.update(_summarise_run(result))
+        summary = _summarise_run(result)
+        row: dict[str, Any] = {"scenario": int(number), "seed": int(seed),
+                               "scenario_name": summary.pop("scenario", "")}
+        summary.pop("seed", None)
+        row.update(summary)
         row["seconds"] = time.perf_counter() - t0
         rows.append(row)
     return rows
@@ -262,7 +265,7 @@ def _run_dask(dist: Any, tasks: Sequence[Task], scheduler: str | None, n_workers
     cluster = None
     if scheduler is None:
         cluster = dist.LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
-                                    dashboard_address=None)
+                                    dashboard_address=":0")
         client = dist.Client(cluster)
         how = f"local:{n_workers}"
     else:
