@@ -133,7 +133,8 @@ class SimulationResult:
         ``max_abs_rate`` (max ``|dd/dt|`` over the windows, m/s, by finite differences at the
         integrator step), ``time_saturated`` (s the NL2 speed command exceeded the USV's speed
         range), ``tracking_error_max`` / ``tracking_error_rms`` (``|d - D|`` over the windows,
-        m), heading settling times, run and planning seconds, and the per-window table.
+        m), heading settling times (first time within 1 deg of theta0) and the largest heading
+        error after t0 (deg), run and planning seconds, and the per-window table.
         """
         out = dict(self.stats)
         out.update(
@@ -568,13 +569,14 @@ def simulate(
     tcol = rec["t"]
 
     def settle(theta: FloatArray) -> float:
-        errd = np.degrees(np.abs(np.asarray(wrap_angle_arr(theta - theta0))))
-        bad = np.nonzero(errd > HEADING_TOL_DEG)[0]
-        if bad.size == 0:
-            return 0.0
-        if bad[-1] == errd.size - 1:
-            return math.inf
-        return float(tcol[bad[-1] + 1])
+        # first time the heading error is within HEADING_TOL_DEG (inf if never)
+        errd = np.degrees(np.abs(wrap_angle_arr(theta - theta0)))
+        good = np.nonzero(errd <= HEADING_TOL_DEG)[0]
+        return float(tcol[good[0]]) if good.size else math.inf
+
+    def max_err(theta: FloatArray) -> float:
+        after = tcol >= cfg.t0
+        return float(np.max(np.degrees(np.abs(wrap_angle_arr(theta[after] - theta0)))))
 
     stats: dict[str, Any] = {
         "messages_expected_nl1_nl2": exp_nl2,
@@ -583,6 +585,7 @@ def simulate(
         "messages_received_nl1": int(got_nl1),
         "message_gain": exp_nl2 / exp_nl1 - 1.0 if exp_nl1 > 0 else math.nan,
         "min_distance": float(dw.min()),
+        "max_distance": float(dw.max()),
         "min_distance_nl1": float(np.nanmin(rec["d_nl1"][tcol >= cfg.t0])),
         "d_start": float(dw[0]),
         "d_end": float(dw[-1]),
@@ -593,6 +596,8 @@ def simulate(
         "tracking_error_rms": float(np.sqrt(np.mean(trk * trk))),
         "heading_settle_auv": settle(rec["theta_auv"]),
         "heading_settle_usv": settle(rec["theta_usv"]),
+        "heading_error_max_auv": max_err(rec["theta_auv"]),
+        "heading_error_max_usv": max_err(rec["theta_usv"]),
         "depth_min": float(-np.nanmax(rec["z_auv"])),
         "depth_max": float(-np.nanmin(rec["z_auv"])),
         "planning_seconds": plan_seconds,

@@ -1,0 +1,41 @@
+"""``optnav reproduce --out DIR``: all three scenarios, the extensions, the figures and report.md."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from .simulate import add_run_arguments, overrides_from_args
+
+
+def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    p = sub.add_parser("reproduce", help="reproduce the paper's section 5: report.md with every figure")
+    p.add_argument("--out", required=True, help="output folder (report.md, one sub-folder per run)")
+    add_run_arguments(p)
+    p.add_argument("--no-figures", action="store_true", help="skip the PNGs")
+    p.add_argument(
+        "--no-extensions",
+        action="store_true",
+        help="only the paper's three scenarios (no rate-bound / tracking comparisons)",
+    )
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from ..report import reproduce
+
+    summaries = reproduce(
+        args.out,
+        seed=args.seed,
+        planner=args.planner,
+        n_e=args.n_e,
+        N_e=args.N_e,
+        figures=not args.no_figures,
+        extensions=not args.no_extensions,
+        **overrides_from_args(args),
+    )
+    report = Path(args.out) / "report.md"
+    print(f"wrote {report} ({len(summaries)} runs)", file=sys.stdout)
+    return 0

@@ -1,0 +1,116 @@
+"""``optnav simulate --scenario K --out DIR``: one closed-loop run, its table, summary and figures."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from typing import Any
+
+#: Flags overriding scenario fields (flag dest -> field, type).
+FIELD_FLAGS: dict[str, type] = {
+    "dt": float,
+    "K": int,
+    "T": float,
+    "t0": float,
+    "record_dt": float,
+    "boundary_layer": float,
+    "p": float,
+    "rate_margin": float,
+}
+
+
+def add_run_arguments(p: argparse.ArgumentParser) -> None:
+    """Planner, seed and scenario-override flags shared by ``simulate`` and ``reproduce``."""
+    p.add_argument("--seed", type=int, default=0, help="seed of the noise and message draws (default 0)")
+    p.add_argument("--planner", default="exact", help="exact | brute | continuous (default exact)")
+    p.add_argument("--n-e", dest="n_e", type=int, default=5, help="rate resolution n_e (default 5)")
+    p.add_argument("--N-e", dest="N_e", type=int, default=5, help="number of rate intervals N_e (default 5)")
+    p.add_argument("--dt", type=float, default=None, help="integrator step, s (default 0.01)")
+    p.add_argument("--K", type=int, default=None, help="number of windows (default 10)")
+    p.add_argument(
+        "--eps-policy",
+        dest="eps_policy",
+        default=None,
+        help="fixed:EPS | fraction:F | mission:TOTAL (default fraction:0.5)",
+    )
+
+
+def overrides_from_args(args: argparse.Namespace) -> dict[str, Any]:
+    """Scenario field overrides given on the command line."""
+    out: dict[str, Any] = {}
+    for name in FIELD_FLAGS:
+        value = getattr(args, name, None)
+        if value is not None:
+            out[name] = value
+    if getattr(args, "eps_policy", None) is not None:
+        out["eps_policy"] = args.eps_policy
+    return out
+
+
+def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    p = sub.add_parser("simulate", help="simulate one scenario of the paper (closed loop, NL1/NL2)")
+    p.add_argument("--scenario", type=int, default=1, choices=(1, 2, 3), help="paper scenario (default 1)")
+    p.add_argument("--out", required=True, help="output folder (timeseries.csv, summary.json, PNGs)")
+    add_run_arguments(p)
+    p.add_argument("--record-dt", dest="record_dt", type=float, default=None, help="table row spacing, s")
+    p.add_argument(
+        "--boundary-layer",
+        dest="boundary_layer",
+        type=float,
+        default=None,
+        help="sign-law boundary layer, rad (default 0: the paper's chattering sign law)",
+    )
+    p.add_argument("--p", type=float, default=None, help="transmit probability (default 1)")
+    p.add_argument("--speed-feasible", action="store_true", help="plan with the speed rate bound")
+    p.add_argument(
+        "--rate-margin",
+        dest="rate_margin",
+        type=float,
+        default=None,
+        help="speed reserve of the rate bound, m/s",
+    )
+    p.add_argument(
+        "--a-max",
+        dest="a_max",
+        type=float,
+        default=None,
+        help="enable acceleration-limited tracking with this |dv/dt| bound, m/s^2",
+    )
+    p.add_argument("--no-figures", action="store_true", help="skip the PNGs")
+    p.set_defaults(func=run, T=None, t0=None)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..report import write_outputs
+    from ..scenarios import scenario
+    from ..simulate import simulate
+    from ..tracking import TrackingConfig
+
+    overrides = overrides_from_args(args)
+    if args.speed_feasible:
+        overrides["speed_feasible"] = True
+    if args.a_max is not None:
+        overrides["tracking"] = TrackingConfig(a_max=args.a_max)
+    config = scenario(args.scenario, **overrides)
+    result = simulate(config, args.seed, planner=args.planner, n_e=args.n_e, N_e=args.N_e)
+    written = write_outputs(result, args.out, figures=not args.no_figures)
+    s = result.summary()
+    brief = {
+        k: s[k]
+        for k in (
+            "scenario",
+            "planner",
+            "messages_expected_nl1_nl2",
+            "messages_expected_nl1",
+            "min_distance",
+            "max_abs_rate",
+            "time_saturated",
+            "tracking_error_max",
+            "seconds",
+        )
+    }
+    brief["files"] = sorted(str(p) for p in written.values())
+    json.dump(brief, sys.stdout, allow_nan=False)
+    sys.stdout.write("\n")
+    return 0

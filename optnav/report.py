@@ -1,0 +1,337 @@
+"""Reproduction of the paper's section 5: all three scenarios, the figures, and a Markdown report.
+
+:func:`reproduce` runs Scenarios I-III, the speed-feasible planning comparison (a cross-track
+offset that makes the plain NL2 saturate) and the acceleration-limited tracking comparison,
+writes every output with :func:`write_outputs` and a ``report.md`` that puts the measured
+numbers next to the paper's claims.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import platform
+import time
+from pathlib import Path
+from typing import Any
+
+from .io import atomic_write, write_json
+from .scenarios import scenario
+from .simulate import SimulationResult, simulate
+from .tracking import TrackingConfig
+
+__all__ = ["offset_position", "reproduce", "write_outputs"]
+
+#: Cross-track offset (m) of the USV's start in the speed-feasibility comparison.
+DEMO_OFFSET = 15.0
+
+
+def write_outputs(
+    result: SimulationResult, out_dir: str | os.PathLike[str], *, figures: bool = True
+) -> dict[str, Path]:
+    """Write ``timeseries.csv``, ``summary.json`` and (optionally) every figure into ``out_dir``.
+
+    Returns
+    -------
+    dict of str to Path
+        What was written (``"timeseries"``, ``"summary"``, and one entry per figure).
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    written = {"timeseries": out / "timeseries.csv", "summary": out / "summary.json"}
+    result.to_csv(written["timeseries"])
+    summary = result.summary()
+    summary["config"] = _plain(result.config.to_dict())
+    write_json(written["summary"], summary)
+    if figures:
+        from .plotting import plot_all
+
+        written.update(plot_all(result, out))
+    return written
+
+
+def _plain(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {str(k): _plain(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_plain(v) for v in x]
+    if isinstance(x, float):
+        return x if math.isfinite(x) else None
+    if isinstance(x, (int, str, bool)) or x is None:
+        return x
+    if dataclasses.is_dataclass(x) and not isinstance(x, type):
+        return _plain(dataclasses.asdict(x))
+    return repr(x)
+
+
+def offset_position(k: int = 1, offset: float = DEMO_OFFSET) -> tuple[float, float, float]:
+    """The scenario's USV start moved ``offset`` metres to the left of the track ``theta0``."""
+    cfg = scenario(k)
+    th = math.radians(cfg.theta0_deg)
+    x, y, z = cfg.usv_position
+    return (x - offset * math.sin(th), y + offset * math.cos(th), z)
+
+
+def _f(x: Any, nd: int = 3) -> str:
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "n/a"
+    if isinstance(x, float):
+        return f"{x:.{nd}f}"
+    return str(x)
+
+
+def _ok(flag: bool) -> str:
+    return "yes" if flag else "**no**"
+
+
+def reproduce(
+    out_dir: str | os.PathLike[str],
+    *,
+    seed: int = 0,
+    planner: str = "exact",
+    n_e: int = 5,
+    N_e: int = 5,
+    figures: bool = True,
+    extensions: bool = True,
+    **overrides: Any,
+) -> dict[str, Any]:
+    """Run Scenarios I-III (and the extensions) and write ``out_dir/report.md`` with the figures.
+
+    Parameters
+    ----------
+    out_dir : path
+        Output folder; one sub-folder per run (``scenario1``, ...).
+    seed : int, default 0
+    planner, n_e, N_e
+        As in :func:`optnav.simulate`.
+    figures : bool, default True
+        Write the PNGs.
+    extensions : bool, default True
+        Also run the speed-feasible planning and acceleration-limited tracking comparisons.
+    **overrides
+        Fields applied to every scenario (e.g. ``dt=0.05``, ``K=2`` for a quick run).
+
+    Returns
+    -------
+    dict
+        The summaries of every run, keyed by sub-folder name.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    start = time.perf_counter()
+    runs: dict[str, SimulationResult] = {}
+    for k in (1, 2, 3):
+        runs[f"scenario{k}"] = simulate(scenario(k, **overrides), seed, planner=planner, n_e=n_e, N_e=N_e)
+    if extensions:
+        pos = offset_position(1)
+        runs["offset_plain"] = simulate(
+            scenario(1, usv_position=pos, name="Scenario I, offset start, plain NL2", **overrides),
+            seed,
+            planner=planner,
+            n_e=n_e,
+            N_e=N_e,
+        )
+        runs["offset_speed_feasible"] = simulate(
+            scenario(
+                1,
+                usv_position=pos,
+                speed_feasible=True,
+                name="Scenario I, offset start, rate bound",
+                **overrides,
+            ),
+            seed,
+            planner=planner,
+            n_e=n_e,
+            N_e=N_e,
+        )
+        tr = TrackingConfig()
+        runs["tracking"] = simulate(
+            scenario(1, tracking=tr, name=f"Scenario I, tracking a_max={tr.a_max:g}", **overrides),
+            seed,
+            planner=planner,
+            n_e=n_e,
+            N_e=N_e,
+        )
+        runs["scenario3_speed_feasible"] = simulate(
+            scenario(3, speed_feasible=True, rate_margin=0.3, name="Scenario III, rate bound", **overrides),
+            seed,
+            planner=planner,
+            n_e=n_e,
+            N_e=N_e,
+        )
+    summaries: dict[str, Any] = {}
+    for name, res in runs.items():
+        write_outputs(res, out / name, figures=figures and (name.startswith("scenario") or "offset" in name))
+        summaries[name] = res.summary()
+    seconds = time.perf_counter() - start
+    text = _report_text(runs, summaries, seconds, figures)
+    with atomic_write(out / "report.md") as fh:
+        fh.write(text)
+    write_json(out / "summaries.json", {"seconds": seconds, "runs": summaries})
+    return summaries
+
+
+def _tracking_row(name: str, r: dict[str, Any]) -> str:
+    cells = [
+        _f(r["tracking_error_max"], 4),
+        _f(r["tracking_error_rms"], 4),
+        _f(r["messages_expected_nl1_nl2"], 3),
+        _f(r["min_distance"], 2),
+        _f(r["max_abs_rate"], 3),
+    ]
+    return f"| {name} | " + " | ".join(cells) + " |"
+
+
+def _report_text(runs: dict[str, SimulationResult], s: dict[str, Any], seconds: float, figures: bool) -> str:
+    first = runs["scenario1"]
+    cfg = first.config
+    lines = [
+        "# optnav: reproduction of Savkin, Verma and Anstee (Drones 2022), section 5",
+        "",
+        f"Planner `{first.planner}` (n_e, N_e) as requested, eps policy `{cfg.eps_policy.to_dict()}`, "
+        f"integrator step dt = {cfg.dt:g} s, seed {first.seed}, {cfg.K} windows of T = {cfg.T:g} s after "
+        f"t0 = {cfg.t0:g} s. Total wall time {seconds:.1f} s on {platform.machine()} "
+        f"(Python {platform.python_version()}). Parameter readings and modelling choices: "
+        "docs/simulation.md.",
+        "",
+        "## The paper's claims next to the measured numbers",
+        "",
+        "| claim (paper) | scenario | measured | holds |",
+        "|---|---|---|---|",
+    ]
+    for k, key in ((1, "scenario1"), (2, "scenario2"), (3, "scenario3")):
+        r = s[key]
+        ha, hu = r["heading_settle_auv"], r["heading_settle_usv"]
+        lines.append(
+            f"| both headings reach theta0 within 20 s (Figs. 1-2) | {k} | "
+            f"AUV {_f(ha, 1)} s, USV {_f(hu, 1)} s "
+            f"(first time within 1 deg; max error after t0: AUV {_f(r['heading_error_max_auv'], 2)}, "
+            f"USV {_f(r['heading_error_max_usv'], 2)} deg) | {_ok(ha <= 20 and hu <= 20)} |"
+        )
+    for k, key in ((1, "scenario1"), (2, "scenario2"), (3, "scenario3")):
+        r = s[key]
+        lines.append(
+            f"| NL1+NL2 receives more than NL1 (Figs. 7, 16, 21) | {k} | expected "
+            f"{_f(r['messages_expected_nl1_nl2'], 2)} vs {_f(r['messages_expected_nl1'], 2)}; realised "
+            f"{r['messages_received_nl1_nl2']} vs {r['messages_received_nl1']} | "
+            f"{_ok(r['messages_expected_nl1_nl2'] > r['messages_expected_nl1'])} |"
+        )
+    for k, key in ((1, "scenario1"), (2, "scenario2"), (3, "scenario3")):
+        r = s[key]
+        d0s = [w["d0"] for w in r["windows"]]
+        lines.append(
+            f"| separation decreases over the windows (Figs. 5, 9, 18) | {k} | d at window starts: "
+            f"{', '.join(_f(x, 1) for x in d0s)}; end {_f(r['d_end'], 1)} m | {_ok(r['d_end'] < d0s[0])} |"
+        )
+    r1 = s["scenario1"]
+    lines += [
+        f"| d >= D1 and abs(dd/dt) <= h (eqs. 4, 6) | 1 | "
+        f"min d {_f(r1['min_distance'])} m (D1 = {cfg.D1:g}), "
+        f"max abs(dd/dt) {_f(r1['max_abs_rate'], 4)} m/s (h = {cfg.h:g}) | "
+        f"{_ok(r1['min_distance'] >= cfg.D1 and r1['max_abs_rate'] <= cfg.h * 1.02)} |",
+        f"| d follows D (eq. 20) | 1 | max abs(d - D) {_f(r1['tracking_error_max'], 4)} m, "
+        f"RMS {_f(r1['tracking_error_rms'], 4)} m | {_ok(r1['tracking_error_max'] < 0.1)} |",
+    ]
+    for k, key in ((2, "scenario2"), (3, "scenario3")):
+        r = s[key]
+        stable = r["finite"] and r["max_distance"] < 10 * cfg.D2
+        lines.append(
+            f"| system stable under noise | {k} | finite: {r['finite']}, d in [{_f(r['min_distance'], 1)}, "
+            f"{_f(r['max_distance'], 1)}] m, depth in [{_f(r['depth_min'], 2)}, {_f(r['depth_max'], 2)}] m, "
+            f"NL2 speed saturated {_f(r['time_saturated'], 1)} s | {_ok(stable)} |"
+        )
+    lines += [
+        "",
+        "Under noise the collision bound is not guaranteed (the plan is open-loop within a window):",
+        f"minimum distance {_f(s['scenario2']['min_distance'], 2)} m (II) and "
+        f"{_f(s['scenario3']['min_distance'], 2)} m (III) against D1 = {cfg.D1:g} m. The cross-track offset",
+        "performs a random walk that NL2 does not control, so the USV can come close to abeam, where",
+        "eq. (15) demands unbounded speeds; the saturation times above measure it.",
+        "",
+        "## Scenario I key numbers",
+        "",
+        "| quantity | value |",
+        "|---|---|",
+        f"| simulation wall time (520 s, dt = {cfg.dt:g} s, both closed loops) | {_f(r1['seconds'], 2)} s |",
+        f"| of which planning ({cfg.K} windows) | {_f(r1['planning_seconds'], 2)} s |",
+        f"| expected messages NL1+NL2 / NL1 | {_f(r1['messages_expected_nl1_nl2'], 2)} / "
+        f"{_f(r1['messages_expected_nl1'], 2)} (+{100 * r1['message_gain']:.0f} %) |",
+        f"| tracking error max / RMS | {_f(r1['tracking_error_max'], 4)} / "
+        f"{_f(r1['tracking_error_rms'], 4)} m |",
+        f"| NL2 speed saturated | {_f(r1['time_saturated'], 2)} s |",
+        "",
+        "Per-window budget (eps policy): "
+        + ", ".join(f"{_f(w['eps_used'], 3)}" for w in r1["windows"])
+        + ".",
+        "",
+    ]
+    if "offset_plain" in s:
+        a, b = s["offset_plain"], s["offset_speed_feasible"]
+        lines += [
+            "## Beyond the paper: speed-feasible planning",
+            "",
+            f"Scenario I with the USV starting {DEMO_OFFSET:g} m to the left of the track "
+            "(cross-track offset "
+            f"rho about {_f(a['windows'][0]['rho'], 1)} m at t0). Plain NL2 plans below rho and the USV is "
+            "driven abeam, where eq. (15) saturates; with the rate bound of optnav.ratebound (from "
+            "V_s^max, v and rho) every planned profile is realisable.",
+            "",
+            "| run | NL2 speed saturated (s) | max abs(d - D) (m) | RMS (m) | min d (m) "
+            "| expected messages |",
+            "|---|---|---|---|---|---|",
+        ]
+        for name, r in (("plain NL2", a), ("with rate bound", b)):
+            lines.append(
+                f"| {name} | {_f(r['time_saturated'], 2)} | {_f(r['tracking_error_max'], 4)} | "
+                f"{_f(r['tracking_error_rms'], 4)} | {_f(r['min_distance'], 2)} | "
+                f"{_f(r['messages_expected_nl1_nl2'], 2)} |"
+            )
+        c3, c3b = s["scenario3"], s["scenario3_speed_feasible"]
+        lines += [
+            "",
+            "Scenario III with the rate bound (speed margin 0.3 m/s): saturated "
+            f"{_f(c3b['time_saturated'], 1)} s "
+            f"(plain: {_f(c3['time_saturated'], 1)} s), expected messages "
+            f"{_f(c3b['messages_expected_nl1_nl2'], 2)} (plain: {_f(c3['messages_expected_nl1_nl2'], 2)}), "
+            f"min d {_f(c3b['min_distance'], 2)} m (plain: {_f(c3['min_distance'], 2)} m).",
+            "",
+        ]
+        t = s["tracking"]
+        qp = t.get("tracking_qp", {})
+        tc = runs["tracking"].config.tracking or TrackingConfig()
+        lines += [
+            "## Beyond the paper: acceleration-limited speed tracking",
+            "",
+            f"OSQP QP every {tc.tau:g} s over {tc.horizon} steps, a_max = {tc.a_max:g} m/s^2, "
+            "warm-started. Scenario I:",
+            "",
+            "| run | max abs(d - D) (m) | RMS (m) | expected messages | min d (m) | max abs(dd/dt) (m/s) |",
+            "|---|---|---|---|---|---|",
+            _tracking_row("NL2 speeds applied directly", r1),
+            _tracking_row("acceleration-limited tracking", t),
+            "",
+            f"Tracking-layer cost: {qp.get('solves', 0)} QP solves, {_f(qp.get('mean_iterations'), 1)} OSQP "
+            f"iterations each on average, {_f(qp.get('seconds'), 3)} s in total "
+            f"({_f(1e6 * qp.get('seconds', 0.0) / max(1, qp.get('solves', 1)), 0)} us per step).",
+            "",
+        ]
+    if figures:
+        lines += ["## Figures", ""]
+        names = {
+            "headings": "headings of both vehicles",
+            "speeds": "speeds",
+            "e": "planned rate e(t)",
+            "distance": "d(t) with D(t), D1, D2",
+            "eps": "eps per window",
+            "messages": "cumulative messages, NL1 vs NL1+NL2",
+            "trajectories": "3-D trajectories",
+        }
+        for key in ("scenario1", "scenario2", "scenario3", "offset_plain", "offset_speed_feasible"):
+            if key not in runs:
+                continue
+            lines += [f"### {runs[key].config.name}", ""]
+            for stem, label in names.items():
+                lines.append(f"![{runs[key].config.name}: {label}]({key}/{stem}.png)")
+            lines.append("")
+    return "\n".join(lines) + "\n"
