@@ -1,0 +1,76 @@
+# ---
+# jupyter:
+#   jupytext:
+#     formats: ipynb,py:percent
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#   kernelspec:
+#     display_name: Python 3
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # The paper's three scenarios and their figures
+#
+# Savkin, Verma and Anstee (*Drones* 6(1):27, 2022), section 5: an AUV runs the sliding-mode
+# heading law and NL1; the USV aligns its heading with the AUV's, then, in each window of
+# 50 s, plans the distance profile `D(t)` (the discrete class `n_e = N_e = 5`, solved exactly)
+# and follows it with the speed law NL2. Scenario I is noise-free; Scenario II adds white noise
+# to both motion models; Scenario III adds speed noise and a sea-wave sinusoid to the USV speed.
+#
+# Everything below calls optnav: `optnav.scenario`, `optnav.simulate`, `optnav.plotting`.
+# Set `OPTNAV_NOTEBOOK_SMALL=1` to run two windows only (what CI does).
+
+# %%
+# %matplotlib inline
+import os
+
+import pandas as pd
+
+import optnav
+from optnav import plotting
+
+SMALL = os.environ.get("OPTNAV_NOTEBOOK_SMALL") == "1"
+size = {"K": 2} if SMALL else {}
+SEED = 0
+
+# %% [markdown]
+# ## Simulate the three scenarios
+# One seeded run each (the seed fixes the disturbances and the message realisation).
+
+# %%
+results = {k: optnav.simulate(optnav.scenario(k, **size), seed=SEED) for k in (1, 2, 3)}
+keys = ["messages_expected_nl1_nl2", "messages_expected_nl1", "message_gain", "min_distance",
+        "time_saturated", "tracking_error_rms", "seconds"]
+pd.DataFrame({results[k].config.name: {key: results[k].summary()[key] for key in keys}
+              for k in results})
+
+# %% [markdown]
+# ## Scenario I: every figure type of the paper
+# Headings (figs. 1-2), speeds (4), the planned rate `e(t)` (3), the distance with its plan
+# (5), the per-window budget (6), the cumulative messages with and without NL2 (7), and the
+# 3-D trajectories (8).
+
+# %%
+for name, figure in plotting.FIGURES.items():
+    display(figure(results[1]))  # noqa: F821 - IPython's display
+
+# %% [markdown]
+# ## Scenarios II and III: distance and messages under disturbances
+
+# %%
+for k in (2, 3):
+    display(plotting.plot_distance(results[k]))  # noqa: F821
+    display(plotting.plot_messages(results[k]))  # noqa: F821
+
+# %% [markdown]
+# ## The plan of each window
+# The per-window table: measured start distance, budget, the exact planner's value and risk,
+# and the risk actually incurred.
+
+# %%
+pd.DataFrame(results[3].summary()["windows"])[
+    ["window", "t_start", "d0", "eps", "plan_value", "plan_risk", "risk_realised", "status"]
+]
