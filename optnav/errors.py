@@ -7,6 +7,7 @@ them all at once; each also derives from the builtin it refines (``ValueError`` 
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 __all__ = [
@@ -48,6 +49,18 @@ class InvalidParameterError(OptnavError, ValueError):
         super().__init__(msg + (f", {context}" if context else ""))
 
 
+def _approx(count: int | float) -> str:
+    """``f"{count:.4g}"``, also for integers too large for a float (``(2n_e+1)**N_e`` can be)."""
+    if isinstance(count, float) and math.isinf(count):
+        return "more than 1e+300"
+    try:
+        return f"{count:.4g}"
+    except OverflowError:
+        exponent = math.log10(count)  # exact enough for ints of any size
+        whole = math.floor(exponent)
+        return f"{10 ** (exponent - whole):.3f}e+{whole}"
+
+
 class ProblemTooLargeError(OptnavError, ValueError):
     """A requested computation exceeds a size limit the caller can raise.
 
@@ -67,7 +80,7 @@ class ProblemTooLargeError(OptnavError, ValueError):
         self.what = what
         self.count = count
         self.limit = limit
-        msg = f"{count:.4g} {what} exceed the limit of {limit:.4g}"
+        msg = f"{_approx(count)} {what} exceed the limit of {_approx(limit)}"
         super().__init__(msg + (f"; {hint}" if hint else ""))
 
 
