@@ -8,12 +8,14 @@ each other.
 
 from __future__ import annotations
 
+import math
+import numbers
 import sys
 import time
 
 import numpy as np
 
-from ..errors import InfeasibleError, ProblemTooLargeError
+from ..errors import InfeasibleError, InvalidParameterError, ProblemTooLargeError
 from ..evaluate import piece_risk
 from ..plan import Plan
 from ..problem import DistanceProblem
@@ -38,8 +40,22 @@ def solve_brute(
     """Complete search of the class (eqs. 11-14). See :func:`optnav.solve_discrete`."""
     start = time.perf_counter()
     K = 2 * n_e + 1
+    if max_candidates is None:
+        limit = DEFAULT_MAX_CANDIDATES
+    elif isinstance(max_candidates, bool) or not isinstance(max_candidates, numbers.Integral):
+        raise InvalidParameterError("max_candidates", max_candidates, "must be a positive integer")
+    elif max_candidates < 1:
+        raise InvalidParameterError("max_candidates", max_candidates, "must be >= 1")
+    else:
+        limit = int(max_candidates)
+    # K**N_e can have millions of digits (seconds to compute): refuse by logarithms first.
+    log_count = N_e * math.log10(K)
+    if log_count > 4000:
+        raise ProblemTooLargeError(
+            "candidate profiles", math.inf, limit,
+            f"(2*n_e+1)**N_e = {K}**{N_e} ~ 10**{log_count:.1f}; use method='exact' or a smaller class",
+        )
     count = K**N_e
-    limit = DEFAULT_MAX_CANDIDATES if max_candidates is None else int(max_candidates)
     if count > limit:
         raise ProblemTooLargeError(
             "candidate profiles", count, limit,
