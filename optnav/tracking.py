@@ -152,7 +152,7 @@ class SpeedTracker:
         self._solver.update(q=qvec, l=lo, u=hi)
         if self._x is not None:
             self._solver.warm_start(x=np.concatenate([self._x[1:], self._x[-1:]]))
-        res = self._solver.solve()
+        res = self._solver.solve(raise_error=False)  # status checked below
         status = str(res.info.status)
         if res.x is None or not np.all(np.isfinite(res.x)) or "solved" not in status.lower():
             raise SolverError("osqp", status, "speed-tracking QP")
@@ -163,6 +163,11 @@ class SpeedTracker:
         self.seconds += time.perf_counter() - start
         u0 = float(self._x[0])
         return min(max(u0, lo[0]), hi[0])
+
+    @property
+    def last_solution(self) -> FloatArray | None:
+        """The full command sequence ``u_0..u_{H-1}`` of the last solve (m/s), or ``None``."""
+        return None if self._x is None else self._x.copy()
 
     def stats(self) -> dict[str, Any]:
         """Solves, total OSQP iterations, wall seconds in :meth:`command`, OSQP's own solve seconds."""

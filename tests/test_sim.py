@@ -1,0 +1,248 @@
+"""Closed-loop simulation of the paper's scenarios (section 5) and its command line."""
+
+from __future__ import annotations
+
+import json
+import math
+import warnings
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import optnav
+from optnav.cli import main
+from optnav.report import offset_position
+from optnav.simulate import COLUMNS
+
+REQUIRED = [
+    "t",
+    "x_auv",
+    "y_auv",
+    "z_auv",
+    "theta_auv",
+    "v_auv",
+    "x_usv",
+    "y_usv",
+    "theta_usv",
+    "v_usv",
+    "d",
+    "D_plan",
+    "e",
+    "eps",
+    "expected_received",
+    "expected_received_nl1",
+    "received",
+    "received_nl1",
+    "window",
+]
+STATE = [
+    "x_auv",
+    "y_auv",
+    "z_auv",
+    "theta_auv",
+    "x_usv",
+    "y_usv",
+    "theta_usv",
+    "v_usv",
+    "d",
+    "expected_received",
+    "expected_received_nl1",
+]
+
+
+@pytest.fixture(scope="module")
+def scen1():
+    return optnav.simulate(optnav.scenario(1), seed=0)
+
+
+def test_scenario1_columns_and_shapes(scen1):
+    frame = scen1.to_frame()
+    assert list(frame.columns[: len(COLUMNS)]) == list(COLUMNS)
+    assert set(REQUIRED) <= set(frame.columns)
+    assert len(frame) == round(520 / 0.1) + 1
+    assert frame["t"].iloc[-1] == pytest.approx(520.0)
+    assert not frame[STATE].isna().any().any()
+    assert (frame["window"].iloc[-1], frame["window"].min()) == (9, -1)
+    assert len(scen1.windows) == 10
+
+
+def test_scenario1_headings_converge_within_20s(scen1):
+    s = scen1.summary()
+    assert s["heading_settle_auv"] <= 20.0 and s["heading_settle_usv"] <= 20.0
+    # after t0 only the sign law's chattering is left: one step of W*dt
+    assert s["heading_error_max_auv"] <= math.degrees(0.12 * 0.01) * 1.01
+    assert s["heading_error_max_usv"] <= math.degrees(0.12 * 0.01) * 1.01
+
+
+def test_scenario1_distance_follows_plan(scen1):
+    s = scen1.summary()
+    cfg = scen1.config
+    assert s["tracking_error_max"] < 0.05  # centimetres
+    assert s["min_distance"] >= cfg.D1
+    assert s["max_abs_rate"] <= cfg.h * 1.01  # chattering headings: < 1 % above h
+    assert s["time_saturated"] == 0.0
+    d0 = [w["d0"] for w in scen1.windows]
+    assert d0[-1] < d0[0] and s["d_end"] < s["d_start"]  # the separation decreases
+    frame = scen1.to_frame()
+    win = frame[frame["window"] >= 0]
+    np.testing.assert_allclose(win["d"], win["D_plan"], atol=0.05)
+    # the plans are the solver's: each window starts at the measured distance
+    for w in scen1.windows:
+        assert w["plan_risk"] <= w["eps_used"] * (1 + 1e-9)
+        assert w["risk_realised"] == pytest.approx(w["plan_risk"], rel=5e-3)
+
+
+def test_scenario1_nl2_receives_more_than_nl1(scen1):
+    s = scen1.summary()
+    assert s["messages_expected_nl1_nl2"] > s["messages_expected_nl1"]
+    assert s["messages_received_nl1_nl2"] >= s["messages_received_nl1"]
+    # expected count = sum of P(d) over the 501 sample instants (p = 1)
+    frame = scen1.to_frame()
+    inst = frame[np.isclose((frame["t"] - 20.0) % 1.0, 0.0, atol=1e-9) & (frame["t"] >= 20.0)]
+    assert len(inst) == 501
+    assert s["messages_expected_nl1"] == pytest.approx(float(np.sum(1 / (1.2 + inst["d_nl1"]))), rel=1e-9)
+    # the NL1 baseline keeps its distance (up to the drift of the two chattering headings)
+    assert np.ptp(frame.loc[frame["t"] >= 20.0, "d_nl1"]) < 0.1
+
+
+def test_to_csv_matches_frame(scen1, tmp_path):
+    path = tmp_path / "ts.csv"
+    scen1.to_csv(path)
+    back = pd.read_csv(path)
+    frame = scen1.to_frame()
+    assert list(back.columns) == list(frame.columns)
+    np.testing.assert_allclose(back["d"], frame["d"], rtol=1e-9)
+    assert json.dumps(scen1.summary(), allow_nan=False)
+
+
+def test_speed_feasible_planning_avoids_saturation():
+    pos = offset_position(1)
+    plain = optnav.simulate(optnav.scenario(1, usv_position=pos, dt=0.02), seed=0)
+    feas = optnav.simulate(optnav.scenario(1, usv_position=pos, dt=0.02, speed_feasible=True), seed=0)
+    a, b = plain.summary(), feas.summary()
+    assert a["time_saturated"] > 1.0 and a["tracking_error_max"] > 0.5
+    assert b["time_saturated"] == 0.0 and b["tracking_error_max"] < 0.1
+    for w in feas.windows:
+        assert w["rho"] > 10.0
+
+
+def test_tracking_layer_bounds_acceleration():
+    tr = optnav.TrackingConfig(a_max=0.05)
+    res = optnav.simulate(optnav.scenario(1, K=3, dt=0.02, record_dt=0.02, tracking=tr), seed=0)
+    frame = res.to_frame()
+    acc = np.abs(np.diff(frame["v_usv"].to_numpy())) / 0.02
+    assert acc.max() <= tr.a_max * (1 + 1e-9)
+    s = res.summary()
+    assert s["tracking_qp"]["solves"] == round(3 * 50 / tr.tau)
+    assert s["tracking_error_max"] < 5.0  # a lag, bounded, not a divergence
+
+
+@pytest.mark.parametrize("k", [2, 3])
+def test_noisy_scenarios_stable_and_reproducible(k):
+    cfg = optnav.scenario(k, K=4)
+    a = optnav.simulate(cfg, seed=3).to_frame()
+    b = optnav.simulate(cfg, seed=3).to_frame()
+    c = optnav.simulate(cfg, seed=4).to_frame()
+    pd.testing.assert_frame_equal(a, b)
+    assert not np.allclose(a["d"], c["d"])
+    assert not a[STATE].isna().any().any()
+    assert a["d"].max() < 500.0 and (a["d"] > 0).all()
+    depth = -a["z_auv"]
+    assert depth.between(2.0, 150.0).all() and depth.std() > 0
+    assert a["v_usv"].abs().max() <= 2.74 + 0.2 + 5 * math.sqrt(0.1) + 0.1
+
+
+def test_planners_agree():
+    cfg = optnav.scenario(1, K=2, dt=0.05)
+    ex = optnav.simulate(cfg, planner="exact")
+    br = optnav.simulate(cfg, planner="brute")
+    for w1, w2 in zip(ex.windows, br.windows, strict=True):
+        assert w1["plan_value"] == pytest.approx(w2["plan_value"], rel=1e-10)
+
+
+def test_exact_falls_back_to_brute(monkeypatch):
+    from optnav import discrete
+
+    monkeypatch.delitem(discrete.DISCRETE_METHODS, "exact")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        res = optnav.simulate(optnav.scenario(1, K=1, dt=0.05))
+    assert res.planner == "brute" and "brute" in res.notes[0]
+    assert any(issubclass(w.category, RuntimeWarning) for w in caught)
+
+
+def test_continuous_planner_or_clear_error():
+    try:
+        from optnav.continuous import solve_continuous  # noqa: F401
+    except ImportError:
+        with pytest.raises(optnav.InvalidParameterError, match="continuous"):
+            optnav.simulate(optnav.scenario(1, K=1, dt=0.05), planner="continuous")
+    else:
+        res = optnav.simulate(optnav.scenario(1, K=1, dt=0.05), planner="continuous")
+        assert res.planner == "continuous" and res.summary()["tracking_error_max"] < 0.1
+
+
+@pytest.mark.parametrize(
+    "call, match",
+    [
+        (lambda: optnav.scenario(4), "scenario"),
+        (lambda: optnav.scenario(1, bogus=1), "bogus"),
+        (lambda: optnav.scenario(1, dt=0.03), "dt"),
+        (lambda: optnav.scenario(1, p=1.5), "p"),
+        (lambda: optnav.scenario(1, auv_position=(0.0, 0.0, -1.0)), "auv_position"),
+        (lambda: optnav.scenario(1, auv_noise_var=(1.0, 1.0)), "auv_noise_var"),
+        (lambda: optnav.scenario(1, eps_policy="nope"), "eps_policy"),
+        (lambda: optnav.simulate(optnav.scenario(1), seed=-1), "seed"),
+        (lambda: optnav.simulate(optnav.scenario(1), planner="nope"), "planner"),
+        (lambda: optnav.simulate("scenario 1"), "config"),
+    ],
+)
+def test_invalid_input(call, match):
+    with pytest.raises(optnav.InvalidParameterError, match=match):
+        call()
+
+
+def test_cli_simulate_writes_files(tmp_path, capsys):
+    out = tmp_path / "run"
+    code = main(["simulate", "--scenario", "2", "--seed", "1", "--K", "1", "--dt", "0.05", "--out", str(out)])
+    assert code == 0
+    for name in (
+        "timeseries.csv",
+        "summary.json",
+        "headings.png",
+        "speeds.png",
+        "e.png",
+        "distance.png",
+        "eps.png",
+        "messages.png",
+        "trajectories.png",
+    ):
+        assert (out / name).stat().st_size > 0
+    summary = json.loads((out / "summary.json").read_text())
+    for key in (
+        "messages_expected_nl1_nl2",
+        "messages_expected_nl1",
+        "min_distance",
+        "max_abs_rate",
+        "time_saturated",
+        "tracking_error_max",
+    ):
+        assert key in summary
+    assert set(REQUIRED) <= set(pd.read_csv(out / "timeseries.csv").columns)
+    assert json.loads(capsys.readouterr().out)["scenario"] == "Scenario II"
+    assert main(["simulate", "--scenario", "1", "--dt", "0.03", "--out", str(out)]) == 2
+
+
+@pytest.mark.slow
+def test_cli_reproduce_writes_report(tmp_path):
+    out = tmp_path / "rep"
+    assert main(["reproduce", "--K", "1", "--dt", "0.05", "--out", str(out)]) == 0
+    text = (out / "report.md").read_text()
+    assert "NL1+NL2 receives more than NL1" in text and "speed-feasible" in text
+    for k in (1, 2, 3):
+        assert (out / f"scenario{k}" / "messages.png").stat().st_size > 0
+        assert (out / f"scenario{k}" / "timeseries.csv").exists()
+    for line in text.splitlines():
+        if line.startswith("!["):
+            assert (out / line.split("](")[1][:-1]).exists()
