@@ -20,7 +20,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .errors import InvalidParameterError
+from .errors import InvalidParameterError, ProblemTooLargeError
 from .models import (
     Model,
     ReceptionModel,
@@ -30,9 +30,13 @@ from .models import (
     model_from_dict,
 )
 
-__all__ = ["DistanceProblem", "RateBound", "paper_problem"]
+__all__ = ["MAX_SAMPLES", "DistanceProblem", "RateBound", "paper_problem"]
 
 FloatArray = NDArray[np.float64]
+
+#: Largest ``N`` accepted: every solver and the evaluator hold arrays of ``N + 1`` floats (80 MB
+#: each at this size); larger requests raise ProblemTooLargeError instead of exhausting memory.
+MAX_SAMPLES = 10**7
 
 
 @runtime_checkable
@@ -115,12 +119,21 @@ class DistanceProblem:
         set_(self, "N", int(self.N))
         if self.N < 1:
             raise InvalidParameterError("N", self.N, "must be >= 1")
+        if self.N > MAX_SAMPLES:
+            raise ProblemTooLargeError(
+                "sampling intervals N", self.N, MAX_SAMPLES, "plan over shorter windows (N <= 1e7)"
+            )
         for name in ("T", "D1", "h", "eps"):
             if getattr(self, name) <= 0:
                 raise InvalidParameterError(name, getattr(self, name), "must be > 0")
         if not self.D1 < self.D2:
             raise InvalidParameterError(
                 "D1", self.D1, "must be < D2", context=f"D2={self.D2!r}"
+            )
+        if not math.isfinite(self.d0 + self.h * self.T):
+            raise InvalidParameterError(
+                "h", self.h, "must keep the largest reachable distance d0 + h*T finite",
+                context=f"d0={self.d0!r}, T={self.T!r}",
             )
         if self.d0 < self.D1:
             raise InvalidParameterError(
@@ -173,7 +186,8 @@ class DistanceProblem:
         return out
 
     def replace(self, **changes: Any) -> DistanceProblem:
-        """A copy with some fields changed (validated again)."""
+        """A copy with some fields changed (validated again; unknown fields are rejected)."""
+        _check_fields(changes)
         return dataclasses.replace(self, **changes)
 
     # -- serialisation -------------------------------------------------------------------
@@ -226,6 +240,16 @@ class DistanceProblem:
         return cls(**kwargs)
 
 
+def _check_fields(changes: Mapping[str, Any]) -> None:
+    names = {f.name for f in dataclasses.fields(DistanceProblem)}
+    unknown = sorted(set(changes) - names)
+    if unknown:
+        raise InvalidParameterError(
+            unknown[0], changes[unknown[0]], "is not a DistanceProblem field",
+            context=f"known fields: {sorted(names)}",
+        )
+
+
 def paper_problem(**changes: Any) -> DistanceProblem:
     """The section 5 instance of the paper (one window), with optional changes.
 
@@ -233,6 +257,7 @@ def paper_problem(**changes: Any) -> DistanceProblem:
     ``P(d) = 1/(1.2 + d)``, ``C(d) = 1/d``. The paper never states ``d0`` or ``eps`` for a
     single window; these are the values used throughout optnav's references.
     """
+    _check_fields(changes)
     base: dict[str, Any] = dict(d0=50.0, T=50.0, N=50, D1=10.0, D2=110.0, h=0.3, eps=0.95)
     base.update(changes)
     return DistanceProblem(**base)
