@@ -465,6 +465,8 @@ def model_from_dict(role: str, data: Any) -> Model:
     kind = params.pop("kind", None)
     if kind is None:
         raise InvalidParameterError(f"{role}.kind", None, "is required")
+    if not isinstance(kind, str):
+        raise InvalidParameterError(f"{role}.kind", kind, "must be a string")
     cls = _REGISTRY.get((role, kind))
     if cls is None:
         known = sorted(k for r, k in _REGISTRY if r == role)
