@@ -33,7 +33,7 @@ def read_toml(path: str | os.PathLike[str]) -> dict[str, Any]:
         raise InvalidParameterError("problem file", str(p), "does not exist") from exc
     except OSError as exc:
         raise InvalidParameterError("problem file", str(p), f"cannot be read ({exc.strerror})") from exc
-    except tomllib.TOMLDecodeError as exc:
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise InvalidParameterError("problem file", str(p), f"is not valid TOML ({exc})") from exc
 
 
@@ -78,7 +78,16 @@ def atomic_write(path: str | os.PathLike[str], mode: str = "w", **kwargs: Any) -
 
 
 def write_json(path: str | os.PathLike[str], data: Any) -> None:
-    """Write ``data`` as indented JSON, atomically."""
+    """Write ``data`` as indented JSON, atomically.
+
+    Raises
+    ------
+    InvalidParameterError
+        If ``data`` is not JSON-serialisable (NaN and infinities included); no file is left.
+    """
+    try:
+        text = json.dumps(data, indent=2, allow_nan=False)
+    except (TypeError, ValueError) as exc:
+        raise InvalidParameterError("data", type(data).__name__, f"is not JSON-serialisable ({exc})") from exc
     with atomic_write(path) as fh:
-        json.dump(data, fh, indent=2, allow_nan=False)
-        fh.write("\n")
+        fh.write(text + "\n")
