@@ -142,7 +142,10 @@ def rates_to_knots(problem: DistanceProblem, rates: ArrayLike) -> tuple[FloatArr
     values : (N_e+1,) ndarray
         ``D`` at the boundaries, metres.
     """
-    e = np.asarray(rates, dtype=float)
+    try:
+        e = np.asarray(rates, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InvalidParameterError("rates", rates, "must be an array of numbers (m/s)") from exc
     if e.ndim != 1 or e.size < 1:
         raise InvalidParameterError("rates", rates, "must be a non-empty 1-D array of rates (m/s)")
     if not np.all(np.isfinite(e)):
@@ -170,8 +173,11 @@ def evaluate_path(
     -------
     Evaluation
     """
-    t = np.asarray(knot_times, dtype=float)
-    v = np.asarray(knot_values, dtype=float)
+    try:
+        t = np.asarray(knot_times, dtype=float)
+        v = np.asarray(knot_values, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InvalidParameterError("knot_values", knot_values, "must be arrays of numbers") from exc
     if t.ndim != 1 or v.shape != t.shape or t.size < 2:
         raise InvalidParameterError(
             "knot_times", t.shape, "must be a 1-D array of at least 2 times matching knot_values"
