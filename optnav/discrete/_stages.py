@@ -84,6 +84,8 @@ class StageTables:
         offsets inside an interval (``-inf`` where inadmissible).
     pattern : (N_e,) int ndarray
         Offset pattern of each interval: interval ``i`` has value table ``patterns[pattern[i]]``.
+    risk0 : (M, K) ndarray
+        ``risk`` with 0 instead of ``+inf`` where inadmissible (for Lagrangian weights).
     """
 
     n_e: int
@@ -97,6 +99,7 @@ class StageTables:
     risk: FloatArray
     patterns: FloatArray
     pattern: IntArray
+    risk0: FloatArray = dataclasses.field(repr=False)
 
     def value(self, i: int) -> FloatArray:
         """Value table of interval ``i``, shape (M, K): sum of ``P`` over its samples."""
@@ -127,8 +130,7 @@ class StageTables:
     def lagrangian_weights(self, i: int, lams: FloatArray) -> FloatArray:
         """Edge weights ``value - lambda*risk`` of interval ``i``, shape (nl, M, K), ``-inf`` where
         inadmissible."""
-        finite_risk = np.where(self.admissible, self.risk, 0.0)
-        return self.value(i)[None] - np.asarray(lams, dtype=float)[:, None, None] * finite_risk[None]
+        return self.value(i)[None] - np.asarray(lams, dtype=float)[:, None, None] * self.risk0[None]
 
     # -- label-free dynamic programmes -----------------------------------------------------
     def lagrangian_backward(self, lams: FloatArray) -> LagrangianTable:
@@ -161,7 +163,7 @@ class StageTables:
             G[:, i, :] = np.take_along_axis(w, ch[:, :, None], axis=2)[:, :, 0]
             nxt = self.dest[rows, ch]
             Gv[:, i, :] = self.value(i)[rows, ch] + Gv[:, i + 1, :][lidx, nxt]
-            Gr[:, i, :] = np.where(self.admissible, self.risk, 0.0)[rows, ch] + Gr[:, i + 1, :][lidx, nxt]
+            Gr[:, i, :] = self.risk0[rows, ch] + Gr[:, i + 1, :][lidx, nxt]
         return LagrangianTable(score=G, value=Gv, risk=Gr, choice=choice)
 
     @property
@@ -190,7 +192,7 @@ class StageTables:
         Fr = np.zeros((nl, N_e + 1, M))
         choice = np.zeros((nl, N_e, M), dtype=np.int64)
         F[:, 0, self.start] = 0.0
-        finite_risk = np.where(self.admissible, self.risk, 0.0)
+        finite_risk = self.risk0
         pred, valid = self.predecessors
         kidx = np.broadcast_to(np.arange(self.n_rates)[None, :], pred.shape)
         rows = np.arange(M)[None, :]
@@ -345,4 +347,5 @@ def build_stages(problem: DistanceProblem, n_e: int, N_e: int) -> StageTables:
     return StageTables(
         n_e=n_e, N_e=N_e, level_min=int(L[0]), distance=D, start=start, rates=rates,
         admissible=adm, dest=dest, risk=risk, patterns=patterns, pattern=pattern,
+        risk0=np.where(adm, risk, 0.0),
     )

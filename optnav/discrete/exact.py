@@ -56,12 +56,12 @@ IntArray = NDArray[np.int64]
 #: the current layers): beyond it the plan is bracketed.
 DEFAULT_MAX_LABELS = 30_000_000
 #: Multipliers used for completion bounds, as multiples of the optimal dual multiplier.
-LAMBDA_FACTORS = (0.0, 0.5, 0.8, 0.9, 0.95, 1.0, 1.05, 1.1, 1.25, 1.6, 2.5, 5.0)
+LAMBDA_FACTORS = (0.9, 1.0, 1.1)
 #: Relative rounding margin added to every floating-point bound (sums of at most a few
 #: hundred terms of size <= the scale, each rounded to 1e-16 relative).
 BOUND_RTOL = 1e-11
-#: Candidate labels generated per vectorised block (bounds the temporaries: ~100 MiB).
-_BLOCK = 2**20
+#: Candidate labels generated per vectorised block (small temporaries stay in cache).
+_BLOCK = 2**16
 
 
 class _Limit(Exception):
@@ -130,6 +130,7 @@ class _Search:
         eps: float,
         eps_tol: float,
         lams: FloatArray,
+        lam_star: float,
         incumbent: float,
         scale: float,
         deadline: float,
@@ -142,8 +143,10 @@ class _Search:
         self.lams = lams
         self.Gt = st.lagrangian_backward(lams)  # completions: bounds and incumbents
         self.Ft = st.lagrangian_forward(lams)  # prefixes: bounds and incumbents
-        self.G = self.Gt.score  # (nl, N_e+1, M)
-        self.F = self.Ft.score
+        # bound tables laid out (layer, level, multiplier) so a label's row is contiguous
+        self.G = np.ascontiguousarray(self.Gt.score.transpose(1, 2, 0))
+        self.F = np.ascontiguousarray(self.Ft.score.transpose(1, 2, 0))
+        self.lead = int(np.argmin(np.abs(lams - lam_star)))  # a first, cheap filter
         self.Rsuf, _ = st.min_risk_backward()
         self.Rpre = st.min_risk_forward()
         self.incumbent = incumbent
@@ -166,8 +169,15 @@ class _Search:
         """min over multipliers of value + lambda*(eps - risk) + table[lambda, layer, level]."""
         if level.size == 0:
             return np.zeros(0)
-        out = value + self.lams[:, None] * (self.eps - risk)[None, :] + table[:, layer, level]
-        return out.min(axis=0)
+        rows = table[layer, level]  # (n, nl)
+        out = value[:, None] + (self.eps - risk)[:, None] * self.lams[None, :] + rows
+        return out.min(axis=1)
+
+    def _ub_one(self, table: FloatArray, layer: int, level: IntArray, value: FloatArray,
+                risk: FloatArray) -> FloatArray:
+        """The completion bound for the single multiplier ``lams[lead]`` (>= the full bound)."""
+        lam = self.lams[self.lead]
+        return value + lam * (self.eps - risk) + table[layer, level, self.lead]
 
     def _check_limits(self, extra: int) -> None:
         if time.perf_counter() > self.deadline:
@@ -279,9 +289,12 @@ class _Search:
             self.pruned_feasibility += int(feas.size - feas.sum())
             src, kk, m, lev, rsk = src[feas], kk[feas], m[feas], lev[feas], rsk[feas]
             val = side.value[src] + vt[m, kk]
+            first = self._ub_one(table, new_layer, lev, val, rsk) + self.margin >= self.incumbent
+            n_first = int(first.sum())
+            src, kk, lev, val, rsk = src[first], kk[first], lev[first], val[first], rsk[first]
             ub = self._ub(table, new_layer, lev, val, rsk)
             good = ub + self.margin >= self.incumbent
-            self.pruned_bound += int(good.size - good.sum())
+            self.pruned_bound += int(first.size - n_first) + int(good.size - good.sum())
             parts.append((lev[good], val[good], rsk[good], ub[good], src[good],
                           kk[good].astype(self.choice_dtype)))
         self._finish_layer(side, new_layer, parts)
@@ -447,7 +460,7 @@ def solve_exact(
             upper_bound=None, message="unconstrained optimum meets the budget", info=info,
         )
     lams = np.unique(np.asarray(LAMBDA_FACTORS) * dual["lam"])
-    search = _Search(st, eps, eps_tol, lams, v_inc, scale, deadline, label_cap, progress)
+    search = _Search(st, eps, eps_tol, lams, dual["lam"], v_inc, scale, deadline, label_cap, progress)
     fwd = search.forward_start()
     bwd = search.backward_start()
     bar = None
