@@ -1,0 +1,273 @@
+"""Discrete benchmark: the paper's complete search against the exact solver over (n_e, N_e).
+
+Both methods solve the same class (rates ``j*h/n_e`` on ``N_e`` intervals, eqs. 11-14 of the
+paper) in the same process; complete search (``brute``) only where it fits (at most
+``--brute-max`` candidate profiles), the exact solver everywhere, with a time limit beyond
+which it returns a bracketed plan. Times are medians of repeats; speed-ups are ratios of
+medians measured in the same run.
+
+Instances (changes to the paper's window): ``paper`` (d0 = 50 m, eps = 0.95: the budget
+binds), ``d1_binds`` (d0 = 20 m, eps = 6: the profile runs down to D1) and ``d2_matters``
+(d0 = 115 m, eps = 0.2: the window starts beyond the safe distance D2).
+
+Writes into ``--out`` (default ``benchmarks/results/discrete``):
+``discrete.csv/.json`` (one row per instance, size and method: ``instance, n_e, N_e,
+candidates, method, seconds, value, status, upper_bound, gap, labels, repeats``),
+``discrete_ratios.csv/.json`` (brute/exact per size), ``discrete.md`` (the tables) and
+``discrete_time.png`` (time against ``(2 n_e + 1) ** N_e``, log-log).
+
+Usage: ``python benchmarks/discrete.py [--quick | --full] [--out DIR] [--time-limit S]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import statistics
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+if __package__ in (None, ""):  # run as a script: make the benchmarks package importable
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+import pandas as pd
+
+import optnav
+from benchmarks import markdown_table, write_rows
+
+DEFAULT_OUT = Path(__file__).resolve().parent / "results" / "discrete"
+
+INSTANCES: dict[str, dict[str, Any]] = {
+    "paper": {},
+    "d1_binds": {"d0": 20.0, "eps": 6.0},
+    "d2_matters": {"d0": 115.0, "eps": 0.2},
+}
+
+#: Sizes where both methods run (complete search only up to ``brute_max`` candidates).
+FULL_BOTH = [(2, 2), (2, 4), (3, 3), (2, 6), (3, 4), (4, 4), (3, 5), (5, 4), (4, 5), (5, 5),
+             (3, 7), (6, 5), (4, 6), (5, 6)]
+#: Sizes for the exact solver alone (the minute reach on the paper's window).
+FULL_EXACT = [(6, 6), (8, 8), (10, 10), (12, 12), (15, 10), (10, 15), (10, 20), (15, 15),
+              (20, 10), (20, 20), (25, 25), (30, 30), (40, 40), (25, 50), (50, 50)]
+QUICK_BOTH = [(2, 2), (3, 3), (4, 4)]
+QUICK_EXACT = [(6, 6)]
+
+
+def _timed(func: Any, repeats: int) -> tuple[float, Any]:
+    """Median seconds of ``repeats`` calls and the last result (or the exception raised)."""
+    times, result = [], None
+    for _ in range(max(1, repeats)):
+        t0 = time.perf_counter()
+        try:
+            result = func()
+        except optnav.InfeasibleError as exc:
+            result = exc
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times), result
+
+
+def _row(instance: str, n_e: int, N_e: int, method: str, seconds: float, result: Any,
+         repeats: int) -> dict[str, Any]:
+    row: dict[str, Any] = {
+        "instance": instance, "n_e": n_e, "N_e": N_e, "candidates": (2 * n_e + 1) ** N_e,
+        "method": method, "seconds": seconds, "repeats": repeats,
+    }
+    if isinstance(result, optnav.InfeasibleError):
+        row.update(value=math.nan, status="infeasible", upper_bound=math.nan, gap=math.nan,
+                   labels=0, min_risk=result.min_risk)
+        return row
+    plan: optnav.Plan = result
+    plan.verify()  # every plan the benchmark reports passed the independent evaluator
+    row.update(value=plan.value, status=str(plan.status), upper_bound=plan.upper_bound,
+               gap=plan.gap, labels=int(plan.info.get("labels", 0)) if method == "exact" else 0,
+               min_risk=math.nan)
+    return row
+
+
+def _repeats(seconds_once: float, quick: bool) -> int:
+    """More repeats for fast cases (medians), one for slow ones."""
+    if quick:
+        return 1 if seconds_once > 0.2 else 3
+    return 1 if seconds_once > 5 else (3 if seconds_once > 0.5 else 7)
+
+
+def run(
+    out: Path,
+    quick: bool,
+    *,
+    time_limit: float | None = None,
+    brute_max: int | None = None,
+    instances: tuple[str, ...] | None = None,
+) -> pd.DataFrame:
+    """Run the grid, write the tables and the figure into ``out``, return the rows.
+
+    Parameters
+    ----------
+    out : Path
+        Results folder (created if missing).
+    quick : bool
+        A few small sizes on the paper's window (seconds, for CI), else the full grid.
+    time_limit : float, optional
+        Seconds for each exact solve (default 60, quick 10): beyond it the plan is bracketed.
+    brute_max : int, optional
+        Largest class searched completely (default 2e6 candidates, quick 1e4).
+    instances : tuple of str, optional
+        A subset of :data:`INSTANCES` (default all; quick: the paper's window only).
+
+    Returns
+    -------
+    DataFrame
+        One row per (instance, size, method).
+    """
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    limit = time_limit if time_limit is not None else (10.0 if quick else 60.0)
+    bmax = brute_max if brute_max is not None else (10**4 if quick else 2 * 10**6)
+    names = instances or (("paper",) if quick else tuple(INSTANCES))
+    both = QUICK_BOTH if quick else FULL_BOTH
+    exact_only = QUICK_EXACT if quick else FULL_EXACT
+    rows: list[dict[str, Any]] = []
+    t_start = time.perf_counter()
+    for name in names:
+        problem = optnav.paper_problem(**INSTANCES[name])
+        sizes = list(both) + (list(exact_only) if name == "paper" or quick else exact_only[:3])
+        for n_e, N_e in sizes:
+            count = (2 * n_e + 1) ** N_e
+
+            def exact(n_e: int = n_e, N_e: int = N_e, p: optnav.DistanceProblem = problem) -> optnav.Plan:
+                return optnav.solve_discrete(p, n_e, N_e, method="exact", time_limit=limit)
+
+            first, _ = _timed(exact, 1)  # also warms caches
+            reps = _repeats(first, quick)
+            sec, res = _timed(exact, reps)
+            rows.append(_row(name, n_e, N_e, "exact", sec, res, reps))
+            if count <= bmax:
+
+                def brute(n_e: int = n_e, N_e: int = N_e,
+                          p: optnav.DistanceProblem = problem) -> optnav.Plan:
+                    return optnav.solve_discrete(p, n_e, N_e, method="brute", max_candidates=bmax)
+
+                first, _ = _timed(brute, 1)
+                reps = _repeats(first, quick)
+                sec, res = _timed(brute, reps)
+                rows.append(_row(name, n_e, N_e, "brute", sec, res, reps))
+            print(_progress_line(rows), file=sys.stderr, flush=True)
+    frame = pd.DataFrame(rows)
+    ratios = ratio_table(frame)
+    meta = {"quick": quick, "time_limit": limit, "brute_max": bmax,
+            "instances": {n: INSTANCES[n] for n in names},
+            "seconds_total": time.perf_counter() - t_start}
+    write_rows(out, "discrete", frame, meta=meta)
+    write_rows(out, "discrete_ratios", ratios, meta=meta)
+    from optnav.io import atomic_write
+
+    with atomic_write(out / "discrete.md") as fh:
+        fh.write(markdown(frame, ratios, meta))
+    plot(frame, out / "discrete_time.png")
+    return frame
+
+
+def _progress_line(rows: list[dict[str, Any]]) -> str:
+    r = rows[-1]
+    return (f"discrete: {r['instance']} ({r['n_e']}, {r['N_e']}) {r['method']}: "
+            f"{r['seconds']:.4g} s, {r['status']}")
+
+
+def ratio_table(frame: pd.DataFrame) -> pd.DataFrame:
+    """Per instance and size solved by both: medians, speed-up brute/exact, value agreement."""
+    keys = ["instance", "n_e", "N_e", "candidates"]
+    ex = frame[frame.method == "exact"].set_index(keys)
+    br = frame[frame.method == "brute"].set_index(keys)
+    common = ex.index.intersection(br.index)
+    out = pd.DataFrame({
+        "brute_s": br.loc[common, "seconds"],
+        "exact_s": ex.loc[common, "seconds"],
+    })
+    out["speedup"] = out.brute_s / out.exact_s
+    diff = (ex.loc[common, "value"] - br.loc[common, "value"]).abs() / br.loc[common, "value"].abs()
+    out["value_rel_diff"] = diff.fillna(0.0)  # both infeasible: nothing to compare
+    out["status"] = ex.loc[common, "status"]
+    return out.reset_index()
+
+
+def markdown(frame: pd.DataFrame, ratios: pd.DataFrame, meta: dict[str, Any]) -> str:
+    """The benchmark's tables as Markdown (also the README block)."""
+    ex = frame[frame.method == "exact"]
+    alone = ex[~ex.set_index(["instance", "n_e", "N_e"]).index.isin(
+        frame[frame.method == "brute"].set_index(["instance", "n_e", "N_e"]).index)]
+    cols = ["instance", "n_e", "N_e", "candidates", "seconds", "status", "value", "upper_bound",
+            "labels"]
+    mode = "--quick" if meta["quick"] else "--full"
+    text = [
+        f"_`python benchmarks/discrete.py {mode}`: exact time limit {meta['time_limit']:g} s, "
+        f"complete search up to {meta['brute_max']:.3g} candidates; medians of repeats in one "
+        f"process._", "",
+        "Complete search (brute) against the exact solver, same classes, same run:", "",
+        markdown_table(ratios, digits=4), "",
+        "Exact solver beyond complete search (labels = labels kept over all layers):", "",
+        markdown_table(alone[cols], digits=10) if len(alone) else "_none_", "",
+    ]
+    return "\n".join(text)
+
+
+def plot(frame: pd.DataFrame, path: Path) -> None:
+    """Seconds against the number of candidate profiles, log-log, one series per method."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from optnav.io import atomic_write
+
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    markers = {"paper": "o", "d1_binds": "s", "d2_matters": "^"}
+    colors = {"brute": "tab:red", "exact": "tab:blue"}
+    for (method, inst), grp in frame.groupby(["method", "instance"]):
+        grp = grp.sort_values("candidates")
+        ax.loglog(grp.candidates, grp.seconds, marker=markers.get(inst, "x"), linestyle="-",
+                  color=colors.get(method, "k"), alpha=0.8, label=f"{method}, {inst}")
+    brk = frame[frame.status == "bracketed"]
+    if len(brk):
+        ax.scatter(brk.candidates, brk.seconds, facecolors="none", edgecolors="k", s=90,
+                   label="bracketed (limit hit)")
+    ax.set_xlabel("candidate profiles $(2n_e+1)^{N_e}$")
+    ax.set_ylabel("seconds (median)")
+    ax.set_title("Discrete class: complete search vs exact solver")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    with atomic_write(path, "wb") as fh:
+        fig.savefig(fh, format="png", dpi=110)
+    plt.close(fig)
+
+
+def readme_block(out: Path) -> str:
+    """The ``discrete`` block of benchmarks/README.md: the tables and the figure."""
+    import os
+
+    here = Path(__file__).resolve().parent
+    rel = os.path.relpath(Path(out).resolve(), here)
+    text = (Path(out) / "discrete.md").read_text(encoding="utf-8")
+    return text + f"\n![time against candidates]({rel}/discrete_time.png)\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    size = parser.add_mutually_exclusive_group()
+    size.add_argument("--quick", action="store_true", help="a few small sizes (seconds)")
+    size.add_argument("--full", action="store_true", help="the published grid (default)")
+    parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help="results folder")
+    parser.add_argument("--time-limit", type=float, default=None, help="seconds per exact solve")
+    parser.add_argument("--brute-max", type=int, default=None, help="largest complete search")
+    parser.add_argument("--instance", action="append", choices=sorted(INSTANCES), default=None)
+    args = parser.parse_args(argv)
+    run(args.out, args.quick, time_limit=args.time_limit, brute_max=args.brute_max,
+        instances=tuple(args.instance) if args.instance else None)
+    print((args.out / "discrete.md").read_text(encoding="utf-8"))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
