@@ -106,6 +106,24 @@ def run(
     return cells
 
 
+def readme_block(out: Path) -> str:
+    """The block of benchmarks/README.md: rates, the cell tables, and the figures."""
+    import os
+
+    here = Path(__file__).resolve().parent
+    rel = os.path.relpath(Path(out).resolve(), here)
+    rates = pd.read_csv(Path(out) / "convergence_rates.csv")
+    text = (Path(out) / "convergence.md").read_text(encoding="utf-8").split("\n", 2)[2]
+    lines = ["Fitted log-log slopes of the gap V* − V (all instances):", "",
+             markdown_table(rates) if not rates.empty else "_no resolved gaps_", "", text, ""]
+    for name in INSTANCES:
+        for kind in ("loglog", "heatmap"):
+            png = Path(out) / f"convergence_{name}_{kind}.png"
+            if png.exists():
+                lines.append(f"![{name} {kind}]({rel}/{png.name})")
+    return "\n".join(lines) + "\n"
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     size = parser.add_mutually_exclusive_group()

@@ -28,6 +28,7 @@ No plotting here; figures are in :mod:`optnav.convergence_plots`.
 
 from __future__ import annotations
 
+import importlib
 import inspect
 import math
 import time
@@ -202,10 +203,11 @@ def continuous_bracket(
 
 def _continuous_solver() -> Callable[..., Plan] | None:
     try:
-        from .continuous import solve_continuous
+        module = importlib.import_module(f"{__package__}.continuous")
     except ImportError:
         return None
-    return solve_continuous  # type: ignore[no-any-return]
+    solver = getattr(module, "solve_continuous", None)
+    return solver if callable(solver) else None
 
 
 def _nested_status(small: pd.Series, big: pd.Series) -> str:

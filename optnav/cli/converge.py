@@ -22,7 +22,7 @@ def int_list(text: str) -> tuple[int, ...]:
     return values
 
 
-def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("converge", help="Theorem 1 study: V(n_e, N_e) against the continuous optimum")
     add_problem_arguments(p)
     p.add_argument("--n-e", dest="n_e", type=int_list, default=(1, 2, 4, 8),

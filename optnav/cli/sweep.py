@@ -19,7 +19,7 @@ def float_list(text: str) -> tuple[float, ...]:
     return values
 
 
-def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("sweep", help="parallel sweeps on Dask: scenario seeds or (n_e, N_e, eps) grids")
     p.add_argument("kind", choices=("scenario", "grid"), help="what to sweep")
     p.add_argument("--scenarios", type=int_list, default=(2, 3), help="scenario numbers (default 2,3)")

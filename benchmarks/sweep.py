@@ -1,0 +1,103 @@
+"""Sweep benchmark: Monte Carlo runs of Scenario III, serially and on a 2-worker Dask cluster.
+
+Both executions run the same seeded tasks in the same process (the serial one is the
+baseline), so the table reports the wall clock of each, the per-run cost and the speed-up
+ratio, and checks that both gave the same rows. ``--full`` is the issue's target size: 1000
+runs of Scenario III (target: at most 5 minutes on the 2-core machine). The serial baseline is
+timed on a subset (``baseline_runs``) and its per-run cost compared with the cluster's.
+
+Usage: ``python benchmarks/sweep.py [--quick | --full] [--out DIR] [--runs N]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+if __package__ in (None, ""):  # run as a script: make the benchmarks package importable
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+import pandas as pd
+
+from benchmarks import DEFAULT_OUT, write_rows
+from optnav.sweep import sweep, write_table
+
+VOLATILE = ("seconds", "planning_seconds")
+
+
+def run(out: Path, quick: bool, *, runs: int | None = None, baseline_runs: int | None = None,
+        batch_size: int = 50, n_workers: int = 2) -> list[dict[str, Any]]:
+    """Time ``runs`` Scenario III runs on a local cluster against a serial baseline.
+
+    Returns
+    -------
+    list of dict
+        One row per execution: ``how, runs, seconds, seconds_per_run, speedup_vs_serial``.
+    """
+    n = runs if runs is not None else (16 if quick else 1000)
+    base_n = baseline_runs if baseline_runs is not None else (n if quick else 50)
+    batch = min(batch_size, max(1, n // (2 * n_workers))) if quick else batch_size
+    t0 = time.perf_counter()
+    serial = sweep("scenario", scenarios=(3,), seeds=base_n, batch_size=batch, scheduler="serial",
+                   progress=False)
+    serial_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    dask = sweep("scenario", scenarios=(3,), seeds=n, batch_size=batch, n_workers=n_workers,
+                 progress=not quick)
+    dask_s = time.perf_counter() - t0
+    same = dask.head(base_n).drop(columns=list(VOLATILE)).equals(
+        serial.drop(columns=list(VOLATILE)))
+    write_table(dask, Path(out) / ("sweep_scenario3.csv"))
+    per_serial = serial_s / base_n
+    per_dask = dask_s / n
+    rows = [
+        {"how": "serial", "runs": base_n, "seconds": serial_s, "seconds_per_run": per_serial,
+         "speedup_vs_serial": 1.0, "identical_rows": True, "batch_size": batch},
+        {"how": dask.attrs["how"], "runs": n, "seconds": dask_s, "seconds_per_run": per_dask,
+         "speedup_vs_serial": per_serial / per_dask, "identical_rows": bool(same),
+         "batch_size": batch},
+    ]
+    write_rows(out, "sweep", rows, meta={"scenario": 3, "quick": quick, "n_workers": n_workers,
+                                          "includes_cluster_start": True})
+    _plot(pd.DataFrame(rows), Path(out) / "sweep.png")
+    return rows
+
+
+def _plot(frame: pd.DataFrame, path: Path) -> None:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    from optnav.io import atomic_write
+
+    fig = Figure(figsize=(5, 3.2), layout="constrained")
+    FigureCanvasAgg(fig)
+    ax = fig.subplots()
+    ax.bar(frame["how"] + "\n(" + frame["runs"].astype(str) + " runs)", frame["seconds_per_run"])
+    ax.set_ylabel("wall-clock seconds per run")
+    ax.set_title("Scenario III Monte Carlo: per-run cost")
+    with atomic_write(path, "wb") as fh:
+        fig.savefig(fh, format="png", dpi=110)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    size = parser.add_mutually_exclusive_group()
+    size.add_argument("--quick", action="store_true")
+    size.add_argument("--full", action="store_true")
+    parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
+    parser.add_argument("--runs", type=int, default=None)
+    parser.add_argument("--baseline-runs", type=int, default=None)
+    args = parser.parse_args(argv)
+    rows = run(args.out, args.quick, runs=args.runs, baseline_runs=args.baseline_runs)
+    for r in rows:
+        print(f"{r['how']:<10} {r['runs']:5d} runs {r['seconds']:8.1f} s "
+              f"{r['seconds_per_run']:.3f} s/run  x{r['speedup_vs_serial']:.2f}  "
+              f"identical={r['identical_rows']}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
