@@ -1,0 +1,34 @@
+"""The discrete benchmark's --quick mode runs end to end (so it cannot rot)."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from pathlib import Path
+
+import pandas as pd
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from benchmarks import discrete  # noqa: E402
+
+
+def test_quick_benchmark_writes_consistent_results(tmp_path):
+    assert discrete.main(["--quick", "--out", str(tmp_path)]) == 0
+    rows = pd.read_csv(tmp_path / "discrete.csv")
+    for col in ["instance", "n_e", "N_e", "candidates", "method", "seconds", "value", "status",
+                "upper_bound"]:
+        assert col in rows.columns
+    assert set(rows.method) == {"brute", "exact"}
+    assert (rows.candidates == (2 * rows.n_e + 1) ** rows.N_e).all()
+    ratios = pd.read_csv(tmp_path / "discrete_ratios.csv")
+    assert len(ratios) >= 3
+    assert (ratios.value_rel_diff <= 1e-12).all()  # both methods found the same optimum
+    assert (ratios.speedup > 0).all() and ratios.speedup.map(math.isfinite).all()
+    meta = json.loads((tmp_path / "discrete.json").read_text())
+    assert meta["environment"]["versions"]["optnav"]
+    assert (tmp_path / "discrete_time.png").stat().st_size > 1000
+    block = discrete.readme_block(tmp_path)
+    assert "speedup" in block and "discrete_time.png" in block
