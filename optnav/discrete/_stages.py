@@ -17,6 +17,7 @@ risk) forward and backward, and shortest-risk paths forward and backward.
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 from numpy.typing import NDArray
@@ -299,8 +300,18 @@ def build_stages(problem: DistanceProblem, n_e: int, N_e: int) -> StageTables:
     """
     tau = problem.T / N_e
     step = (problem.h / n_e) * tau
+    # Refuse oversized classes before allocating anything: the levels at or above D1 number
+    # n_e*N_e - L_low + 1 (up to rounding of L_low by one), each with 2*n_e + 1 rates.
+    top = n_e * N_e
+    L_low = max(-top, math.ceil((problem.D1 * (1 - DISTANCE_SLACK) - problem.d0) / step))
+    if (top - L_low) * (2 * n_e + 1) > MAX_TABLE_ENTRIES:
+        raise ProblemTooLargeError(
+            "stage-table entries", (top - L_low + 1) * (2 * n_e + 1), MAX_TABLE_ENTRIES,
+            f"the lattice has about {top - L_low + 1} levels x {2 * n_e + 1} rates; "
+            "use a coarser class or the continuous solver",
+        )
     L_all = np.arange(-n_e * N_e, n_e * N_e + 1)
-    D_all = problem.d0 + L_all * step
+    D_all: FloatArray = np.asarray(problem.d0 + L_all * step, dtype=np.float64)
     keep = D_all >= problem.D1 * (1 - DISTANCE_SLACK)
     keep[L_all == 0] = True  # d0 >= D1 is validated; never lose the start to rounding
     first = int(np.argmax(keep))  # levels above D1 form a contiguous top range

@@ -266,7 +266,7 @@ class _Search:
         table = self.G if forward else self.F
         budget = self.eps_tol * (1 + 1e-14)
         block = max(1, _BLOCK // max(n, 1))  # rates per vectorised block
-        parts = []
+        parts: list[tuple[Any, ...]] = []
         for k0 in range(0, K, block):
             self._check_limits(sum(p[0].size for p in parts))
             ks = np.arange(k0, min(K, k0 + block))
