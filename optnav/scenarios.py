@@ -108,6 +108,9 @@ class ScenarioConfig:
         Speed reserve of that bound, m/s.
     tracking : TrackingConfig or None
         Acceleration-limited speed tracking (None = NL2 speeds applied directly).
+    distance_feedback : float
+        Gain ``k`` (1/s) of an optional correction ``e + k (D - d)`` of NL2's rate (0 = the
+        paper's open-loop NL2 within a window).
     """
 
     name: str = "Scenario I"
@@ -144,6 +147,7 @@ class ScenarioConfig:
     speed_feasible: bool = False
     rate_margin: float = 0.0
     tracking: TrackingConfig | None = None
+    distance_feedback: float = 0.0
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -151,7 +155,14 @@ class ScenarioConfig:
             set_(self, name, _num(name, getattr(self, name)))
         for name in ("T", "D1", "D2", "h", "p", "auv_speed", "noise_period", "dt", "record_dt"):
             set_(self, name, _num(name, getattr(self, name), positive=True))
-        for name in ("t0", "usv_speed_noise_var", "wave_amplitude", "boundary_layer", "rate_margin"):
+        for name in (
+            "t0",
+            "usv_speed_noise_var",
+            "wave_amplitude",
+            "boundary_layer",
+            "rate_margin",
+            "distance_feedback",
+        ):
             set_(self, name, _num(name, getattr(self, name), nonneg=True))
         if self.usv_speed is not None:
             set_(self, "usv_speed", _num("usv_speed", self.usv_speed))

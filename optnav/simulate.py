@@ -294,6 +294,7 @@ def simulate(
     Zlo, Zhi = -cfg.auv.Z_max, -cfg.auv.Z_min
     v = cfg.auv_speed
     phi = cfg.boundary_layer
+    kfb = cfg.distance_feedback
     xa, ya, za = cfg.auv_position
     tha = math.radians(cfg.auv_heading_deg)
     xs, ys, _zs = cfg.usv_position
@@ -457,12 +458,14 @@ def simulate(
 
         if in_window:
             e_now = e_steps[jl]
-            if e_now == 0.0:
+            # NL2 (eq. 15); with distance_feedback > 0 the rate also corrects the drift D - d
+            e_cmd = e_now + kfb * (D_now - d) if kfb > 0 else e_now
+            if e_cmd == 0.0:
                 v_cmd = v
             elif abs(s_al) > 1e-9:
-                v_cmd = v + e_now * d / s_al
+                v_cmd = v + e_cmd * d / s_al
             else:
-                v_cmd = math.copysign(math.inf, e_now * side_w)
+                v_cmd = math.copysign(math.inf, e_cmd * side_w)
         else:
             e_now = math.nan if window < 0 else 0.0
             v_cmd = v_align if window < 0 else v
