@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any, Protocol, runtime_checkable
 
 from .errors import InvalidParameterError
@@ -171,7 +171,7 @@ class MissionBudget:
 #: The default policy (see the module docstring for why).
 DEFAULT_POLICY = FractionEps(0.5)
 
-_KINDS = {
+_KINDS: dict[str, tuple[Callable[..., EpsPolicy], str]] = {
     "fixed": (FixedEps, "eps"),
     "fraction": (FractionEps, "fraction"),
     "mission": (MissionBudget, "total"),
@@ -195,7 +195,7 @@ def policy_from_spec(spec: str | Mapping[str, Any] | EpsPolicy) -> EpsPolicy:
             raise InvalidParameterError("eps_policy", spec, f"policy must be one of {sorted(_KINDS)}")
         cls, _ = _KINDS[name]
         try:
-            return cls(**data)  # type: ignore[no-any-return]
+            return cls(**data)
         except TypeError as exc:
             raise InvalidParameterError("eps_policy", spec, f"has invalid keys ({exc})") from exc
     if isinstance(spec, str):
@@ -206,12 +206,12 @@ def policy_from_spec(spec: str | Mapping[str, Any] | EpsPolicy) -> EpsPolicy:
             )
         cls, _ = _KINDS[name]
         if not value:
-            return cls()  # type: ignore[no-any-return]
+            return cls()
         try:
             number = float(value)
         except ValueError as exc:
             raise InvalidParameterError("eps_policy", spec, "value after ':' must be a number") from exc
-        return cls(number)  # type: ignore[no-any-return]
+        return cls(number)
     if isinstance(spec, EpsPolicy):
         return spec
     raise InvalidParameterError("eps_policy", spec, "must be a policy, a 'name:value' string or a dict")

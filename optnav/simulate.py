@@ -176,7 +176,7 @@ def _resolve_planner(planner: str, notes: list[str]) -> str:
         return "brute"
     if planner == "continuous":
         try:
-            from .continuous import solve_continuous  # noqa: F401
+            from .continuous import solve_continuous  # type: ignore[attr-defined,unused-ignore]  # noqa: F401
         except ImportError as exc:
             raise InvalidParameterError(
                 "planner",
@@ -188,9 +188,10 @@ def _resolve_planner(planner: str, notes: list[str]) -> str:
 
 def _solve(problem: DistanceProblem, planner: str, n_e: int, N_e: int, options: dict[str, Any]) -> Plan:
     if planner == "continuous":
-        from .continuous import solve_continuous
+        from .continuous import solve_continuous  # type: ignore[attr-defined,unused-ignore]
 
-        return solve_continuous(problem, **options)  # type: ignore[no-any-return]
+        plan: Plan = solve_continuous(problem, **options)
+        return plan
     from .discrete import solve_discrete
 
     return solve_discrete(problem, n_e, N_e, method=planner, **options)

@@ -8,7 +8,7 @@ import sys
 from .simulate import add_run_arguments, overrides_from_args
 
 
-def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg,unused-ignore]
     p = sub.add_parser("reproduce", help="reproduce the paper's section 5: report.md with every figure")
     p.add_argument("--out", required=True, help="output folder (report.md, one sub-folder per run)")
     add_run_arguments(p)

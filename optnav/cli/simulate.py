@@ -48,7 +48,7 @@ def overrides_from_args(args: argparse.Namespace) -> dict[str, Any]:
     return out
 
 
-def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg,unused-ignore]
     p = sub.add_parser("simulate", help="simulate one scenario of the paper (closed loop, NL1/NL2)")
     p.add_argument("--scenario", type=int, default=1, choices=(1, 2, 3), help="paper scenario (default 1)")
     p.add_argument("--out", required=True, help="output folder (timeseries.csv, summary.json, PNGs)")
