@@ -222,6 +222,58 @@ def run(out: Path, quick: bool) -> list[dict[str, Any]]:
     return rows
 
 
+def readme_block(out: Path) -> str:
+    """Compact Markdown of ``out/simulation.csv`` for the harness's README block."""
+    import pandas as pd
+
+    from benchmarks import markdown_table
+
+    frame = pd.read_csv(Path(out) / "simulation.csv")
+    parts = []
+    views = {
+        "timing": ["planner", "dt", "repeats", "seconds", "planning_seconds", "ratio_to_target"],
+        "dt": ["dt", "tracking_error_max", "tracking_error_rms", "max_abs_rate", "seconds"],
+        "offset": [
+            "offset",
+            "speed_feasible",
+            "rho_t0",
+            "time_saturated",
+            "tracking_error_max",
+            "messages_nl1_nl2",
+        ],
+        "tracking": [
+            "a_max",
+            "tracking_error_max",
+            "tracking_error_rms",
+            "messages_nl1_nl2",
+            "qp_mean_iterations",
+            "qp_us_per_solve",
+        ],
+    }
+    for study, cols in views.items():
+        sub = frame[frame.study == study][cols]
+        if len(sub):
+            parts += [f"**{study}**", "", markdown_table(sub)]
+    noise = frame[frame.study == "noise"]
+    if len(noise):
+        agg = (
+            noise.groupby(["scenario", "speed_feasible"])
+            .agg(
+                seeds=("seed", "count"),
+                message_gain=("message_gain", "mean"),
+                min_distance=("min_distance", "min"),
+                time_saturated=("time_saturated", "mean"),
+            )
+            .reset_index()
+        )
+        parts += ["**noise** (mean over seeds; min distance is the minimum)", "", markdown_table(agg)]
+    import os
+
+    rel = os.path.relpath(Path(out).resolve(), Path(__file__).resolve().parent)
+    parts.append(f"![simulation.png]({rel}/simulation.png)")
+    return "\n".join(parts) + "\n"
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     mode = parser.add_mutually_exclusive_group()
