@@ -200,6 +200,9 @@ def markdown(frame: pd.DataFrame, ratios: pd.DataFrame, meta: dict[str, Any]) ->
     cols = ["instance", "n_e", "N_e", "candidates", "seconds", "status", "value", "upper_bound",
             "labels"]
     mode = "--quick" if meta["quick"] else "--full"
+    ratios = ratios.assign(candidates=[f"{float(c):.4g}" for c in ratios.candidates])
+    alone = alone.assign(candidates=[f"{float(c):.3g}" for c in alone.candidates],
+                         seconds=[f"{x:.4g}" for x in alone.seconds])
     text = [
         f"_`python benchmarks/discrete.py {mode}`: exact time limit {meta['time_limit']:g} s, "
         f"complete search up to {meta['brute_max']:.3g} candidates; medians of repeats in one "
