@@ -58,18 +58,38 @@ def _title(result: SimulationResult, what: str) -> str:
 
 
 def plot_headings(result: SimulationResult) -> Figure:
-    """Headings of both vehicles (degrees) with ``theta0``."""
-    c = result.columns
-    fig = _figure(7.0, 5.0)
-    axes = fig.subplots(2, 1, sharex=True)
-    for ax, key, label in ((axes[0], "theta_auv", "AUV"), (axes[1], "theta_usv", "USV")):
-        ax.plot(c["t"], np.degrees(c[key]), lw=0.8, label=f"{label} heading")
-        ax.axhline(result.config.theta0_deg, color="k", ls="--", lw=0.7, label=r"$\theta_0$")
-        ax.axvline(result.config.t0, color="0.6", ls=":", lw=0.7)
+    """Headings of both vehicles (degrees) with ``theta0``; right: zoom on the sign law's chattering.
+
+    Drawn from the full-resolution traces (every integrator step), so the two-step chattering
+    of the discrete sign law (amplitude ``W_max dt``) is visible in the zoom.
+    """
+    tr = result.traces or {
+        "t": result.columns["t"],
+        "theta_auv": result.columns["theta_auv"],
+        "theta_usv": result.columns["theta_usv"],
+    }
+    t = tr["t"]
+    cfg = result.config
+    fig = _figure(10.0, 5.5)
+    axes = fig.subplots(2, 2, sharex="col", width_ratios=(2.2, 1.0))
+    zoom = (t >= cfg.t0 - 0.5) & (t <= cfg.t0 + 0.5)
+    for row, (key, label) in enumerate((("theta_auv", "AUV"), ("theta_usv", "USV"))):
+        deg = np.degrees(tr[key])
+        ax = axes[row, 0]
+        ax.plot(t, deg, lw=0.8, label=f"{label} heading")
+        ax.axhline(cfg.theta0_deg, color="k", ls="--", lw=0.7, label=r"$\theta_0$")
+        ax.axvline(cfg.t0, color="0.6", ls=":", lw=0.7)
         ax.set_ylabel("heading (deg)")
         ax.legend(loc="lower right", fontsize=8)
-    axes[0].set_title(_title(result, "heading angles"))
-    axes[1].set_xlabel("t (s)")
+        az = axes[row, 1]
+        az.plot(t[zoom], deg[zoom] - cfg.theta0_deg, lw=0.6)
+        band = math.degrees((cfg.auv.W_max if row == 0 else cfg.usv.W_max) * cfg.dt)
+        az.set_ylim(-3 * band, 3 * band)
+        az.set_ylabel(r"$\theta - \theta_0$ (deg)")
+        az.set_title(f"{label}: chattering, dt = {cfg.dt:g} s", fontsize=9)
+    axes[0, 0].set_title(_title(result, "heading angles"))
+    axes[1, 0].set_xlabel("t (s)")
+    axes[1, 1].set_xlabel("t (s)")
     return fig
 
 

@@ -98,6 +98,10 @@ class SimulationResult:
         Full-resolution statistics (see :meth:`summary`).
     notes : list of str
         Fallbacks and other remarks.
+    traces : dict of str to (n_steps + 1,) ndarray
+        Full-resolution traces at every integrator step: ``t``, ``theta_auv``, ``theta_usv``
+        (rad), ``d``, ``D_plan`` (m). The recorded table can alias the sign law's two-step
+        chattering; these cannot.
     """
 
     config: ScenarioConfig
@@ -107,6 +111,7 @@ class SimulationResult:
     windows: list[dict[str, Any]]
     stats: dict[str, Any]
     notes: list[str]
+    traces: dict[str, FloatArray] = dataclasses.field(default_factory=dict)
 
     def to_frame(self) -> Any:
         """The recorded table as a :class:`pandas.DataFrame` (columns :data:`COLUMNS`)."""
@@ -313,6 +318,8 @@ def simulate(
     n_rec = n_steps // rec_every + 1
     rec = {k: np.full(n_rec, np.nan) for k in COLUMNS}
     d_full = np.empty(n_steps + 1)
+    tha_full = np.empty(n_steps + 1)
+    ths_full = np.empty(n_steps + 1)
     dplan_full = np.full(n_steps + 1, np.nan)
     sat_steps = 0
     sat_steps_nl1 = 0
@@ -345,6 +352,8 @@ def simulate(
         bx, by = xb - xa, yb - ya
         d_b = math.sqrt(bx * bx + by * by + rz * rz)
         d_full[i] = d
+        tha_full[i] = tha
+        ths_full[i] = ths
 
         # -- window start: measure, budget, plan -------------------------------------------------
         if i >= i_t0 and (i - i_t0) % win_steps == 0 and (i - i_t0) // win_steps < cfg.K:
@@ -617,8 +626,22 @@ def simulate(
     if tracker is not None:
         stats["tracking_qp"] = tracker.stats()
     stats["seconds"] = time.perf_counter() - wall0
+    traces = {
+        "t": np.arange(n_steps + 1) * dt,
+        "theta_auv": tha_full,
+        "theta_usv": ths_full,
+        "d": d_full,
+        "D_plan": dplan_full,
+    }
     return SimulationResult(
-        config=cfg, seed=int(seed), planner=planner, columns=rec, windows=windows, stats=stats, notes=notes
+        config=cfg,
+        seed=int(seed),
+        planner=planner,
+        columns=rec,
+        windows=windows,
+        stats=stats,
+        notes=notes,
+        traces=traces,
     )
 
 
