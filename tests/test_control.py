@@ -246,3 +246,26 @@ def test_tracking_qp_respects_acceleration_and_matches_cvxpy():
     assert tr.stats()["solves"] == 6
     with pytest.raises(optnav.InvalidParameterError):
         TrackingConfig(a_max=0.0)
+
+
+@settings(derandomize=True, max_examples=100, deadline=None)
+@given(
+    st.floats(-60.0, 60.0),
+    st.floats(-30.0, 30.0),
+    st.floats(-20.0, 0.0),
+    st.floats(0.0, 2 * math.pi),
+    st.floats(-0.3, 0.3),
+)
+def test_nl2_gives_dd_dt_equal_e(along, cross, z, theta0, e):
+    if abs(along) < 1.0:
+        return  # near abeam the command is huge; covered by the rate bound
+    u = np.array([math.cos(theta0), math.sin(theta0), 0.0])
+    n = np.array([-math.sin(theta0), math.cos(theta0), 0.0])
+    p_auv = np.array([3.0, -2.0, z])
+    p_usv = p_auv + along * u + cross * n
+    p_usv[2] = 0.0
+    vs = float(nl2_speed(p_auv, p_usv, theta0, 1.7, e))
+    d0 = np.linalg.norm(p_usv - p_auv)
+    tau = 1e-6
+    d1 = np.linalg.norm(p_usv + vs * tau * u - p_auv - 1.7 * tau * u)
+    assert (d1 - d0) / tau == pytest.approx(e, abs=1e-5)

@@ -246,3 +246,14 @@ def test_cli_reproduce_writes_report(tmp_path):
     for line in text.splitlines():
         if line.startswith("!["):
             assert (out / line.split("](")[1][:-1]).exists()
+
+
+def test_mission_budget_carries_unused_risk_forward():
+    total = 4.0
+    res = optnav.simulate(optnav.scenario(2, K=3, dt=0.05, eps_policy=f"mission:{total}"), seed=2)
+    spent = 0.0
+    for k, w in enumerate(res.windows):
+        share = (total - spent) / (3 - k)
+        assert w["eps"] == pytest.approx(min(max(share, w["r_min"] * (1 + 1e-9)), w["r_max"]), rel=1e-12)
+        spent += w["risk_realised"]
+    assert spent > 0
