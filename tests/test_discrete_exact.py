@@ -81,8 +81,10 @@ def instances(draw):
         d0 = D1 + draw(st.floats(0.0, 100.0))
         h = draw(st.floats(0.05, 1.5))
     N = draw(st.integers(1, 30))
-    # budgets around the natural scale T*C(d0), infeasible ones included
-    eps = max(1e-6, draw(st.floats(0.02, 1.5)) * T / d0)
+    # budgets around the natural scale T*C(d0), infeasible ones included; generous ones
+    # when D1 should bind (staying at D1 costs about T/D1)
+    factor = draw(st.floats(0.5, 2.0) if regime == "D1 binds" else st.floats(0.02, 1.5))
+    eps = max(1e-6, factor * T / d0)
     reception = draw(st.sampled_from(
         [optnav.ReciprocalReception(1.2), optnav.ReciprocalReception(0.3),
          optnav.ExponentialReception(1.0, 40.0)]))
@@ -122,7 +124,7 @@ def test_random_instances_cover_both_outcomes_and_binding_constraints():
             seen["D2"] += 1
 
     probe()
-    assert all(v > 0 for v in seen.values()), seen
+    assert all(v >= 5 for v in seen.values()), seen
 
 
 @pytest.mark.parametrize("n_e, N_e", [(2, 6), (3, 5), (5, 4), (7, 3)])
