@@ -262,3 +262,12 @@ def test_beyond_complete_search_matches_finer_dual_bound():
     assert fine.value <= fine.info["dual_bound"]
     for sub in [(4, 8), (8, 4), (2, 8)]:
         assert optnav.solve_discrete(prob, *sub, method="exact").value <= fine.value * (1 + 1e-12)
+
+
+def test_progress_bar_does_not_change_the_answer(capsys):
+    prob = optnav.paper_problem()
+    quiet = optnav.solve_discrete(prob, 6, 6, method="exact")
+    shown = optnav.solve_discrete(prob, 6, 6, method="exact", progress=True)
+    assert shown.value == quiet.value
+    np.testing.assert_array_equal(shown.rates, quiet.rates)
+    assert capsys.readouterr().out == ""  # the bar goes to stderr only
