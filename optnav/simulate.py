@@ -386,6 +386,7 @@ def simulate(
                     status="retreat",
                     note=f"measured d={d:.3f} < D1: retreat at +h",
                 )
+                notes.append(f"window {window}: {info['note']}")
                 eps_now = math.nan
             else:
                 rb = None

@@ -257,3 +257,12 @@ def test_mission_budget_carries_unused_risk_forward():
         assert w["eps"] == pytest.approx(min(max(share, w["r_min"] * (1 + 1e-9)), w["r_max"]), rel=1e-12)
         spent += w["risk_realised"]
     assert spent > 0
+
+
+def test_window_starting_below_D1_retreats():
+    res = optnav.simulate(optnav.scenario(1, D1=60.0, K=2, dt=0.05))
+    first = res.windows[0]
+    assert first["status"] == "retreat" and first["d0"] < 60.0
+    assert "retreat" in res.notes[0]
+    assert res.windows[1]["d0"] == pytest.approx(first["d0"] + 0.3 * 50.0, abs=0.05)
+    assert res.windows[1]["status"] == "optimal"
