@@ -43,7 +43,7 @@ INSTANCES: dict[str, dict[str, Any]] = {
 }
 
 QUICK_GRID = {"n_e": (1, 2, 4), "N_e": (1, 2, 5)}
-FULL_GRID = {"n_e": (1, 2, 4, 8), "N_e": (1, 2, 5, 10, 25, 50)}
+FULL_GRID = {"n_e": (1, 2, 4, 8, 16), "N_e": (1, 2, 5, 10, 25, 50, 100, 200)}
 
 
 def run(

@@ -37,16 +37,18 @@ def run(out: Path, quick: bool, *, runs: int | None = None, baseline_runs: int |
     list of dict
         One row per execution: ``how, runs, seconds, seconds_per_run, speedup_vs_serial``.
     """
-    n = runs if runs is not None else (16 if quick else 1000)
+    n = runs if runs is not None else (8 if quick else 1000)
+    # quick: two windows at a coarser step, so that CI spends its seconds on the machinery
+    overrides = {"K": 2, "dt": 0.05, "record_dt": 0.5} if quick else {}
     base_n = baseline_runs if baseline_runs is not None else (n if quick else 50)
     batch = min(batch_size, max(1, n // (2 * n_workers))) if quick else batch_size
     t0 = time.perf_counter()
     serial = sweep("scenario", scenarios=(3,), seeds=base_n, batch_size=batch, scheduler="serial",
-                   progress=False)
+                   overrides=overrides, progress=False)
     serial_s = time.perf_counter() - t0
     t0 = time.perf_counter()
     dask = sweep("scenario", scenarios=(3,), seeds=n, batch_size=batch, n_workers=n_workers,
-                 progress=not quick)
+                 overrides=overrides, progress=not quick)
     dask_s = time.perf_counter() - t0
     same = dask.head(base_n).drop(columns=list(VOLATILE)).equals(
         serial.drop(columns=list(VOLATILE)))
@@ -61,7 +63,7 @@ def run(out: Path, quick: bool, *, runs: int | None = None, baseline_runs: int |
          "batch_size": batch},
     ]
     write_rows(out, "sweep", rows, meta={"scenario": 3, "quick": quick, "n_workers": n_workers,
-                                          "includes_cluster_start": True})
+                                          "overrides": overrides, "includes_cluster_start": True})
     _plot(pd.DataFrame(rows), Path(out) / "sweep.png")
     return rows
 
