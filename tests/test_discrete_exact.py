@@ -176,9 +176,11 @@ def test_bracketed_under_limits_has_a_valid_bound(options):
 
 
 def test_bracketed_bound_is_tight_on_paper_instance():
-    """The dual bound is within 1e-3 relative of the optimum (NOTES.md: tiny duality gap)."""
+    """Stopped right after the Lagrangian dual (a label cap of 1), the bound is within 1e-3
+    relative of the optimum (NOTES.md: tiny duality gap)."""
     prob = optnav.paper_problem()
-    plan = optnav.solve_discrete(prob, 6, 6, method="exact", time_limit=1e-9)
+    plan = optnav.solve_discrete(prob, 6, 6, method="exact", max_labels=1)
+    assert plan.status is optnav.Status.BRACKETED
     exact = optnav.solve_discrete(prob, 6, 6, method="exact")
     assert exact.value <= plan.upper_bound < exact.value * (1 + 1e-3)
     assert plan.info["dual_bound"] >= exact.value

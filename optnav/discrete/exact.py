@@ -136,6 +136,7 @@ class _Search:
         deadline: float,
         max_labels: int,
         progress: Any,
+        min_risk_suffix: FloatArray,
     ) -> None:
         self.st = st
         self.eps = eps
@@ -147,7 +148,7 @@ class _Search:
         self.G = np.ascontiguousarray(self.Gt.score.transpose(1, 2, 0))
         self.F = np.ascontiguousarray(self.Ft.score.transpose(1, 2, 0))
         self.lead = int(np.argmin(np.abs(lams - lam_star)))  # a first, cheap filter
-        self.Rsuf, _ = st.min_risk_backward()
+        self.Rsuf = min_risk_suffix
         self.Rpre = st.min_risk_forward()
         self.incumbent = incumbent
         self.incumbent_path: list[int] | None = None  # set when the search improves on it
@@ -345,24 +346,35 @@ class _Search:
         return best, bf, bb
 
 
-def _dual(st: StageTables, eps: float, eps_tol: float) -> dict[str, Any]:
+def _dual(st: StageTables, eps: float, eps_tol: float, min_choice: IntArray,
+          deadline: float) -> dict[str, Any]:
     """Minimise the Lagrangian dual ``g(lam) = max_path [value - lam*(risk - eps)]`` exactly.
 
     ``g`` is the upper envelope of one line per path; starting from the best unconstrained path
     (risk above ``eps``) and the least-risk path (feasible), each step evaluates ``g`` by dynamic
     programming at the intersection of the current two lines and keeps the new path on the
-    side of ``eps`` it falls; it stops when the new path lies on the intersection.
+    side of ``eps`` it falls; it stops when the new path lies on the intersection (or at the
+    deadline: every ``g`` evaluated is a valid bound).
+
+    Parameters
+    ----------
+    min_choice : (N_e, M) int ndarray
+        First edges of least-risk completions (from :meth:`StageTables.min_risk_backward`).
+    deadline : float
+        ``time.perf_counter()`` value after which no further step is started.
 
     Returns
     -------
     dict
-        ``lam`` (best multiplier), ``bound`` (smallest ``g`` evaluated, before rounding margin),
-        ``incumbent`` (rate indices, value, risk of the best feasible path seen), ``steps``.
+        ``lam`` (multiplier of the smallest ``g``), ``bound`` (that ``g``, before the rounding
+        margin), ``incumbent`` (rate indices, value, risk of the best feasible path seen),
+        ``steps``, ``optimal`` (the unconstrained optimum is feasible), ``stopped``.
     """
     ks0, v0, r0 = st.lagrangian_path(0.0)
     if r0 <= eps_tol:
-        return {"lam": 0.0, "bound": v0, "incumbent": (ks0, v0, r0), "steps": 1, "optimal": True}
-    _, choice = st.min_risk_backward()
+        return {"lam": 0.0, "bound": v0, "incumbent": (ks0, v0, r0), "steps": 1, "optimal": True,
+                "stopped": False}
+    choice = min_choice
     ksm = np.empty(st.N_e, dtype=np.int64)
     m = st.start
     for i in range(st.N_e):
@@ -371,15 +383,19 @@ def _dual(st: StageTables, eps: float, eps_tol: float) -> dict[str, Any]:
     vm, rm, _ = st.path_totals(ksm)
     inc = (ksm, vm, rm)
     lo, hi = (v0, r0), (vm, rm)
-    bound, lam, steps = v0, 0.0, 1
+    bound, best_lam, steps, stopped = v0, 0.0, 1, False
     for _ in range(200):
         if lo[1] - hi[1] <= 0:
+            break
+        if time.perf_counter() > deadline:
+            stopped = True
             break
         lam = max(0.0, (lo[0] - hi[0]) / (lo[1] - hi[1]))
         ks, v, r = st.lagrangian_path(lam)
         steps += 1
         g = v - lam * (r - eps)
-        bound = min(bound, g)
+        if g < bound:
+            bound, best_lam = g, lam
         if r <= eps_tol and v > inc[1]:
             inc = (ks, v, r)
         line = hi[0] - lam * (hi[1] - eps)
@@ -389,7 +405,8 @@ def _dual(st: StageTables, eps: float, eps_tol: float) -> dict[str, Any]:
             lo = (v, r)
         else:
             hi = (v, r)
-    return {"lam": lam, "bound": bound, "incumbent": inc, "steps": steps, "optimal": False}
+    return {"lam": best_lam, "bound": bound, "incumbent": inc, "steps": steps, "optimal": False,
+            "stopped": stopped}
 
 
 def solve_exact(
@@ -434,11 +451,11 @@ def solve_exact(
     st = build_stages(problem, n_e, N_e)
     eps = problem.eps
     eps_tol = eps * (1 + RISK_SLACK)
-    Rsuf, _ = st.min_risk_backward()
+    Rsuf, min_choice = st.min_risk_backward()
     min_risk = float(Rsuf[0, st.start])
     if not min_risk <= eps_tol:
         raise InfeasibleError(eps, min_risk, f"rate profiles with n_e={n_e}, N_e={N_e}")
-    dual = _dual(st, eps, eps_tol)
+    dual = _dual(st, eps, eps_tol, min_choice, deadline)
     ks_inc, v_inc, _ = dual["incumbent"]
     finite_values = np.where(st.admissible[None], st.patterns, 0.0)
     value_scale = float(np.abs(finite_values).max(axis=(1, 2))[st.pattern].sum())
@@ -459,8 +476,19 @@ def solve_exact(
             seconds=time.perf_counter() - t0, claimed_value=v_inc, status=Status.OPTIMAL,
             upper_bound=None, message="unconstrained optimum meets the budget", info=info,
         )
+    if dual["stopped"] or time.perf_counter() > deadline:
+        info.update(labels=0, peak_labels=0, stopped="time limit")
+        seconds = time.perf_counter() - t0
+        return plan_from_rates(
+            problem, st.rates[ks_inc], method="exact", n_e=n_e, N_e=N_e, seconds=seconds,
+            claimed_value=v_inc, status=Status.BRACKETED, upper_bound=info["dual_bound"],
+            message=f"time limit reached after {seconds:.3g} s (in the Lagrangian dual); "
+            "best plan with the dual bound",
+            info=info,
+        )
     lams = np.unique(np.asarray(LAMBDA_FACTORS) * dual["lam"])
-    search = _Search(st, eps, eps_tol, lams, dual["lam"], v_inc, scale, deadline, label_cap, progress)
+    search = _Search(st, eps, eps_tol, lams, dual["lam"], v_inc, scale, deadline, label_cap,
+                     progress, Rsuf)
     fwd = search.forward_start()
     bwd = search.backward_start()
     bar = None
