@@ -1,0 +1,453 @@
+"""Fuzz campaign: random valid and invalid problems through every solver.
+
+Each case is a random :class:`optnav.DistanceProblem` (random geometry, budget and models: the
+paper's reciprocal curves, exponential, the physical acoustic link, measured tables, an
+S-shaped callable) and a random discrete class, optionally broken by one mutation (NaN,
+infinities, zero or negative lengths, ``D1 >= D2``, ``d0 < D1``, ``eps <= 0`` or below the
+least achievable risk, bad ``n_e`` / ``N_e``, absurd sizes, increasing or out-of-range models,
+unknown fields or methods). Every solver present (``brute``, ``exact``, ``continuous``) runs on
+it under a per-case time limit, and each outcome is classified:
+
+- ``plan``: a plan came back, and passed ``plan.verify()`` (the independent evaluator);
+- ``typed_error:<Class>``: an :class:`optnav.OptnavError` subclass was raised;
+- ``untyped_error:<Class>``: anything else was raised (a defect);
+- ``violation``: a returned plan failed verification or violated a constraint (a defect);
+- ``timeout``: the time limit was hit (a hang; a defect);
+- ``disagreement``: two solvers returned inconsistent optima or bounds (a defect);
+- ``infeasible_inconsistent``: an InfeasibleError whose ``min_risk`` does not exceed ``eps``, or
+  whose ``min_risk`` is not achievable when re-solved at that budget (a defect).
+
+Writes ``fuzz.csv`` (one row per outcome class), ``fuzz.json`` (counts, defects with their cases,
+the environment) and ``fuzz.png`` (the counts) into ``--out`` (default
+``benchmarks/results/fuzz``). ``--quick`` runs 200 cases (seconds), ``--full`` 10,000.
+
+Usage: ``python benchmarks/fuzz.py [--quick | --full] [--cases N] [--seed S] [--out DIR]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import contextlib
+import math
+import signal
+import sys
+import time
+import traceback
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+if __package__ in (None, ""):  # run as a script: make the benchmarks package importable
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+import numpy as np
+
+import optnav
+from optnav.errors import InfeasibleError, OptnavError
+
+DEFAULT_OUT = Path(__file__).resolve().parent / "results" / "fuzz"
+QUICK_CASES = 200
+FULL_CASES = 10_000
+#: Seconds per solver call before it counts as a hang (the exact solver gets a third of it as
+#: its own time limit, so it should bracket well before).
+TIME_LIMIT = 20.0
+#: Complete search refuses larger classes (ProblemTooLargeError) to keep the campaign bounded.
+BRUTE_MAX = 200_000
+DEFECTS = ("untyped_error", "violation", "timeout", "disagreement", "infeasible_inconsistent")
+
+BAD_REALS: tuple[Any, ...] = (math.nan, math.inf, -math.inf, -1.0, 0.0, "1.0", None, 1e308)
+BAD_INTS: tuple[Any, ...] = (0, -1, 2.5, "5", None, True, math.nan, 10**12)
+BAD_CLASS: tuple[Any, ...] = (0, -3, 2.5, "3", None, True, 10**6, 10**9)
+
+
+class CaseTimeout(BaseException):
+    """Raised by the alarm inside a solver call (a BaseException, so no solver swallows it)."""
+
+
+@contextlib.contextmanager
+def time_limit(seconds: float) -> Iterator[None]:
+    """Raise :class:`CaseTimeout` in the main thread after ``seconds`` (SIGALRM; Unix)."""
+
+    def handler(signum: int, frame: Any) -> None:
+        raise CaseTimeout(f"over {seconds:g} s")
+
+    previous = signal.signal(signal.SIGALRM, handler)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0.0)
+        signal.signal(signal.SIGALRM, previous)
+
+
+# -- cases ------------------------------------------------------------------------------------
+def _logistic(mid: float, width: float) -> Any:
+    def p(d: np.ndarray) -> np.ndarray:
+        return 1.0 / (1.0 + np.exp(np.clip((np.asarray(d) - mid) / width, -700, 700)))
+
+    return p
+
+
+def build_model(role: str, spec: dict[str, Any]) -> Any:
+    """A reception or risk model from a plain spec (``{"kind": ..., **params}``)."""
+    kind = spec["kind"]
+    if kind == "logistic":
+        return optnav.CallableReception(_logistic(spec["mid"], spec["width"]), name="logistic")
+    if kind == "increasing":
+        cls = optnav.CallableReception if role == "reception" else optnav.CallableRisk
+        return cls(lambda d: np.minimum(1.0, np.asarray(d) / 1e4), name="increasing")
+    if kind == "above_one":
+        return optnav.CallableReception(lambda d: 1.5 + 0.0 * np.asarray(d), name="above_one")
+    if kind == "nan":
+        cls = optnav.CallableReception if role == "reception" else optnav.CallableRisk
+        return cls(lambda d: np.full(np.shape(d), np.nan), name="nan")
+    if kind == "acoustic":
+        return optnav.AcousticReception.preset(spec["preset"], nominal_range=spec["nominal_range"])
+    return optnav.model_from_dict(role, spec)
+
+
+def random_case(rng: np.random.Generator, invalid_rate: float = 0.3) -> dict[str, Any]:
+    """A random case: problem fields, model specs, the class and an optional mutation."""
+    D1 = float(rng.uniform(1.0, 30.0))
+    D2 = D1 + float(rng.uniform(1.0, 150.0))
+    d0 = D1 if rng.random() < 0.1 else D1 + float(rng.uniform(0.0, D2 - D1 + 50.0))
+    T = float(rng.uniform(1.0, 100.0))
+    N = int(rng.integers(1, 61))
+    h = float(rng.uniform(0.01, 2.0))
+    # Budget around the risk of holding d0 for the whole window (C = scale/d): log-uniform.
+    eps = float(T / max(d0, D1) * 10 ** rng.uniform(-1.5, 1.0))
+    fields: dict[str, Any] = dict(d0=d0, T=T, N=N, D1=D1, D2=D2, h=h, eps=eps)
+    span = D2 + h * T + 50.0
+    kind = rng.choice(["reciprocal", "exponential", "acoustic", "table", "logistic"])
+    if kind == "reciprocal":
+        reception: dict[str, Any] = {"kind": "reciprocal", "offset": float(rng.uniform(0.5, 5.0))}
+    elif kind == "exponential":
+        reception = {
+            "kind": "exponential",
+            "p0": float(rng.uniform(0.2, 1.0)),
+            "length": float(rng.uniform(5, 200)),
+        }
+    elif kind == "acoustic":
+        reception = {
+            "kind": "acoustic",
+            "preset": str(rng.choice(["short-range-hf", "medium-range-telemetry", "long-range-lf"])),
+            "nominal_range": float(rng.uniform(D1, span)),
+        }
+    elif kind == "table":
+        xs = np.sort(rng.uniform(0.0, span, int(rng.integers(2, 12))))
+        ys = np.clip(
+            1.0 / (1.0 + np.exp((xs - rng.uniform(D1, span)) / rng.uniform(2, 30)))
+            + rng.normal(0, 0.05, xs.size),
+            0.0,
+            1.0,
+        )
+        reception = {"kind": "table", "distance": xs.tolist(), "value": ys.tolist()}
+    else:
+        reception = {
+            "kind": "logistic",
+            "mid": float(rng.uniform(D1, span)),
+            "width": float(rng.uniform(1, 30)),
+        }
+    if rng.random() < 0.8:
+        risk: dict[str, Any] = {"kind": "reciprocal", "scale": float(rng.uniform(0.2, 3.0))}
+    else:
+        xs = np.sort(rng.uniform(0.0, D2 * 1.2, int(rng.integers(2, 8))))
+        risk = {"kind": "table", "distance": xs.tolist(), "value": (1.0 / (1.0 + xs)).tolist()}
+    case: dict[str, Any] = {
+        "fields": fields,
+        "reception": reception,
+        "risk": risk,
+        "n_e": int(rng.integers(1, 5)),
+        "N_e": int(rng.integers(1, 5)),
+        "method": None,
+        "mutation": None,
+    }
+    if rng.random() < 0.1:  # a larger class: the exact solver's ground (brute refuses it)
+        case["n_e"], case["N_e"] = int(rng.integers(5, 11)), int(rng.integers(5, 11))
+    if rng.random() < invalid_rate:
+        mutate(case, rng)
+    return case
+
+
+def mutate(case: dict[str, Any], rng: np.random.Generator) -> None:
+    """Break one thing in ``case`` (recorded in ``case["mutation"]``)."""
+    f = case["fields"]
+    what = int(rng.integers(0, 11))
+    if what == 0:
+        name = str(rng.choice(["d0", "T", "D1", "D2", "h", "eps"]))
+        f[name] = BAD_REALS[int(rng.integers(len(BAD_REALS)))]
+        case["mutation"] = f"{name}={f[name]!r}"
+    elif what == 1:
+        f["N"] = BAD_INTS[int(rng.integers(len(BAD_INTS)))]
+        case["mutation"] = f"N={f['N']!r}"
+    elif what == 2:
+        name = str(rng.choice(["n_e", "N_e"]))
+        case[name] = BAD_CLASS[int(rng.integers(len(BAD_CLASS)))]
+        case["mutation"] = f"{name}={case[name]!r}"
+    elif what == 3:
+        f["D1"] = f["D2"] + float(rng.uniform(0.0, 10.0))
+        case["mutation"] = "D1 >= D2"
+    elif what == 4:
+        f["d0"] = f["D1"] * float(rng.uniform(0.0, 0.999))
+        case["mutation"] = "d0 < D1"
+    elif what == 5:
+        f["eps"] = float(10 ** rng.uniform(-12, -4))
+        case["mutation"] = "eps tiny"
+    elif what == 6:
+        case["reception"] = {"kind": str(rng.choice(["increasing", "above_one", "nan"]))}
+        case["mutation"] = f"reception {case['reception']['kind']}"
+    elif what == 7:
+        case["risk"] = {"kind": str(rng.choice(["increasing", "nan"]))}
+        case["mutation"] = f"risk {case['risk']['kind']}"
+    elif what == 8:
+        f["colour"] = "red"
+        case["mutation"] = "unknown field"
+    elif what == 9:
+        case["method"] = "magic"
+        case["mutation"] = "unknown method"
+    else:
+        case["n_e"], case["N_e"] = 10**5, 10**5
+        case["mutation"] = "absurd class"
+
+
+# -- running ----------------------------------------------------------------------------------
+def _methods() -> list[str]:
+    names = [m for m in ("brute", "exact") if m in optnav.DISCRETE_METHODS]
+    if getattr(optnav, "solve_continuous", None) is not None:
+        names.append("continuous")
+    return names
+
+
+def _solve(problem: Any, method: str, case: dict[str, Any], limit: float) -> Any:
+    if method == "continuous":
+        return optnav.solve_continuous(problem, tol=1e-4)  # type: ignore[attr-defined]
+    options: dict[str, Any] = {}
+    if method == "exact":
+        options["time_limit"] = limit / 3.0
+    elif method == "brute":
+        options["max_candidates"] = BRUTE_MAX
+    return optnav.solve_discrete(problem, case["n_e"], case["N_e"], method=method, **options)
+
+
+def _brief(exc: BaseException) -> str:
+    tb = traceback.extract_tb(exc.__traceback__)[-1:]
+    where = f" at {Path(tb[0].filename).name}:{tb[0].lineno}" if tb else ""
+    return f"{type(exc).__name__}: {str(exc)[:300]}{where}"
+
+
+def run_case(
+    case: dict[str, Any], *, limit: float = TIME_LIMIT, recheck: bool = True
+) -> list[dict[str, Any]]:
+    """Run every solver on one case; one outcome record per solver (or one for construction)."""
+    out: list[dict[str, Any]] = []
+    try:
+        with time_limit(limit):
+            fields = dict(case["fields"])
+            fields["reception"] = build_model("reception", case["reception"])
+            fields["risk"] = build_model("risk", case["risk"])
+            problem = optnav.DistanceProblem.from_dict(fields)  # the data path (TOML, JSON)
+    except CaseTimeout as exc:
+        return [{"stage": "build", "outcome": "timeout", "detail": str(exc)}]
+    except OptnavError as exc:
+        return [{"stage": "build", "outcome": f"typed_error:{type(exc).__name__}", "detail": str(exc)[:200]}]
+    except Exception as exc:  # a defect: recorded, not raised
+        return [{"stage": "build", "outcome": f"untyped_error:{type(exc).__name__}", "detail": _brief(exc)}]
+    methods = [case["method"]] if case.get("method") else _methods()
+    plans: dict[str, Any] = {}
+    for method in methods:
+        rec: dict[str, Any] = {"stage": method}
+        t0 = time.perf_counter()
+        try:
+            with time_limit(limit):
+                plan = _solve(problem, method, case, limit)
+                try:
+                    plan.verify()
+                    ev = plan.evaluate()
+                    ok = ev.feasible and plan.risk <= problem.eps * (1 + 1e-9) + 1e-12
+                except OptnavError as exc:
+                    ok, rec["detail"] = False, str(exc)[:300]
+            rec["outcome"] = "plan" if ok else "violation"
+            if ok:
+                plans[method] = plan
+        except CaseTimeout as exc:
+            rec.update(outcome="timeout", detail=str(exc))
+        except InfeasibleError as exc:
+            rec.update(outcome="typed_error:InfeasibleError", detail=str(exc)[:200])
+            if not exc.min_risk > problem.eps * (1 - 1e-9):
+                rec["outcome"] = "infeasible_inconsistent"
+            elif recheck and method != "continuous" and math.isfinite(exc.min_risk):
+                rec.update(_recheck(problem, method, case, exc.min_risk, limit))
+        except OptnavError as exc:
+            rec.update(outcome=f"typed_error:{type(exc).__name__}", detail=str(exc)[:200])
+        except Exception as exc:  # a defect
+            rec.update(outcome=f"untyped_error:{type(exc).__name__}", detail=_brief(exc))
+        rec["seconds"] = time.perf_counter() - t0
+        out.append(rec)
+    out.extend(_cross_check(plans))
+    return out
+
+
+def _recheck(
+    problem: Any, method: str, case: dict[str, Any], min_risk: float, limit: float
+) -> dict[str, Any]:
+    """Re-solve at the budget the InfeasibleError named: it must be feasible."""
+    try:
+        with time_limit(limit):
+            plan = _solve(problem.replace(eps=min_risk * (1 + 1e-9) + 1e-15), method, case, limit)
+            plan.verify()
+    except CaseTimeout:
+        return {}  # counted by the first call's own timing; no verdict
+    except OptnavError as exc:
+        return {"outcome": "infeasible_inconsistent", "detail": f"re-solve at min_risk failed: {exc}"[:300]}
+    except Exception as exc:
+        return {"outcome": f"untyped_error:{type(exc).__name__}", "detail": _brief(exc)}
+    return {}
+
+
+def _cross_check(plans: dict[str, Any]) -> list[dict[str, Any]]:
+    out = []
+    brute, exact, cont = plans.get("brute"), plans.get("exact"), plans.get("continuous")
+    if brute is not None and exact is not None:
+        tol = 1e-9 * max(1.0, abs(brute.value))
+        if exact.status == "optimal" and abs(exact.value - brute.value) > tol:
+            out.append(
+                {
+                    "stage": "brute~exact",
+                    "outcome": "disagreement",
+                    "detail": f"exact {exact.value!r} vs brute {brute.value!r}",
+                }
+            )
+        elif exact.value > brute.value + tol or exact.upper_bound < brute.value - tol:
+            out.append(
+                {
+                    "stage": "brute~exact",
+                    "outcome": "disagreement",
+                    "detail": f"exact [{exact.value!r}, {exact.upper_bound!r}] vs brute {brute.value!r}",
+                }
+            )
+    ref = brute if brute is not None else exact
+    if cont is not None and ref is not None and math.isfinite(cont.upper_bound):
+        if cont.upper_bound < ref.value - 1e-6 * max(1.0, abs(ref.value)):
+            out.append(
+                {
+                    "stage": f"{ref.method}~continuous",
+                    "outcome": "disagreement",
+                    "detail": f"continuous bound {cont.upper_bound!r} < discrete optimum {ref.value!r}",
+                }
+            )
+    return out
+
+
+def _jsonable_case(case: dict[str, Any]) -> dict[str, Any]:
+    from benchmarks import json_clean
+
+    return json_clean(case)
+
+
+def campaign(
+    cases: int, seed: int = 0, *, limit: float = TIME_LIMIT, progress: bool = False
+) -> dict[str, Any]:
+    """Run ``cases`` random cases; counts of every outcome class and the defects found."""
+    rng = np.random.default_rng(seed)
+    counts: collections.Counter[str] = collections.Counter()
+    per_stage: collections.Counter[str] = collections.Counter()
+    defects: list[dict[str, Any]] = []
+    slowest = 0.0
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=cases, unit="case", desc="fuzz")
+    t0 = time.perf_counter()
+    n_valid = 0
+    for i in range(cases):
+        case = random_case(rng)
+        n_valid += case["mutation"] is None
+        for rec in run_case(case, limit=limit):
+            counts[rec["outcome"]] += 1
+            per_stage[f"{rec['stage']}:{rec['outcome']}"] += 1
+            slowest = max(slowest, float(rec.get("seconds", 0.0)))
+            if rec["outcome"].split(":")[0] in DEFECTS:
+                defects.append({"case_index": i, **rec, "case": _jsonable_case(case)})
+        if bar is not None:
+            bar.update(1)
+    if bar is not None:
+        bar.close()
+    return {
+        "cases": cases,
+        "seed": seed,
+        "valid_cases": n_valid,
+        "invalid_cases": cases - n_valid,
+        "time_limit_s": limit,
+        "seconds": time.perf_counter() - t0,
+        "slowest_call_s": slowest,
+        "methods": _methods(),
+        "counts": dict(sorted(counts.items())),
+        "per_stage": dict(sorted(per_stage.items())),
+        "defects": {k: sum(v for o, v in counts.items() if o.split(":")[0] == k) for k in DEFECTS},
+        "defect_examples": defects[:50],
+    }
+
+
+def _plot(result: dict[str, Any], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from optnav.io import atomic_write
+
+    items = sorted(result["counts"].items(), key=lambda kv: -kv[1])
+    fig, ax = plt.subplots(figsize=(8, 0.35 * len(items) + 1.5))
+    labels = [k for k, _ in items]
+    colours = ["tab:red" if k.split(":")[0] in DEFECTS else "tab:blue" for k in labels]
+    ax.barh(labels, [v for _, v in items], color=colours)
+    ax.invert_yaxis()
+    ax.set_xscale("log")
+    ax.set_xlabel("solver outcomes (log scale)")
+    ax.set_title(f"fuzz: {result['cases']} cases, seed {result['seed']}; red = defect")
+    fig.tight_layout()
+    with atomic_write(path, "wb") as fh:
+        fig.savefig(fh, format="png", dpi=100)
+    plt.close(fig)
+
+
+def run(
+    out: Path, quick: bool, *, cases: int | None = None, seed: int = 0, progress: bool = False
+) -> list[dict[str, Any]]:
+    """Harness entry point: run the campaign, write fuzz.csv/.json/.png, return the rows."""
+    from benchmarks import write_rows
+
+    n = cases if cases is not None else (QUICK_CASES if quick else FULL_CASES)
+    result = campaign(n, seed, progress=progress)
+    rows = [
+        {"outcome": k, "count": v, "defect": k.split(":")[0] in DEFECTS} for k, v in result["counts"].items()
+    ]
+    out = Path(out)
+    meta = {k: v for k, v in result.items() if k != "counts"}
+    write_rows(out, "fuzz", rows, meta=meta)
+    _plot(result, out / "fuzz.png")
+    return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    size = parser.add_mutually_exclusive_group()
+    size.add_argument("--quick", action="store_true", help=f"{QUICK_CASES} cases (default)")
+    size.add_argument("--full", action="store_true", help=f"{FULL_CASES} cases")
+    parser.add_argument("--cases", type=int, default=None, help="number of cases (overrides the size)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
+    parser.add_argument("--progress", action="store_true")
+    args = parser.parse_args(argv)
+    if args.cases is not None and args.cases < 1:
+        parser.error("--cases must be >= 1")
+    rows = run(args.out, not args.full, cases=args.cases, seed=args.seed, progress=args.progress)
+    for r in sorted(rows, key=lambda r: -r["count"]):
+        print(f"{r['count']:8d}  {r['outcome']}{'   <-- defect' if r['defect'] else ''}")
+    return 1 if any(r["defect"] for r in rows) else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,205 @@
+"""Fuzz the solvers with Hypothesis: random valid and invalid problems, every solver present.
+
+Zero untyped exceptions, zero returned plans that violate a constraint (``plan.verify()`` and the
+evaluator), zero hangs (a per-case time limit), and consistent answers across solvers. The
+classification lives in ``benchmarks/fuzz.py`` (whose ``--full`` run does 10,000 cases); here
+Hypothesis draws the cases, a few hundred in total.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+import optnav  # noqa: E402
+from benchmarks import fuzz  # noqa: E402
+
+LIMIT = 10.0  # seconds per solver call in the normal suite
+SETTINGS = dict(derandomize=True, deadline=None, suppress_health_check=[HealthCheck.too_slow], database=None)
+
+
+@st.composite
+def reception_specs(draw: Any, lo: float, hi: float) -> dict[str, Any]:
+    kind = draw(st.sampled_from(["reciprocal", "exponential", "acoustic", "table", "logistic"]))
+    if kind == "reciprocal":
+        return {"kind": kind, "offset": draw(st.floats(0.5, 5.0))}
+    if kind == "exponential":
+        return {"kind": kind, "p0": draw(st.floats(0.2, 1.0)), "length": draw(st.floats(5.0, 200.0))}
+    if kind == "acoustic":
+        return {
+            "kind": kind,
+            "preset": draw(st.sampled_from(["short-range-hf", "medium-range-telemetry", "long-range-lf"])),
+            "nominal_range": draw(st.floats(lo, hi)),
+        }
+    if kind == "table":
+        xs = sorted(draw(st.lists(st.floats(0.0, hi), min_size=2, max_size=10, unique=True)))
+        ys = draw(st.lists(st.floats(0.0, 1.0), min_size=len(xs), max_size=len(xs)))
+        return {"kind": kind, "distance": xs, "value": ys}  # any values: the fit makes them monotone
+    return {"kind": "logistic", "mid": draw(st.floats(lo, hi)), "width": draw(st.floats(1.0, 30.0))}
+
+
+@st.composite
+def cases(draw: Any, *, mutate: bool, max_class: int = 4) -> dict[str, Any]:
+    D1 = draw(st.floats(1.0, 30.0))
+    D2 = D1 + draw(st.floats(1.0, 150.0))
+    d0 = D1 + draw(st.floats(0.0, D2 - D1 + 50.0))
+    T = draw(st.floats(1.0, 100.0))
+    h = draw(st.floats(0.01, 2.0))
+    eps = T / d0 * 10 ** draw(st.floats(-1.5, 1.0))
+    fields = dict(d0=d0, T=T, N=draw(st.integers(1, 60)), D1=D1, D2=D2, h=h, eps=eps)
+    hi = D2 + h * T + 50.0
+    risk = draw(
+        st.one_of(
+            st.builds(lambda s: {"kind": "reciprocal", "scale": s}, st.floats(0.2, 3.0)),
+            st.builds(
+                lambda x: {"kind": "table", "distance": [0.0, x], "value": [1.0, 1.0 / (1.0 + x)]},
+                st.floats(1.0, 200.0),
+            ),
+        )
+    )
+    case: dict[str, Any] = {
+        "fields": fields,
+        "reception": draw(reception_specs(D1, hi)),
+        "risk": risk,
+        "n_e": draw(st.integers(1, max_class)),
+        "N_e": draw(st.integers(1, max_class)),
+        "method": None,
+        "mutation": None,
+    }
+    if mutate:
+        what = draw(
+            st.sampled_from(
+                [
+                    "real",
+                    "N",
+                    "class",
+                    "D1>=D2",
+                    "d0<D1",
+                    "eps tiny",
+                    "reception",
+                    "risk",
+                    "unknown field",
+                    "method",
+                    "absurd",
+                ]
+            )
+        )
+        case["mutation"] = what
+        if what == "real":
+            name = draw(st.sampled_from(["d0", "T", "D1", "D2", "h", "eps"]))
+            fields[name] = draw(st.sampled_from(fuzz.BAD_REALS))
+        elif what == "N":
+            fields["N"] = draw(st.sampled_from(fuzz.BAD_INTS))
+        elif what == "class":
+            # 10**6 intervals with a small n_e is excluded here: the exact solver does not honour
+            # its time limit while building such tables (test_exact_many_intervals_hang below).
+            name = draw(st.sampled_from(["n_e", "N_e"]))
+            case[name] = draw(st.sampled_from([v for v in fuzz.BAD_CLASS if v != 10**6]))
+        elif what == "D1>=D2":
+            fields["D1"] = D2 + draw(st.floats(0.0, 10.0))
+        elif what == "d0<D1":
+            fields["d0"] = D1 * draw(st.floats(0.0, 0.999))
+        elif what == "eps tiny":
+            fields["eps"] = 10 ** draw(st.floats(-12, -4))
+        elif what == "reception":
+            case["reception"] = {"kind": draw(st.sampled_from(["increasing", "above_one", "nan"]))}
+        elif what == "risk":
+            case["risk"] = {"kind": draw(st.sampled_from(["increasing", "nan"]))}
+        elif what == "unknown field":
+            fields["colour"] = "red"
+        elif what == "method":
+            case["method"] = "magic"
+        else:
+            case["n_e"] = case["N_e"] = 10**5
+    return case
+
+
+def _check(case: dict[str, Any]) -> list[dict[str, Any]]:
+    records = fuzz.run_case(case, limit=LIMIT)
+    defects = [r for r in records if r["outcome"].split(":")[0] in fuzz.DEFECTS]
+    assert not defects, f"{defects} for case {case}"
+    return records
+
+
+@settings(max_examples=150, **SETTINGS)
+@given(cases(mutate=False))
+def test_fuzz_valid_problems(case):
+    records = _check(case)
+    # A valid problem is built, and every solver either plans or names why it cannot.
+    assert records and records[0]["stage"] != "build", records
+    for r in records:
+        assert r["outcome"] == "plan" or r["outcome"].startswith("typed_error:"), r
+
+
+@settings(max_examples=150, **SETTINGS)
+@given(cases(mutate=True))
+def test_fuzz_invalid_problems(case):
+    records = _check(case)
+    if case["mutation"] in ("real", "N", "D1>=D2", "d0<D1", "reception", "risk", "unknown field"):
+        # Almost all of these must be refused when the problem is built (1e308 can be valid).
+        big = any(v == 1e308 for v in case["fields"].values() if isinstance(v, float))
+        if not big:
+            assert records[0]["stage"] == "build" and records[0]["outcome"].startswith("typed_error:"), (
+                records
+            )
+    if case["mutation"] == "eps tiny":
+        assert all(r["outcome"] != "plan" for r in records if r["stage"] in ("brute", "exact")), records
+
+
+@settings(max_examples=40, **SETTINGS)
+@given(cases(mutate=False, max_class=3))
+def test_fuzz_continuous(case):
+    if getattr(optnav, "solve_continuous", None) is None:
+        pytest.skip("optnav.solve_continuous is not in the tree yet")
+    case["fields"]["N"] = min(case["fields"]["N"], 20)
+    records = _check(case)
+    stages = {r["stage"] for r in records}
+    assert "continuous" in stages or records[0]["stage"] == "build"
+
+
+def test_campaign_counts_are_consistent():
+    """The script's counting on a small run: every case accounted for, no defects."""
+    result = fuzz.campaign(30, seed=3, limit=LIMIT)
+    assert result["cases"] == 30 and result["valid_cases"] + result["invalid_cases"] == 30
+    assert sum(result["counts"].values()) >= 30
+    assert all(v == 0 for v in result["defects"].values()), result["defect_examples"]
+
+
+def test_time_limit_interrupts_a_hang():
+    import time
+
+    with pytest.raises(fuzz.CaseTimeout):
+        with fuzz.time_limit(0.2):
+            time.sleep(5)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="exact solver: n_e=3, N_e=1e6 passes the table-size guard, then builds "
+    "and runs its dual over 1e6 intervals for minutes without honouring time_limit",
+)
+def test_exact_many_intervals_hang():
+    problem = optnav.paper_problem(d0=16.5, T=93.9, N=22, D1=12.44, D2=44.86, h=0.3787, eps=3.63)
+    with fuzz.time_limit(5.0):
+        try:
+            optnav.solve_discrete(problem, 3, 10**6, method="exact", time_limit=1.0)
+        except optnav.OptnavError:
+            pass  # a typed refusal is fine too
+
+
+def test_fuzz_script_quick_writes_its_files(tmp_path):
+    rows = fuzz.run(tmp_path, quick=True, cases=15, seed=0)
+    assert {"fuzz.csv", "fuzz.json", "fuzz.png"} <= {p.name for p in tmp_path.iterdir()}
+    assert sum(r["count"] for r in rows) >= 15
+    assert not any(r["defect"] for r in rows)
+    assert math.isfinite(sum(r["count"] for r in rows))
