@@ -133,6 +133,16 @@ class StageTables:
         inadmissible."""
         return self.value(i)[None] - np.asarray(lams, dtype=float)[:, None, None] * self.risk0[None]
 
+    def band(self, layer: int) -> slice:
+        """Levels reachable from ``d0`` at ``layer`` lie in this slice (``|L| <= n_e * layer``)."""
+        reach = self.n_e * layer
+        return slice(max(0, self.start - reach), min(self.n_levels, self.start + reach + 1))
+
+    def pattern_weights(self, lams: FloatArray) -> list[FloatArray]:
+        """:meth:`lagrangian_weights` for each distinct sample pattern (intervals share them)."""
+        lam = np.asarray(lams, dtype=float)[:, None, None]
+        return [pat[None] - lam * self.risk0[None] for pat in self.patterns]
+
     # -- label-free dynamic programmes -----------------------------------------------------
     def lagrangian_backward(self, lams: FloatArray) -> LagrangianTable:
         """Best ``sum(value - lams[l]*risk)`` from each level of each layer to the end.
@@ -157,14 +167,17 @@ class StageTables:
         G[:, N_e, :] = 0.0
         rows = np.arange(M)[None, :]
         lidx = np.arange(nl)[:, None]
+        weights = self.pattern_weights(lams)
         for i in range(N_e - 1, -1, -1):
-            w = self.lagrangian_weights(i, lams) + G[:, i + 1, :][:, self.dest]
+            b = self.band(i)  # only levels reachable from d0 at layer i are ever queried
+            r = rows[:, b]
+            w = weights[self.pattern[i]][:, b] + G[:, i + 1, :][:, self.dest[b]]
             ch = np.argmax(w, axis=2)
-            choice[:, i, :] = ch
-            G[:, i, :] = np.take_along_axis(w, ch[:, :, None], axis=2)[:, :, 0]
-            nxt = self.dest[rows, ch]
-            Gv[:, i, :] = self.value(i)[rows, ch] + Gv[:, i + 1, :][lidx, nxt]
-            Gr[:, i, :] = self.risk0[rows, ch] + Gr[:, i + 1, :][lidx, nxt]
+            choice[:, i, b] = ch
+            G[:, i, b] = np.take_along_axis(w, ch[:, :, None], axis=2)[:, :, 0]
+            nxt = self.dest[r, ch]
+            Gv[:, i, b] = self.value(i)[r, ch] + Gv[:, i + 1, :][lidx, nxt]
+            Gr[:, i, b] = self.risk0[r, ch] + Gr[:, i + 1, :][lidx, nxt]
         return LagrangianTable(score=G, value=Gv, risk=Gr, choice=choice)
 
     @property
@@ -198,15 +211,17 @@ class StageTables:
         kidx = np.broadcast_to(np.arange(self.n_rates)[None, :], pred.shape)
         rows = np.arange(M)[None, :]
         lidx = np.arange(nl)[:, None]
+        # weights by end level (nl, M, K), -inf where no admissible edge ends there
+        weights = [np.where(valid[None], w[:, pred, kidx], -np.inf) for w in self.pattern_weights(lams)]
         for i in range(N_e):
-            w = self.lagrangian_weights(i, lams)[:, pred, kidx]  # (nl, M, K) by end level
-            cand = np.where(valid[None], F[:, i, :][:, pred] + w, -np.inf)
+            b = self.band(i + 1)  # levels reachable at layer i + 1
+            cand = F[:, i, :][:, pred[b]] + weights[self.pattern[i]][:, b]
             ch = np.argmax(cand, axis=2)
-            choice[:, i, :] = ch
-            F[:, i + 1, :] = np.take_along_axis(cand, ch[:, :, None], axis=2)[:, :, 0]
-            src = pred[rows, ch]
-            Fv[:, i + 1, :] = Fv[:, i, :][lidx, src] + self.value(i)[src, ch]
-            Fr[:, i + 1, :] = Fr[:, i, :][lidx, src] + finite_risk[src, ch]
+            choice[:, i, b] = ch
+            F[:, i + 1, b] = np.take_along_axis(cand, ch[:, :, None], axis=2)[:, :, 0]
+            src = pred[rows[:, b], ch]
+            Fv[:, i + 1, b] = Fv[:, i, :][lidx, src] + self.value(i)[src, ch]
+            Fr[:, i + 1, b] = Fr[:, i, :][lidx, src] + finite_risk[src, ch]
         return LagrangianTable(score=F, value=Fv, risk=Fr, choice=choice)
 
     def backward_completion(self, table: LagrangianTable, li: int, layer: int, m: int) -> list[int]:
@@ -232,10 +247,14 @@ class StageTables:
         M, N_e = self.n_levels, self.N_e
         G = np.zeros(M)
         choice = np.zeros((N_e, M), dtype=np.int64)
+        weights = [w[0] for w in self.pattern_weights(np.array([lam]))]
         for i in range(N_e - 1, -1, -1):
-            w = self.lagrangian_weights(i, np.array([lam]))[0] + G[self.dest]
-            choice[i] = np.argmax(w, axis=1)
-            G = w[np.arange(M), choice[i]]
+            b = self.band(i)
+            w = weights[self.pattern[i]][b] + G[self.dest[b]]
+            choice[i, b] = np.argmax(w, axis=1)
+            Gn = np.full(M, -np.inf)
+            Gn[b] = np.take_along_axis(w, choice[i, b][:, None], axis=1)[:, 0]
+            G = Gn
         ks = np.empty(N_e, dtype=np.int64)
         m = self.start
         for i in range(N_e):
