@@ -178,9 +178,10 @@ class _TableMixin:
 
     kind: ClassVar[str] = "table"
     role: ClassVar[str]
-    convex = None
-    concave = None
-    exact_integral = True
+    #: A measured curve is of unknown shape (the fit is monotone, not convex or concave).
+    convex: bool | None = None
+    concave: bool | None = None
+    exact_integral: bool = True
     _upper: ClassVar[float | None] = None  # 1.0 for reception
 
     def __init__(
