@@ -57,6 +57,7 @@ __all__ = [
     "continuous_bracket",
     "convergence_study",
     "fit_rates",
+    "nested_lower_bounds",
     "to_markdown",
 ]
 
@@ -68,8 +69,8 @@ DEFAULT_N_E_INTERVALS: tuple[int, ...] = (1, 2, 5, 10, 25, 50)
 #: Columns of the per-cell table, in order.
 CELL_COLUMNS: tuple[str, ...] = (
     "instance", "n_e", "N_e", "candidates", "method", "status", "V", "V_lower", "V_upper",
-    "risk", "seconds", "V_star", "V_star_lower", "V_star_upper", "gap", "gap_lower", "gap_upper",
-    "rel_gap", "gap_resolved", "monotone_n_e", "monotone_N_e", "message",
+    "V_lower_nested", "risk", "seconds", "V_star", "V_star_lower", "V_star_upper", "gap",
+    "gap_lower", "gap_upper", "rel_gap", "gap_resolved", "monotone_n_e", "monotone_N_e", "message",
 )
 #: Columns of the fitted-rate table.
 RATE_COLUMNS: tuple[str, ...] = (
@@ -271,6 +272,33 @@ def check_nesting(table: pd.DataFrame) -> pd.DataFrame:
     return out
 
 
+def nested_lower_bounds(table: pd.DataFrame) -> pd.Series:
+    """Best known lower bound on each cell's optimum, using the plans of its nested sub-classes.
+
+    Class ``(a, b)`` is a subset of ``(n, m)`` when ``a | n`` and ``b | m``, so every feasible
+    plan found for ``(a, b)`` is feasible in ``(n, m)``: ``max V_lower`` over the sub-classes in
+    the grid (the cell itself included) is a rigorous lower bound. It tightens the brackets of
+    cells the exact solver could not finish.
+
+    Parameters
+    ----------
+    table : DataFrame
+        One instance's cells (columns ``n_e, N_e, V_lower``).
+
+    Returns
+    -------
+    Series
+        Aligned with ``table``; ``nan`` when no sub-class has a feasible plan.
+    """
+    cells = list(zip(table["n_e"].astype(int), table["N_e"].astype(int), table["V_lower"],
+                     strict=True))
+    out = []
+    for n, m, _ in cells:
+        vals = [v for a, b, v in cells if n % a == 0 and m % b == 0 and not math.isnan(v)]
+        out.append(max(vals) if vals else math.nan)
+    return pd.Series(out, index=table.index, dtype=float)
+
+
 def fit_rates(table: pd.DataFrame) -> pd.DataFrame:
     """Least-squares log-log slopes of the gap: along ``n_e`` at fixed ``N_e``, and vice versa.
 
@@ -349,7 +377,8 @@ def convergence_study(
     DataFrame
         One row per cell, columns :data:`CELL_COLUMNS`: ``V`` (exact optimum, ``nan`` unless
         ``status == "optimal"``), the bracket ``V_lower <= V <= V_upper`` (``V_upper = inf``
-        when no bound is known), ``V_star`` (best known feasible value of the continuous
+        when no bound is known) from the cell's own solve, ``V_lower_nested`` (the best plan
+        of any nested sub-class in the grid, :func:`nested_lower_bounds`), ``V_star`` (best known feasible value of the continuous
         problem, ``nan`` when no continuous solver ran: then ``V_star_lower`` is the best discrete
         value, a valid lower bound only), the bracket ``V_star_lower <= sup <= V_star_upper``,
         the point gap ``gap = V_star - V``, the rigorous interval ``[gap_lower, gap_upper]``, and the nesting
@@ -396,8 +425,9 @@ def convergence_study(
     table["V_star_lower"] = s_lo
     table["V_star_upper"] = s_hi
     table["gap"] = table["V_star"] - table["V"]
+    table["V_lower_nested"] = nested_lower_bounds(table)
     table["gap_lower"] = np.maximum(0.0, s_lo - table["V_upper"])
-    table["gap_upper"] = s_hi - table["V_lower"]
+    table["gap_upper"] = s_hi - table["V_lower_nested"]
     table["rel_gap"] = table["gap"] / s_lo if s_lo else math.nan
     uncertainty = s_hi - s_lo if math.isfinite(s_hi) else math.inf
     table["gap_resolved"] = (
@@ -440,7 +470,8 @@ def to_markdown(table: pd.DataFrame, *, digits: int = 6) -> str:
         if r["status"] == "optimal":
             v = num(r["V"])
         elif r["status"] == "bracketed":
-            v = f"[{num(r['V_lower'])}, {num(r['V_upper'])}] (bracket)"
+            lo = max(r["V_lower"], r.get("V_lower_nested", r["V_lower"]))
+            v = f"[{num(lo)}, {num(r['V_upper'])}] (bracket)"
         else:
             v = str(r["status"])
         star = f"[{num(r['V_star_lower'])}, {num(r['V_star_upper'])}]"
