@@ -375,14 +375,20 @@ def convergence_study(
     Returns
     -------
     DataFrame
-        One row per cell, columns :data:`CELL_COLUMNS`: ``V`` (exact optimum, ``nan`` unless
-        ``status == "optimal"``), the bracket ``V_lower <= V <= V_upper`` (``V_upper = inf``
-        when no bound is known) from the cell's own solve, ``V_lower_nested`` (the best plan
-        of any nested sub-class in the grid, :func:`nested_lower_bounds`), ``V_star`` (best
-        known feasible value of the continuous problem, ``nan`` when no continuous solver ran: then ``V_star_lower`` is the best discrete
-        value, a valid lower bound only), the bracket ``V_star_lower <= sup <= V_star_upper``,
-        the point gap ``gap = V_star - V``, the rigorous interval ``[gap_lower, gap_upper]``, and the nesting
-        checks of :func:`check_nesting`. ``attrs["rates"]`` holds :func:`fit_rates`'s table
+        One row per cell, columns :data:`CELL_COLUMNS`:
+
+        * ``V``: the exact optimum (``nan`` unless ``status == "optimal"``);
+        * ``V_lower <= V <= V_upper``: the bracket of the cell's own solve (``V_upper = inf``
+          when no bound is known);
+        * ``V_lower_nested``: the best plan of any nested sub-class in the grid
+          (:func:`nested_lower_bounds`);
+        * ``V_star``: the best known feasible value of the continuous problem (``nan`` when no
+          continuous solver ran; then ``V_star_lower`` is the best discrete value, a valid
+          lower bound only), bracketed by ``V_star_lower <= sup <= V_star_upper``;
+        * ``gap = V_star - V`` and its rigorous interval ``[gap_lower, gap_upper]``;
+        * the nesting checks of :func:`check_nesting`.
+
+        ``attrs["rates"]`` holds :func:`fit_rates`'s table
         and ``attrs["continuous"]`` the continuous solver's summary.
 
     Raises

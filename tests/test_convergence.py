@@ -154,3 +154,16 @@ def test_cli_converge_rejects_bad_lists(capsys) -> None:
         cli_main(["converge", "examples/paper.toml", "--n-e", "1,x"])
     assert exc.value.code == 2
     assert "comma-separated integers" in capsys.readouterr().err
+
+
+def test_nested_lower_bounds_use_sub_class_plans() -> None:
+    from optnav.convergence import nested_lower_bounds
+
+    frame = pd.DataFrame({"n_e": [1, 2, 2, 3], "N_e": [1, 1, 2, 1],
+                          "V_lower": [0.5, 0.4, math.nan, 0.1]})
+    got = nested_lower_bounds(frame).tolist()
+    # (2,1) contains (1,1); (2,2) contains (1,1) and (2,1); (3,1) contains (1,1) only
+    assert got == [0.5, 0.5, 0.5, 0.5]
+    frame.loc[0, "V_lower"] = math.nan
+    got = nested_lower_bounds(frame).tolist()
+    assert math.isnan(got[0]) and got[1] == 0.4 and got[2] == 0.4 and got[3] == 0.1
