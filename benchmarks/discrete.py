@@ -52,6 +52,8 @@ FULL_BOTH = [(2, 2), (2, 4), (3, 3), (2, 6), (3, 4), (4, 4), (3, 5), (5, 4), (4,
 FULL_EXACT = [(6, 6), (8, 8), (10, 10), (12, 12), (15, 10), (10, 15), (10, 20), (15, 15),
               (20, 10), (20, 20), (25, 25), (30, 30), (40, 40), (25, 50), (50, 50), (100, 50),
               (50, 100), (60, 60), (75, 75), (100, 100)]
+#: Exact-only sizes on the other two instances.
+OTHER_EXACT = [(6, 6), (8, 8), (10, 10), (15, 15), (20, 20), (30, 30)]
 QUICK_BOTH = [(2, 2), (3, 3), (4, 4)]
 QUICK_EXACT = [(6, 6)]
 
@@ -133,7 +135,7 @@ def run(
     t_start = time.perf_counter()
     for name in names:
         problem = optnav.paper_problem(**INSTANCES[name])
-        sizes = list(both) + (list(exact_only) if name == "paper" or quick else exact_only[:3])
+        sizes = list(both) + (list(exact_only) if name == "paper" or quick else OTHER_EXACT)
         for n_e, N_e in sizes:
             count = (2 * n_e + 1) ** N_e
 
