@@ -429,8 +429,10 @@ def simulate(
             info["plan_seconds"] = time.perf_counter() - tp
             plan_seconds += info["plan_seconds"]
             windows.append(info)
-            D_steps = np.asarray(D_arr, dtype=float).tolist()
-            e_steps = (np.diff(D_arr) / dt).tolist()
+            D_np = np.asarray(D_arr, dtype=float)
+            e_np = np.diff(D_np) / dt
+            D_steps = D_np.tolist()
+            e_steps = e_np.tolist()
             j0 = i
 
         in_window = window >= 0 and i < n_steps and i - i_t0 < cfg.K * win_steps
@@ -489,12 +491,17 @@ def simulate(
             if in_window and (i - i_t0) % tau_steps == 0:
                 H = tracker.config.horizon
                 jj = np.minimum(jl + np.arange(1, H + 1) * tau_steps, win_steps)
-                D_h = np.asarray(D_steps)[jj]
-                e_h = np.asarray(e_steps)[np.minimum(jj, win_steps - 1)]
-                s_ref = side_w * np.sqrt(np.maximum(D_h * D_h - rho_w * rho_w, 0.0))
+                D_h = D_np[jj]
+                e_h = e_np[np.minimum(jj, win_steps - 1)]
+                side_now = 1.0 if s_al >= 0 else -1.0
+                abs_ref = np.sqrt(np.maximum(D_h * D_h - rho_w * rho_w, 0.0))
+                s_ref = side_now * abs_ref
                 with np.errstate(divide="ignore", invalid="ignore"):
-                    vc = np.where(np.abs(s_ref) > 1e-6, v + e_h * D_h / s_ref, v + e_h * side_w * 1e6)
-                u_target = tracker.command(vs_act, v, s_al, s_ref, vc)
+                    vc = np.where(abs_ref > 1e-6, v + e_h * D_h / s_ref, v + e_h * side_now * 1e6)
+                    cap = np.where(abs_ref > 1e-6, cfg.h * D_h / abs_ref, 1e6)
+                d_lim = cfg.D1 + tracker.config.d1_margin
+                s_min = math.sqrt(max(d_lim * d_lim - rho_w * rho_w, 0.0))
+                u_target = tracker.command(vs_act, v, s_al, s_ref, vc, s_min=s_min, rate_cap=cap)
             elif not in_window:
                 u_target = v_sat
             vs_act += max(-a_step, min(a_step, u_target - vs_act))

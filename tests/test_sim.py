@@ -138,6 +138,18 @@ def test_tracking_layer_bounds_acceleration():
     assert s["tracking_error_max"] < 5.0  # a lag, bounded, not a divergence
 
 
+def test_tracking_layer_keeps_D1_and_rate_limit():
+    # the full Scenario I ends next to D1: without the limits the lagging USV overshoots
+    free = optnav.TrackingConfig(a_max=0.05, enforce_limits=False)
+    held = optnav.TrackingConfig(a_max=0.05)
+    a = optnav.simulate(optnav.scenario(1, dt=0.02, tracking=free)).summary()
+    b = optnav.simulate(optnav.scenario(1, dt=0.02, tracking=held)).summary()
+    assert a["max_abs_rate"] > 0.4
+    assert b["max_abs_rate"] <= 0.3 * 1.05  # the cap is imposed on the predicted geometry
+    assert b["min_distance"] >= 10.0 - 0.05
+    assert b["tracking_qp"]["soft_solves"] > 0
+
+
 @pytest.mark.parametrize("k", [2, 3])
 def test_noisy_scenarios_stable_and_reproducible(k):
     cfg = optnav.scenario(k, K=4)
