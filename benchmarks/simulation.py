@@ -116,8 +116,11 @@ def _offset(quick: bool) -> list[dict[str, Any]]:
 
 def _tracking(quick: bool) -> list[dict[str, Any]]:
     rows = []
-    for a_max in (None, 0.05) if quick else (None, 0.02, 0.05, 0.1, 0.2, 0.5):
-        tr = None if a_max is None else optnav.TrackingConfig(a_max=a_max)
+    grid: list[tuple[float | None, bool]] = [(None, False)]
+    for a_max in (0.05,) if quick else (0.02, 0.05, 0.1, 0.2, 0.5):
+        grid += [(a_max, False), (a_max, True)]
+    for a_max, limits in grid:
+        tr = None if a_max is None else optnav.TrackingConfig(a_max=a_max, enforce_limits=limits)
         s = _summary(optnav.scenario(1, tracking=tr))
         qp = s.get("tracking_qp", {})
         solves = qp.get("solves", 0)
@@ -125,12 +128,15 @@ def _tracking(quick: bool) -> list[dict[str, Any]]:
             {
                 "study": "tracking",
                 "a_max": a_max if a_max is not None else float("inf"),
+                "enforce_limits": limits,
                 "tracking_error_max": s["tracking_error_max"],
                 "tracking_error_rms": s["tracking_error_rms"],
                 "messages_nl1_nl2": s["messages_expected_nl1_nl2"],
                 "min_distance": s["min_distance"],
                 "max_abs_rate": s["max_abs_rate"],
                 "qp_solves": solves,
+                "qp_soft_solves": qp.get("soft_solves", 0),
+                "qp_inaccurate": qp.get("inaccurate", 0),
                 "qp_mean_iterations": qp.get("mean_iterations", float("nan")),
                 "qp_us_per_solve": 1e6 * qp.get("seconds", 0.0) / solves if solves else float("nan"),
                 "seconds": s["seconds"],
@@ -194,8 +200,11 @@ def _plot(rows: list[dict[str, Any]], out: Path) -> None:
     b.set_title("Speed-feasible planning")
     b.legend(fontsize=8)
     trk = frame[(frame.study == "tracking") & (frame.a_max < 1e9)]
-    c.semilogx(trk["a_max"], trk["tracking_error_max"], "o-", label="max |d - D| (m)")
-    c.semilogx(trk["a_max"], trk["tracking_error_rms"], "s--", label="RMS |d - D| (m)")
+    for limits, style in ((False, "-"), (True, "--")):
+        sub = trk[trk.enforce_limits == limits]
+        tag = "with D1/h limits" if limits else "no limits"
+        c.semilogx(sub["a_max"], sub["tracking_error_max"], "o" + style, label=f"max |d - D| (m), {tag}")
+        c.semilogx(sub["a_max"], sub["tracking_error_rms"], "s" + style, label=f"RMS |d - D| (m), {tag}")
     c.set_xlabel("acceleration bound a_max (m/s^2)")
     c.set_title("Acceleration-limited tracking (OSQP)")
     c.legend()
@@ -243,9 +252,12 @@ def readme_block(out: Path) -> str:
         ],
         "tracking": [
             "a_max",
+            "enforce_limits",
             "tracking_error_max",
             "tracking_error_rms",
             "messages_nl1_nl2",
+            "min_distance",
+            "max_abs_rate",
             "qp_mean_iterations",
             "qp_us_per_solve",
         ],
