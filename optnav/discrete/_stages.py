@@ -321,14 +321,20 @@ def build_stages(problem: DistanceProblem, n_e: int, N_e: int) -> StageTables:
     step = (problem.h / n_e) * tau
     # Refuse oversized classes before allocating anything: the levels at or above D1 number
     # n_e*N_e - L_low + 1 (up to rounding of L_low by one), each with 2*n_e + 1 rates.
+    # The dynamic programmes also hold (N_e + 1) x levels tables, so N_e >> n_e is bounded too.
     top = n_e * N_e
-    L_low = max(-top, math.ceil((problem.D1 * (1 - DISTANCE_SLACK) - problem.d0) / step))
-    if (top - L_low) * (2 * n_e + 1) > MAX_TABLE_ENTRIES:
-        raise ProblemTooLargeError(
-            "stage-table entries", (top - L_low + 1) * (2 * n_e + 1), MAX_TABLE_ENTRIES,
-            f"the lattice has about {top - L_low + 1} levels x {2 * n_e + 1} rates; "
-            "use a coarser class or the continuous solver",
-        )
+    below = (problem.D1 * (1 - DISTANCE_SLACK) - problem.d0) / step  # <= 0; -inf for huge d0
+    L_low = -top if not below > -top else math.ceil(below)
+    for what, count, shape in (
+        ("stage-table entries", (top - L_low) * (2 * n_e + 1), f"{2 * n_e + 1} rates"),
+        ("dynamic-programme entries", (top - L_low) * (N_e + 1), f"{N_e + 1} interval boundaries"),
+    ):
+        if count > MAX_TABLE_ENTRIES:
+            raise ProblemTooLargeError(
+                what, count, MAX_TABLE_ENTRIES,
+                f"the lattice has about {top - L_low + 1} levels x {shape}; "
+                "use a coarser class or the continuous solver",
+            )
     L_all = np.arange(-n_e * N_e, n_e * N_e + 1)
     D_all: FloatArray = np.asarray(problem.d0 + L_all * step, dtype=np.float64)
     keep = D_all >= problem.D1 * (1 - DISTANCE_SLACK)
