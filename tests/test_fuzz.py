@@ -101,10 +101,8 @@ def cases(draw: Any, *, mutate: bool, max_class: int = 4) -> dict[str, Any]:
         elif what == "N":
             fields["N"] = draw(st.sampled_from(fuzz.BAD_INTS))
         elif what == "class":
-            # 10**6 intervals with a small n_e is excluded here: the exact solver does not honour
-            # its time limit while building such tables (test_exact_many_intervals_hang below).
             name = draw(st.sampled_from(["n_e", "N_e"]))
-            case[name] = draw(st.sampled_from([v for v in fuzz.BAD_CLASS if v != 10**6]))
+            case[name] = draw(st.sampled_from(fuzz.BAD_CLASS))
         elif what == "D1>=D2":
             fields["D1"] = D2 + draw(st.floats(0.0, 10.0))
         elif what == "d0<D1":
@@ -183,18 +181,12 @@ def test_time_limit_interrupts_a_hang():
             time.sleep(5)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="exact solver: n_e=3, N_e=1e6 passes the table-size guard, then builds "
-    "and runs its dual over 1e6 intervals for minutes without honouring time_limit",
-)
-def test_exact_many_intervals_hang():
+def test_exact_many_intervals_is_refused_quickly():
+    """Formerly a multi-minute hang (n_e=3, N_e=1e6 passed the table-size guard)."""
     problem = optnav.paper_problem(d0=16.5, T=93.9, N=22, D1=12.44, D2=44.86, h=0.3787, eps=3.63)
     with fuzz.time_limit(5.0):
-        try:
+        with pytest.raises(optnav.ProblemTooLargeError, match="exceed the limit"):
             optnav.solve_discrete(problem, 3, 10**6, method="exact", time_limit=1.0)
-        except optnav.OptnavError:
-            pass  # a typed refusal is fine too
 
 
 def test_fuzz_script_quick_writes_its_files(tmp_path):
