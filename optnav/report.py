@@ -153,6 +153,16 @@ def reproduce(
             n_e=n_e,
             N_e=N_e,
         )
+        free = TrackingConfig(enforce_limits=False)
+        runs["tracking_free"] = simulate(
+            scenario(
+                1, tracking=free, name=f"Scenario I, tracking a_max={free.a_max:g}, no limits", **overrides
+            ),
+            seed,
+            planner=planner,
+            n_e=n_e,
+            N_e=N_e,
+        )
         runs["scenario3_speed_feasible"] = simulate(
             scenario(3, speed_feasible=True, rate_margin=0.3, name="Scenario III, rate bound", **overrides),
             seed,
@@ -309,9 +319,11 @@ def _report_text(runs: dict[str, SimulationResult], s: dict[str, Any], seconds: 
             "| run | max abs(d - D) (m) | RMS (m) | expected messages | min d (m) | max abs(dd/dt) (m/s) |",
             "|---|---|---|---|---|---|",
             _tracking_row("NL2 speeds applied directly", r1),
-            _tracking_row("acceleration-limited tracking", t),
+            _tracking_row("tracking, acceleration limit only", s["tracking_free"]),
+            _tracking_row("tracking with the D1 and h limits (default)", t),
             "",
-            f"Tracking-layer cost: {qp.get('solves', 0)} QP solves, {_f(qp.get('mean_iterations'), 1)} OSQP "
+            f"Tracking-layer cost (default run): {qp.get('solves', 0)} QP solves "
+            f"({qp.get('soft_solves', 0)} with the soft D1 rows), {_f(qp.get('mean_iterations'), 1)} OSQP "
             f"iterations each on average, {_f(qp.get('seconds'), 3)} s in total "
             f"({_f(1e6 * qp.get('seconds', 0.0) / max(1, qp.get('solves', 1)), 0)} us per step).",
             "",
