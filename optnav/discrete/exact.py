@@ -54,7 +54,7 @@ IntArray = NDArray[np.int64]
 
 #: Default cap on the labels stored (all layers; about 5 bytes each for the history plus 40 for
 #: the current layers): beyond it the plan is bracketed.
-DEFAULT_MAX_LABELS = 30_000_000
+DEFAULT_MAX_LABELS = 10_000_000
 #: Multipliers used for completion bounds, as multiples of the optimal dual multiplier.
 LAMBDA_FACTORS = (0.9, 1.0, 1.1)
 #: Relative rounding margin added to every floating-point bound (sums of at most a few
@@ -62,6 +62,8 @@ LAMBDA_FACTORS = (0.9, 1.0, 1.1)
 BOUND_RTOL = 1e-11
 #: Candidate labels generated per vectorised block (small temporaries stay in cache).
 _BLOCK = 2**16
+#: Candidates accumulated in one layer before dominance is applied to them (memory bound).
+_COMPACT = 2**22
 
 
 class _Limit(Exception):
@@ -204,7 +206,8 @@ class _Search:
         lev = lev[keep]
         return _Side(last, lev, z[keep], z[keep].copy(), ub[keep], total=int(lev.size))
 
-    def _finish_layer(self, side: _Side, layer: int, parts: list[tuple[Any, ...]]) -> None:
+    def _compact(self, parts: list[tuple[Any, ...]]) -> tuple[Any, ...]:
+        """Concatenate candidate blocks, prune against the incumbent, drop dominated ones."""
         if parts:
             lev, val, rsk, ub, par, ch = (np.concatenate(x) for x in zip(*parts, strict=True))
         else:
@@ -217,12 +220,16 @@ class _Search:
         lev, val, rsk, ub, par, ch = lev[keep], val[keep], rsk[keep], ub[keep], par[keep], ch[keep]
         idx = _dominance(lev, val, rsk)
         self.pruned_dominance += int(lev.size - idx.size)
+        return lev[idx], val[idx], rsk[idx], ub[idx], par[idx], ch[idx]
+
+    def _finish_layer(self, side: _Side, layer: int, parts: list[tuple[Any, ...]]) -> None:
+        lev, val, rsk, ub, par, ch = self._compact(parts)
         side.layer = layer
-        side.level, side.value, side.risk, side.bound = lev[idx], val[idx], rsk[idx], ub[idx]
-        side.parents.append(par[idx].astype(np.int32))
-        side.choices.append(ch[idx])
-        side.total += int(idx.size)
-        self.labels_created += int(idx.size)
+        side.level, side.value, side.risk, side.bound = lev, val, rsk, ub
+        side.parents.append(par.astype(np.int32))
+        side.choices.append(ch)
+        side.total += int(lev.size)
+        self.labels_created += int(lev.size)
 
     def improve_incumbent(self, side: _Side, forward: bool) -> None:
         """Complete every label of ``side`` by the Lagrangian-optimal completion of each
@@ -298,6 +305,9 @@ class _Search:
             self.pruned_bound += int(first.size - n_first) + int(good.size - good.sum())
             parts.append((lev[good], val[good], rsk[good], ub[good], src[good],
                           kk[good].astype(self.choice_dtype)))
+            if sum(p[0].size for p in parts) > _COMPACT:  # bound the memory of a layer
+                self._check_limits(0)
+                parts = [self._compact(parts)]
         self._finish_layer(side, new_layer, parts)
         self.improve_incumbent(side, forward=forward)
 
