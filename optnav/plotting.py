@@ -185,9 +185,15 @@ def plot_trajectories(result: SimulationResult) -> Figure:
     fig = _figure(6.5, 5.5)
     ax: Any = fig.add_subplot(projection="3d")
     ax.plot(c["x_auv"], c["y_auv"], c["z_auv"], lw=1.0, label="AUV")
-    ax.plot(c["x_usv"], c["y_usv"], np.zeros_like(c["x_usv"]), lw=1.0, label="USV (NL1+NL2)")
+    ax.plot(
+        c["x_usv"],
+        c["y_usv"],
+        np.full_like(c["x_usv"], result.config.usv_position[2]),
+        lw=1.0,
+        label="USV (NL1+NL2)",
+    )
     ax.scatter([c["x_auv"][0]], [c["y_auv"][0]], [c["z_auv"][0]], marker="o", s=12)
-    ax.scatter([c["x_usv"][0]], [c["y_usv"][0]], [0.0], marker="o", s=12)
+    ax.scatter([c["x_usv"][0]], [c["y_usv"][0]], [result.config.usv_position[2]], marker="o", s=12)
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_zlabel("z (m)")

@@ -303,7 +303,7 @@ def simulate(
     kfb = cfg.distance_feedback
     xa, ya, za = cfg.auv_position
     tha = math.radians(cfg.auv_heading_deg)
-    xs, ys, _zs = cfg.usv_position
+    xs, ys, zs = cfg.usv_position
     ths = math.radians(cfg.usv_heading_deg)
     xb, yb, thb = xs, ys, ths
     vs_act = v if cfg.usv_speed is None else cfg.usv_speed
@@ -345,7 +345,7 @@ def simulate(
 
     for i in range(n_steps + 1):
         # -- measurement of the NL2 geometry (3-D, along/across theta0) -----------------------
-        rx, ry, rz = xs - xa, ys - ya, -za
+        rx, ry, rz = xs - xa, ys - ya, zs - za
         s_al = rx * c0 + ry * s0_
         cr = -rx * s0_ + ry * c0
         d = math.sqrt(rx * rx + ry * ry + rz * rz)
@@ -575,7 +575,7 @@ def simulate(
         if in_window:
             # the other half of the trapezoid, at the new distance
             nx, ny = xs - xa, ys - ya
-            dn = math.sqrt(nx * nx + ny * ny + za * za)
+            dn = math.sqrt(nx * nx + ny * ny + (zs - za) ** 2)
             risk_acc += 0.5 * dt * (float(risk_model(dn)) if dn < D2 else 0.0)
 
     if window >= 0:
