@@ -278,3 +278,22 @@ def test_window_starting_below_D1_retreats():
     assert "retreat" in res.notes[0]
     assert res.windows[1]["d0"] == pytest.approx(first["d0"] + 0.3 * 50.0, abs=0.05)
     assert res.windows[1]["status"] == "optimal"
+
+
+def test_continuous_dispatch_with_a_stand_in(monkeypatch):
+    # the dispatch path, independent of whether engineer B's solver is installed: a stand-in
+    # returning a plan with extra knots (as a continuous plan has) must be followed exactly
+    import optnav.continuous as cont
+
+    calls = []
+
+    def stand_in(problem, tol=1e-6):
+        calls.append(tol)
+        return optnav.solve_discrete(problem, 2, 10, method="exact")
+
+    monkeypatch.setattr(cont, "solve_continuous", stand_in, raising=False)
+    res = optnav.simulate(
+        optnav.scenario(1, K=2, dt=0.05), planner="continuous", planner_options={"tol": 1e-4}
+    )
+    assert res.planner == "continuous" and calls == [1e-4, 1e-4]
+    assert res.summary()["tracking_error_max"] < 0.1
