@@ -32,6 +32,7 @@ import contextlib
 import math
 import signal
 import sys
+import threading
 import time
 import traceback
 from collections.abc import Iterator
@@ -52,6 +53,8 @@ FULL_CASES = 10_000
 #: Seconds per solver call before it counts as a hang (the exact solver gets a third of it as
 #: its own time limit, so it should bracket well before).
 TIME_LIMIT = 20.0
+#: Typed outcomes worth a look (a solver refusing its own unverifiable answer, a backend failure).
+NOTABLE = ("typed_error:VerificationError", "typed_error:SolverError")
 #: Complete search refuses larger classes (ProblemTooLargeError) to keep the campaign bounded.
 BRUTE_MAX = 200_000
 DEFECTS = ("untyped_error", "violation", "timeout", "disagreement", "infeasible_inconsistent")
@@ -72,6 +75,9 @@ def time_limit(seconds: float) -> Iterator[None]:
     def handler(signum: int, frame: Any) -> None:
         raise CaseTimeout(f"over {seconds:g} s")
 
+    if threading.current_thread() is not threading.main_thread() or not hasattr(signal, "SIGALRM"):
+        yield  # signals only reach the main thread (and not on Windows): no limit there
+        return
     previous = signal.signal(signal.SIGALRM, handler)
     signal.setitimer(signal.ITIMER_REAL, seconds)
     try:
@@ -353,6 +359,7 @@ def campaign(
     counts: collections.Counter[str] = collections.Counter()
     per_stage: collections.Counter[str] = collections.Counter()
     defects: list[dict[str, Any]] = []
+    notable: list[dict[str, Any]] = []
     slowest = 0.0
     bar = None
     if progress:
@@ -370,6 +377,8 @@ def campaign(
             slowest = max(slowest, float(rec.get("seconds", 0.0)))
             if rec["outcome"].split(":")[0] in DEFECTS:
                 defects.append({"case_index": i, **rec, "case": _jsonable_case(case)})
+            elif rec["outcome"] in NOTABLE and len(notable) < 50:
+                notable.append({"case_index": i, **rec, "case": _jsonable_case(case)})
         if bar is not None:
             bar.update(1)
     if bar is not None:
@@ -387,6 +396,7 @@ def campaign(
         "per_stage": dict(sorted(per_stage.items())),
         "defects": {k: sum(v for o, v in counts.items() if o.split(":")[0] == k) for k in DEFECTS},
         "defect_examples": defects[:50],
+        "notable_examples": notable,
     }
 
 

@@ -865,3 +865,13 @@ def test_nan_is_not_silently_accepted_anywhere_in_a_valid_plan():
     assert all(math.isfinite(x) for x in (plan.value, plan.risk, plan.upper_bound))
     assert np.all(np.isfinite(plan.distance))
     plan.verify()
+
+
+def test_atomic_write_gives_the_usual_permissions(tmp_path):
+    """Temporary files are created 0600; the published file gets 0666 minus the umask."""
+    mask = os.umask(0o022)
+    try:
+        optnav.io.write_json(tmp_path / "p.json", {"a": 1})
+    finally:
+        os.umask(mask)
+    assert (tmp_path / "p.json").stat().st_mode & 0o777 == 0o644
