@@ -127,10 +127,10 @@ def plot_rate(result: SimulationResult) -> Figure:
 
 
 def plot_distance(result: SimulationResult) -> Figure:
-    """``d(t)`` with the plan ``D(t)``, ``D1`` and ``D2`` (and the NL1-only distance)."""
+    """``d(t)`` with the plan ``D(t)``, ``D1``, ``D2`` (and the NL1-only distance); below, ``d - D``."""
     c = result.columns
-    fig = _figure()
-    ax = fig.subplots()
+    fig = _figure(7.0, 5.5)
+    ax, err = fig.subplots(2, 1, sharex=True, height_ratios=(3.0, 1.2))
     ax.plot(c["t"], c["d"], lw=1.0, label="d(t), NL1+NL2")
     ax.plot(c["t"], c["D_plan"], lw=0.8, ls="--", label="D(t), plan")
     ax.plot(c["t"], c["d_nl1"], lw=0.7, alpha=0.7, label="d(t), NL1 only")
@@ -138,10 +138,26 @@ def plot_distance(result: SimulationResult) -> Figure:
     ax.axhline(result.config.D2, color="g", lw=0.8, label="$D_2$")
     for w in result.windows:
         ax.axvline(w["t_start"], color="0.85", lw=0.5)
-    ax.set_xlabel("t (s)")
+        err.axvline(w["t_start"], color="0.85", lw=0.5)
+    if result.windows:
+        edges = [w["t_start"] for w in result.windows] + [result.windows[-1]["t_start"] + result.config.T]
+        ax.stairs(
+            [w["rho"] for w in result.windows],
+            edges,
+            color="0.4",
+            ls=":",
+            lw=0.9,
+            baseline=None,
+            label=r"$\rho$ (cross-track offset)",
+        )
     ax.set_ylabel("distance (m)")
     ax.set_title(_title(result, "distance between the vehicles"))
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, ncols=2)
+    tr = result.traces or {"t": c["t"], "d": c["d"], "D_plan": c["D_plan"]}
+    err.plot(tr["t"], tr["d"] - tr["D_plan"], lw=0.6)
+    err.axhline(0.0, color="k", lw=0.5)
+    err.set_ylabel("d - D (m)")
+    err.set_xlabel("t (s)")
     return fig
 
 
@@ -152,10 +168,20 @@ def plot_eps(result: SimulationResult) -> Figure:
     ax = fig.subplots()
     t = [w["t_start"] for w in result.windows] + [result.windows[-1]["t_start"] + cfg.T]
     eps = [w["eps_used"] for w in result.windows]
-    ax.stairs(eps, t, lw=1.2, label=r"$\epsilon$ used")
-    ax.stairs([w["r_min"] for w in result.windows], t, ls=":", lw=0.8, label="min risk (retreat)")
-    ax.stairs([w["r_max"] for w in result.windows], t, ls="--", lw=0.8, label="risk of best profile")
-    ax.stairs([w.get("risk_realised", math.nan) for w in result.windows], t, lw=0.6, label="risk realised")
+    ax.stairs(eps, t, lw=1.2, baseline=None, label=r"$\epsilon$ used")
+    ax.stairs(
+        [w["r_min"] for w in result.windows], t, ls=":", lw=0.8, baseline=None, label="min risk (retreat)"
+    )
+    ax.stairs(
+        [w["r_max"] for w in result.windows], t, ls="--", lw=0.8, baseline=None, label="risk of best profile"
+    )
+    ax.stairs(
+        [w.get("risk_realised", math.nan) for w in result.windows],
+        t,
+        lw=0.6,
+        baseline=None,
+        label="risk realised",
+    )
     ax.set_xlabel("t (s)")
     ax.set_ylabel(r"$\epsilon$")
     ax.set_title(_title(result, "risk budget per window"))
