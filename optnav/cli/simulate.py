@@ -17,6 +17,8 @@ FIELD_FLAGS: dict[str, type] = {
     "boundary_layer": float,
     "p": float,
     "rate_margin": float,
+    "noise_period": float,
+    "distance_feedback": float,
 }
 
 
@@ -76,6 +78,20 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg,
         type=float,
         default=None,
         help="enable acceleration-limited tracking with this |dv/dt| bound, m/s^2",
+    )
+    p.add_argument(
+        "--noise-period",
+        dest="noise_period",
+        type=float,
+        default=None,
+        help="sample-and-hold period of the white noise, s (default 1; see docs/simulation.md)",
+    )
+    p.add_argument(
+        "--distance-feedback",
+        dest="distance_feedback",
+        type=float,
+        default=None,
+        help="gain k (1/s) of the optional NL2 correction e + k (D - d) (default 0)",
     )
     p.add_argument("--no-figures", action="store_true", help="skip the PNGs")
     p.set_defaults(func=run, T=None, t0=None)
