@@ -170,6 +170,15 @@ def reproduce(
             n_e=n_e,
             N_e=N_e,
         )
+        for k in (2, 3):
+            base = scenario(k, **overrides)
+            runs[f"scenario{k}_noise_per_step"] = simulate(
+                base.replace(noise_period=base.dt, name=f"{base.name}, noise drawn every step"),
+                seed,
+                planner=planner,
+                n_e=n_e,
+                N_e=N_e,
+            )
     summaries: dict[str, Any] = {}
     for name, res in runs.items():
         write_outputs(res, out / name, figures=figures and (name.startswith("scenario") or "offset" in name))
@@ -307,6 +316,30 @@ def _report_text(runs: dict[str, SimulationResult], s: dict[str, Any], seconds: 
             f"min d {_f(c3b['min_distance'], 2)} m (plain: {_f(c3['min_distance'], 2)} m).",
             "",
         ]
+        lines += [
+            "## The two readings of the noise variance",
+            "",
+            "docs/simulation.md section 5: optnav holds each N(0, variance) sample for 1 s (the paper's",
+            "sampling interval); drawing a new sample at every integrator step instead gives the same",
+            f"variances a diffusion {runs['scenario2'].config.noise_period / runs['scenario2'].config.dt:g} "
+            "times smaller. Seed as above:",
+            "",
+            "| scenario | noise | NL2 saturated (s) | RMS abs(d - D) (m) | min d (m) "
+            "| messages NL1+NL2 / NL1 |",
+            "|---|---|---|---|---|---|",
+        ]
+        for k in (2, 3):
+            for key, label in (
+                (f"scenario{k}", "held 1 s (default)"),
+                (f"scenario{k}_noise_per_step", "every step"),
+            ):
+                r = s[key]
+                lines.append(
+                    f"| {k} | {label} | {_f(r['time_saturated'], 1)} | {_f(r['tracking_error_rms'], 2)} | "
+                    f"{_f(r['min_distance'], 2)} | {_f(r['messages_expected_nl1_nl2'], 2)} / "
+                    f"{_f(r['messages_expected_nl1'], 2)} |"
+                )
+        lines.append("")
         t = s["tracking"]
         qp = t.get("tracking_qp", {})
         tc = runs["tracking"].config.tracking or TrackingConfig()
