@@ -28,6 +28,15 @@ The result is the optimum of the class, the same as complete search (:mod:`.brut
 same feasibility slacks. When a time or label limit stops the search, the best plan found is
 returned as ``BRACKETED`` with a rigorous upper bound: the smaller of the Lagrangian dual bound
 and the largest completion bound over the last complete layer of labels, plus a rounding margin.
+
+Reach (``benchmarks/discrete.py``, 2 shared cores): the paper's window is exact at (10, 10)
+(1.7e13 profiles) in a few hundredths of a second with about 1e4 labels, and up to about
+(75, 75) within a minute. Two things end the reach: the level lattice (``2 n_e N_e + 1``
+levels times ``2 n_e + 1`` rates per layer) makes every dynamic programme cost
+``O(n_e^2 N_e^2)``, and the labels that survive are those whose Lagrangian bound lies within
+the duality gap of the incumbent, so a larger gap means more labels. On the paper's models the
+gap is about 1e-5 relative; with the risk cut-off at ``D2`` in play (a window starting beyond
+``D2``) it is about 1e-2 and the reach drops to about (30, 30).
 """
 
 from __future__ import annotations
