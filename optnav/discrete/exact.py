@@ -34,9 +34,10 @@ Reach (``benchmarks/discrete.py``, 2 shared cores): the paper's window is exact 
 (75, 75) within a minute. Two things end the reach: the level lattice (``2 n_e N_e + 1``
 levels times ``2 n_e + 1`` rates per layer) makes every dynamic programme cost
 ``O(n_e^2 N_e^2)``, and the labels that survive are those whose Lagrangian bound lies within
-the duality gap of the incumbent, so a larger gap means more labels. On the paper's models the
-gap is about 1e-5 relative; with the risk cut-off at ``D2`` in play (a window starting beyond
-``D2``) it is about 1e-2 and the reach drops to about (30, 30).
+the duality gap of the incumbent, so a larger gap means more labels. On the paper's window the
+gap is 7e-5 relative at (10, 10) and 4e-6 at (20, 20); with the risk cut-off at ``D2`` in play
+(a window starting beyond ``D2``, where ``C`` jumps) it is about 8e-3 and the reach drops to
+about (30, 30).
 """
 
 from __future__ import annotations
