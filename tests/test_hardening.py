@@ -519,7 +519,7 @@ KNOWN_DEFECTS: dict[str, str] = {
 OTHER_ROWS += [
     (
         "converge absurd class",
-        lambda: _convergence(n_e_values=(10**6,), N_e_values=(10**6,)),
+        lambda: _convergence(n_e_values=(10**4,), N_e_values=(10**4,)),
         OptnavError,
         "",
     ),
