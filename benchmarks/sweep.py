@@ -12,6 +12,7 @@ Usage: ``python benchmarks/sweep.py [--quick | --full] [--out DIR] [--runs N]``.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -25,7 +26,7 @@ import pandas as pd
 from benchmarks import DEFAULT_OUT, write_rows
 from optnav.sweep import sweep, write_table
 
-VOLATILE = ("seconds", "planning_seconds")
+VOLATILE = ("seconds", "planning_seconds", "cpu_seconds")
 
 
 def run(out: Path, quick: bool, *, runs: int | None = None, baseline_runs: int | None = None,
@@ -55,12 +56,17 @@ def run(out: Path, quick: bool, *, runs: int | None = None, baseline_runs: int |
     write_table(dask, Path(out) / ("sweep_scenario3.csv"))
     per_serial = serial_s / base_n
     per_dask = dask_s / n
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     rows = [
         {"how": "serial", "runs": base_n, "seconds": serial_s, "seconds_per_run": per_serial,
-         "speedup_vs_serial": 1.0, "identical_rows": True, "batch_size": batch},
+         "speedup_vs_serial": 1.0, "identical_rows": True, "batch_size": batch,
+         "cpu_seconds_per_run_median": float(serial["cpu_seconds"].median()),
+         "cpu_seconds_total": float(serial["cpu_seconds"].sum()), "load_1min_after": load},
         {"how": dask.attrs["how"], "runs": n, "seconds": dask_s, "seconds_per_run": per_dask,
          "speedup_vs_serial": per_serial / per_dask, "identical_rows": bool(same),
-         "batch_size": batch},
+         "batch_size": batch,
+         "cpu_seconds_per_run_median": float(dask["cpu_seconds"].median()),
+         "cpu_seconds_total": float(dask["cpu_seconds"].sum()), "load_1min_after": load},
     ]
     write_rows(out, "sweep", rows, meta={"scenario": 3, "quick": quick, "n_workers": n_workers,
                                           "overrides": overrides, "includes_cluster_start": True})
@@ -97,7 +103,8 @@ def main(argv: list[str] | None = None) -> int:
     for r in rows:
         print(f"{r['how']:<10} {r['runs']:5d} runs {r['seconds']:8.1f} s "
               f"{r['seconds_per_run']:.3f} s/run  x{r['speedup_vs_serial']:.2f}  "
-              f"identical={r['identical_rows']}")
+              f"identical={r['identical_rows']}  cpu {r['cpu_seconds_per_run_median']:.3f} s/run "
+              f"(load {r['load_1min_after']:.1f})")
     return 0
 
 

@@ -80,14 +80,16 @@ def _scenario_batch(number: int, seeds: tuple[int, ...], overrides: dict[str, An
     config = _scenarios.scenario(number, **overrides) if overrides else _scenarios.scenario(number)
     rows = []
     for seed in seeds:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         result = simulate(config, seed=int(seed))
+        cpu = time.process_time() - c0
         summary = _summarise_run(result)
         row: dict[str, Any] = {"scenario": int(number), "seed": int(seed),
                                "scenario_name": summary.pop("scenario", "")}
         summary.pop("seed", None)
         row.update(summary)
         row["seconds"] = time.perf_counter() - t0
+        row["cpu_seconds"] = cpu
         rows.append(row)
     return rows
 

@@ -46,7 +46,7 @@ def test_scenario_tasks_are_seeded_and_batch_independent() -> None:
     b, _ = run_tasks(scenario_tasks((3,), [4, 5, 6], batch_size=3, overrides=CHEAP),
                      scheduler="serial", progress=False)
     assert how == "serial"
-    drop = ["seconds", "planning_seconds"]
+    drop = ["seconds", "planning_seconds", "cpu_seconds"]
     fa = pd.DataFrame(a).drop(columns=drop, errors="ignore")
     fb = pd.DataFrame(b).drop(columns=drop, errors="ignore")
     pd.testing.assert_frame_equal(fa, fb)
@@ -106,7 +106,7 @@ def test_local_cluster_and_existing_scheduler_match_serial(cluster, tmp_path) ->
     remote = sweep("scenario", scenarios=(2, 3), seeds=3, batch_size=2, overrides=CHEAP,
                    scheduler=cluster.scheduler_address, progress=False, out=tmp_path)
     assert remote.attrs["how"] == cluster.scheduler_address
-    drop = ["seconds", "planning_seconds"]
+    drop = ["seconds", "planning_seconds", "cpu_seconds"]
     pd.testing.assert_frame_equal(serial.drop(columns=drop), remote.drop(columns=drop))
     assert list(serial["scenario"]) == [2, 2, 2, 3, 3, 3]
     assert remote.attrs["path"].startswith(str(tmp_path))
