@@ -793,9 +793,16 @@ CLI_CASES: list[tuple[str, list[str], str]] = [
         "scenario",
     ),
     ("bench unknown", ["bench", "--only", "nosuch", "--out", "{tmp}/out", "--no-readme"], "nosuch"),
+    (
+        "sweep scenario 9 with progress",
+        ["sweep", "scenario", "--scenarios", "9", "--out", "{tmp}/out", "--scheduler", "serial"],
+        "scenario",
+    ),
 ]
 
 CLI_DEFECTS = {
+    "sweep scenario 9 with progress": "optnav sweep starts its progress bar on stderr before validating the "
+    "scenarios, so the error is not the only stderr line",
     "bench unknown": "optnav bench --only NAME exits 0 for a benchmark that does not exist",
 }
 
