@@ -185,8 +185,8 @@ def _real(
 #: published datasheets, not of one product.
 PRESETS: dict[str, dict[str, Any]] = {
     # High-frequency short-range data modems: datasheet classes around a 48-78 kHz band,
-    # ~1 km nominal range, tens of kbit/s (e.g. the EvoLogics S2C R 48/78 class); coherent
-    # PSK at 1 bit/s/Hz, a 128-byte packet.
+    # ~1 km nominal range, tens of kbit/s (e.g. the EvoLogics S2C R 48/78 class; from memory of
+    # the public datasheet, not re-checked); coherent PSK at 1 bit/s/Hz, a 128-byte packet.
     "short-range-hf": dict(
         frequency_khz=63.0,
         bandwidth_khz=30.0,
