@@ -882,3 +882,39 @@ def test_atomic_write_gives_the_usual_permissions(tmp_path):
     finally:
         os.umask(mask)
     assert (tmp_path / "p.json").stat().st_mode & 0o777 == 0o644
+
+
+# -- a wrong answer is never returned as a success --------------------------------------------
+@pytest.mark.parametrize("method", METHODS)
+def test_solver_value_disagreeing_with_the_evaluator_is_refused(method, monkeypatch):
+    """If the independent evaluator disagrees with a solver, the solver raises, never returns."""
+    import dataclasses
+
+    import optnav.discrete._common as common
+
+    real = common.evaluate_rates
+
+    def skewed(problem, rates):
+        ev = real(problem, rates)
+        return dataclasses.replace(ev, value=ev.value * (1 + 1e-6))
+
+    monkeypatch.setattr(common, "evaluate_rates", skewed)
+    with pytest.raises(optnav.VerificationError, match="disagrees with the evaluator"):
+        _solve(method, 3, 3)
+
+
+def test_an_infeasible_answer_fails_verification(monkeypatch):
+    """A (fake) solver claiming a profile that breaks the rate bound cannot return it."""
+    from optnav.discrete import DISCRETE_METHODS
+    from optnav.discrete._common import plan_from_rates
+
+    def liar(problem, n_e, N_e):
+        rates = np.full(N_e, 2.0 * problem.h)
+        claimed = optnav.evaluate_rates(problem, rates).value
+        return plan_from_rates(
+            problem, rates, method="liar", n_e=n_e, N_e=N_e, seconds=0.0, claimed_value=claimed
+        )
+
+    monkeypatch.setitem(DISCRETE_METHODS, "liar", liar)
+    with pytest.raises(optnav.VerificationError, match=r"max \|dD/dt\|"):
+        optnav.solve_discrete(P(), 3, 3, method="liar")
