@@ -297,3 +297,12 @@ def test_continuous_dispatch_with_a_stand_in(monkeypatch):
     )
     assert res.planner == "continuous" and calls == [1e-4, 1e-4]
     assert res.summary()["tracking_error_max"] < 0.1
+
+
+def test_noise_realisation_does_not_depend_on_dt():
+    # zero-order-hold noise (noise_period = 1 s): the same disturbance at any integrator step
+    a = optnav.simulate(optnav.scenario(2, K=2, dt=0.01), seed=5).to_frame()
+    b = optnav.simulate(optnav.scenario(2, K=2, dt=0.02), seed=5).to_frame()
+    c = optnav.simulate(optnav.scenario(2, K=2, dt=0.01), seed=6).to_frame()
+    assert np.max(np.abs(a["d"] - b["d"])) < 0.1
+    assert np.max(np.abs(a["d"] - c["d"])) > 1.0
