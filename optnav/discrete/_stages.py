@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -29,6 +30,7 @@ from ._common import DISTANCE_SLACK, rate_grid, sample_layout
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
+ChoiceArray = NDArray[np.integer[Any]]
 
 __all__ = ["MAX_TABLE_ENTRIES", "LagrangianTable", "StageTables", "build_stages"]
 
@@ -54,7 +56,7 @@ class LagrangianTable:
     score: FloatArray
     value: FloatArray
     risk: FloatArray
-    choice: IntArray
+    choice: ChoiceArray
 
 
 @dataclasses.dataclass(frozen=True)
@@ -163,7 +165,7 @@ class StageTables:
         G = np.full((nl, N_e + 1, M), -np.inf)
         Gv = np.zeros((nl, N_e + 1, M))
         Gr = np.zeros((nl, N_e + 1, M))
-        choice = np.zeros((nl, N_e, M), dtype=np.int64)
+        choice = np.zeros((nl, N_e, M), dtype=np.int16)
         G[:, N_e, :] = 0.0
         rows = np.arange(M)[None, :]
         lidx = np.arange(nl)[:, None]
@@ -204,7 +206,7 @@ class StageTables:
         F = np.full((nl, N_e + 1, M), -np.inf)
         Fv = np.zeros((nl, N_e + 1, M))
         Fr = np.zeros((nl, N_e + 1, M))
-        choice = np.zeros((nl, N_e, M), dtype=np.int64)
+        choice = np.zeros((nl, N_e, M), dtype=np.int16)
         F[:, 0, self.start] = 0.0
         finite_risk = self.risk0
         pred, valid = self.predecessors
@@ -246,7 +248,7 @@ class StageTables:
         """A path maximising ``sum(value - lam*risk)``: its rate indices, value and risk."""
         M, N_e = self.n_levels, self.N_e
         G = np.zeros(M)
-        choice = np.zeros((N_e, M), dtype=np.int64)
+        choice = np.zeros((N_e, M), dtype=np.int16)
         weights = [w[0] for w in self.pattern_weights(np.array([lam]))]
         for i in range(N_e - 1, -1, -1):
             b = self.band(i)
@@ -263,7 +265,7 @@ class StageTables:
         v, r, _ = self.path_totals(ks)
         return ks, v, r
 
-    def min_risk_backward(self) -> tuple[FloatArray, IntArray]:
+    def min_risk_backward(self) -> tuple[FloatArray, ChoiceArray]:
         """``R[i, m]``: smallest risk from level ``m`` at layer ``i`` to the end, and the argmin rates.
 
         Returns
@@ -276,7 +278,7 @@ class StageTables:
         M, N_e = self.n_levels, self.N_e
         R = np.full((N_e + 1, M), np.inf)
         R[N_e] = 0.0
-        choice = np.zeros((N_e, M), dtype=np.int64)
+        choice = np.zeros((N_e, M), dtype=np.int16)
         for i in range(N_e - 1, -1, -1):
             w = self.risk + R[i + 1][self.dest]
             choice[i] = np.argmin(w, axis=1)

@@ -366,7 +366,7 @@ class _Search:
         return best, bf, bb
 
 
-def _dual(st: StageTables, eps: float, eps_tol: float, min_choice: IntArray,
+def _dual(st: StageTables, eps: float, eps_tol: float, min_choice: NDArray[np.integer[Any]],
           deadline: float) -> dict[str, Any]:
     """Minimise the Lagrangian dual ``g(lam) = max_path [value - lam*(risk - eps)]`` exactly.
 
@@ -446,7 +446,10 @@ def solve_exact(
     n_e, N_e : int
         The class: rates ``j*h/n_e``, ``|j| <= n_e``, constant on ``N_e`` equal intervals.
     time_limit : float, optional
-        Seconds; when exceeded the best plan found is returned as ``BRACKETED``.
+        Seconds; when exceeded the best plan found is returned as ``BRACKETED``. The limit is
+        checked between steps of the Lagrangian dual and between blocks of labels; the set-up
+        (stage tables, the least-risk programme and one Lagrangian programme, each
+        ``O(n_e^2 N_e^2)``) always runs, so very large classes can overrun it.
     max_labels : int, optional
         Cap on the labels held (default :data:`DEFAULT_MAX_LABELS`); when exceeded the plan is
         ``BRACKETED``.
