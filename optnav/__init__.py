@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from .acoustic import AcousticReception
 from .budget import FixedEps, FractionEps, MissionBudget
+from .continuous import solve_continuous
 from .discrete import DISCRETE_METHODS, solve_discrete
 from .errors import (
     InfeasibleError,
@@ -88,5 +89,6 @@ __all__ = [
     "register_model",
     "scenario",
     "simulate",
+    "solve_continuous",
     "solve_discrete",
 ]
