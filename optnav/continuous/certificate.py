@@ -1,0 +1,350 @@
+"""Rigorous upper bounds on the optimum of the continuous problem.
+
+Both bounds start from weak duality: for any ``lam >= 0`` and any admissible profile with
+samples ``x`` (risk ``R(x) <= eps``),
+
+    sum_k P(x_k) <= sum_k P(x_k) - lam*(R(x) - eps) =: L_lam(x) + lam*eps,
+
+so ``OPT <= lam*eps + max_{x in X} L_lam(x)`` over the rate/D1 polytope ``X`` (the budget
+dropped). Each bound over-estimates that maximum rigorously.
+
+``split_tangent_bound`` (any N, built-in smooth models, profiles below ``D2``)
+    Split every tent at a time ``s_k`` in its interval: the tent is ``<= a + h*t`` before
+    and ``<= b + h*(delta - t)`` after, so ``c(a, b) >= A(a, s_k) + A(b, delta - s_k)``
+    with ``A(x, tau) = (G(x + h*tau) - G(x))/h`` for *every* ``s_k`` (equality at the
+    apex time). This makes ``L_lam <= sum_k phi_k(x_k)``, separable. Each ``phi_k`` is
+    checked concave on the whole reachable interval of ``x_k`` (cell bounds from the
+    monotone curvature of the models); a concave function lies below its tangent, and the
+    maximum of the resulting linear function over ``X`` is a chain LP solved exactly in
+    closed form (D1 handled by weak LP duality with any multipliers ``nu >= 0``). The split
+    times are the apex times of the solver's profile, lowered where needed for concavity.
+    No solver's reported objective enters the bound.
+
+``grid_bound`` (small N, any non-increasing P and C, jumps allowed)
+    Dynamic programme over a grid of distance cells: for a pair of cells the largest
+    ``P`` is at the lower cell edge and the smallest tent risk at the dominating compatible
+    pair (``P`` and ``c`` are non-increasing in each argument), and two cells are linked
+    when they contain a rate-compatible pair. Every admissible profile maps to a linked
+    cell sequence whose cell bounds dominate it, so the DP value is a rigorous bound.
+
+Floating-point error is covered by an explicit margin on every returned bound.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..models import ReciprocalRisk
+from ..problem import DistanceProblem
+from ._derivatives import has_monotone_curvature, second_derivative
+from .reduction import rate_limit, reachable_range, tent_risk
+
+__all__ = ["Bound", "chain_lp_bound", "grid_bound", "split_tangent_bound"]
+
+FloatArray = NDArray[np.float64]
+
+#: Relative margin added to every bound for rounding (the sums themselves use math.fsum).
+ROUNDING_MARGIN = 1e-11
+
+
+@dataclasses.dataclass(frozen=True)
+class Bound:
+    """A rigorous upper bound and how it was obtained.
+
+    Attributes
+    ----------
+    value : float
+        The bound (``inf`` when the method does not apply).
+    method : str
+        ``"split-tangent"`` or ``"grid"``.
+    lam : float
+        Multiplier used.
+    detail : str
+        Why the method did not apply, or its parameters.
+    """
+
+    value: float
+    method: str
+    lam: float
+    detail: str = ""
+
+
+def chain_lp_bound(
+    problem: DistanceProblem, g: FloatArray, nu: FloatArray | None = None
+) -> float:
+    """Upper bound on ``max g.x`` over ``x_0 = d0``, ``|x_{k+1} - x_k| <= h*delta``, ``x >= D1``.
+
+    Weak duality with multipliers ``nu >= 0`` on ``x_k >= D1``: with ``g~ = g + nu`` and
+    suffix sums ``S_j = sum_{k >= j} g~_k``,
+
+        g.x <= g~.x - D1*sum(nu) <= d0*S_1 + h*delta*sum_{j=1}^{N} |S_j| - D1*sum(nu),
+
+    the last step being the exact maximum without ``D1`` (each step ``x_{j} - x_{j-1}``
+    takes ``+-h*delta`` by the sign of ``S_j``). Exact (the LP optimum) when ``nu`` are
+    optimal multipliers, e.g. ``nu = 0`` when the maximiser stays above ``D1``.
+
+    Parameters
+    ----------
+    problem : DistanceProblem
+    g : (N,) ndarray
+        Coefficients of ``x_1..x_N``.
+    nu : (N,) ndarray, optional
+        Multipliers of ``x_k >= D1`` (clipped at 0).
+
+    Returns
+    -------
+    float
+    """
+    gg = np.asarray(g, dtype=float)
+    nn = np.zeros(gg.shape) if nu is None else np.maximum(np.asarray(nu, dtype=float), 0.0)
+    gt = gg + nn
+    S = np.cumsum(gt[::-1])[::-1]
+    r = rate_limit(problem)
+    val = math.fsum([problem.d0 * S[0], r * math.fsum(np.abs(S)), -problem.D1 * math.fsum(nn)])
+    err = 1e-13 * (abs(problem.d0 * S[0]) + r * float(np.sum(np.abs(S))) * gg.size
+                   + problem.D1 * float(np.sum(nn)))
+    return val + err
+
+
+def _chain_lp_argmax(problem: DistanceProblem, g: FloatArray) -> FloatArray:
+    """Maximiser of ``g.x`` over the chain without the D1 constraint, samples (N+1,)."""
+    S = np.cumsum(g[::-1])[::-1]
+    steps = rate_limit(problem) * np.sign(S)
+    return problem.d0 + np.concatenate([[0.0], np.cumsum(steps)])
+
+
+def _d1_multipliers(problem: DistanceProblem, g: FloatArray) -> FloatArray | None:
+    """Multipliers of ``x >= D1`` from an LP solve (HiGHS); only their sign-feasibility matters."""
+    try:
+        import scipy.sparse as sp
+        from scipy.optimize import linprog
+    except ImportError:  # pragma: no cover
+        return None
+    N = g.size
+    r = rate_limit(problem)
+    D = sp.diags([np.ones(N), -np.ones(N - 1)], [0, -1], shape=(N, N), format="csr")
+    b = np.full(N, r)
+    b[0] += problem.d0
+    b2 = np.full(N, r)
+    b2[0] -= problem.d0
+    A = sp.vstack([D, -D], format="csr")
+    res = linprog(-g, A_ub=A, b_ub=np.concatenate([b, b2]),
+                  bounds=[(problem.D1, None)] * N, method="highs")
+    if res.status != 0:
+        return None
+    return np.maximum(np.asarray(res.lower.marginals, dtype=float), 0.0)
+
+
+def _A(problem: DistanceProblem, x: FloatArray, tau: FloatArray) -> FloatArray:
+    """Risk ``(G(x + h*tau) - G(x))/h`` of opening at full rate from ``x`` for ``tau`` s."""
+    model = problem.risk
+    h = problem.h
+    assert isinstance(model, ReciprocalRisk)
+    return (model.scale / h) * np.log1p(h * tau / x)
+
+
+def _A_prime(problem: DistanceProblem, x: FloatArray, tau: FloatArray) -> FloatArray:
+    """``dA/dx = (C(x + h*tau) - C(x))/h = -s*tau/(x*(x + h*tau))``."""
+    model = problem.risk
+    assert isinstance(model, ReciprocalRisk)
+    return -model.scale * tau / (x * (x + problem.h * tau))
+
+
+def _tau_required(
+    problem: DistanceProblem, lam: float, edges: FloatArray
+) -> FloatArray:
+    """Per distance cell, the opening time ``tau`` making ``P - lam*A(., tau)`` concave there.
+
+    On a cell ``[x0, x1]``: ``P''(x) <= P''(x0)`` and ``A''(x, tau) >= A''(x1, tau)`` (both
+    curvatures decrease with distance), and ``A''(x1, tau) = (s/h)(1/x1^2 - 1/(x1+h tau)^2)``
+    increases with ``tau``; the returned ``tau`` solves ``lam*A''(x1, tau) = P''(x0)`` (with
+    a relative safety factor), ``inf`` when no ``tau`` suffices, 0 when ``P'' <= 0``.
+    """
+    x0, x1 = edges[:-1], edges[1:]
+    q = second_derivative(problem.reception, x0) * (1.0 + 1e-9)
+    s = problem.risk.scale  # type: ignore[attr-defined]
+    h = problem.h
+    out = np.zeros(x0.shape)
+    pos = q > 0
+    if lam <= 0:
+        out[pos] = np.inf
+        return out
+    arg = 1.0 / x1[pos] ** 2 - q[pos] * h / (lam * s)
+    tau = np.full(arg.shape, np.inf)
+    ok = arg > 0
+    tau[ok] = (1.0 / np.sqrt(arg[ok]) - x1[pos][ok]) / h
+    out[pos] = tau * (1.0 + 1e-9)
+    return out
+
+
+def split_tangent_bound(
+    problem: DistanceProblem, x_hat: FloatArray, lam: float, *, cells: int = 4096
+) -> Bound:
+    """Split-tent tangent bound (see the module docstring).
+
+    Parameters
+    ----------
+    problem : DistanceProblem
+    x_hat : (N+1,) ndarray
+        Samples of an admissible profile (the solver's answer), metres.
+    lam : float
+        Multiplier ``>= 0`` of the budget (the solver's).
+    cells : int
+        Distance cells used for the concavity check.
+
+    Returns
+    -------
+    Bound
+        ``value = inf`` with the reason in ``detail`` when the method does not apply.
+    """
+    p = problem
+    name = "split-tangent"
+    if not isinstance(p.risk, ReciprocalRisk):
+        return Bound(math.inf, name, lam, "needs the built-in reciprocal risk model")
+    concave_P = p.reception.concave is True
+    if not (concave_P or has_monotone_curvature(p.reception)):
+        return Bound(math.inf, name, lam, "needs a reception model with known curvature")
+    if not lam >= 0 or not math.isfinite(lam):
+        return Bound(math.inf, name, lam, "invalid multiplier")
+    N, h, dt = p.N, p.h, p.delta
+    r = rate_limit(p)
+    lo, hi = reachable_range(p)
+    x = np.asarray(x_hat, dtype=float)
+    lo = np.minimum(lo, x)
+    hi = np.maximum(hi, x)
+    if float(np.max(hi)) + r >= p.D2:
+        return Bound(math.inf, name, lam, "profiles can reach D2, where the risk jumps")
+    # -- split times: apex times of x_hat, lowered (backward pass) for concavity ----------
+    s_star = np.clip(0.5 * (dt + np.diff(x) / h), 0.0, dt)
+    if concave_P:
+        tau_req = np.zeros(N + 1)
+    else:
+        edges = np.linspace(float(np.min(lo)), float(np.max(hi)), cells + 1)
+        tau_cell = _tau_required(p, lam, edges)
+        j0 = int(np.clip(np.searchsorted(edges, p.d0, side="right") - 1, 0, cells - 1))
+        left = np.maximum.accumulate(tau_cell[: j0 + 1][::-1])[::-1]   # max over j..j0
+        right = np.maximum.accumulate(tau_cell[j0:])                    # max over j0..j
+        jl = np.clip(np.searchsorted(edges, lo, side="right") - 1, 0, j0)
+        jh = np.clip(np.searchsorted(edges, hi, side="left") - 1, j0, cells - 1)
+        tau_req = np.maximum(left[jl], right[jh - j0])
+    s = s_star.copy()
+    # stage N: tau = delta - s_{N-1}; stage k: tau = s_k + delta - s_{k-1}
+    s[N - 1] = min(s[N - 1], dt - tau_req[N])
+    for k in range(N - 1, 0, -1):
+        s[k - 1] = min(s[k - 1], s[k] + dt - tau_req[k])
+    if float(np.min(s)) < 0:
+        return Bound(math.inf, name, lam,
+                     "the Lagrangian cannot be certified concave at this multiplier")
+    tau1 = np.concatenate([s[1:], [0.0]])   # stages 1..N: opening after the sample
+    tau2 = dt - s                            # stages 1..N: closing into the sample
+    xs = x[1:]
+    P = p.reception
+    A1, A2 = _A(p, xs, tau1), _A(p, xs, tau2)
+    phi = P(xs) - lam * (A1 + A2)
+    g = P.derivative(xs) - lam * (_A_prime(p, xs, tau1) + _A_prime(p, xs, tau2))
+    const = float(P(np.array([p.d0]))[0]) - lam * float(_A(p, np.array([p.d0]), np.array([s[0]]))[0])
+    # -- exact chain LP of the tangent --------------------------------------------------
+    x_lp = _chain_lp_argmax(p, g)
+    nu = None
+    if float(np.min(x_lp)) < p.D1:
+        nu = _d1_multipliers(p, g)
+        if nu is None:
+            return Bound(math.inf, name, lam, "LP multipliers for D1 unavailable")
+    lp = chain_lp_bound(p, g, nu)
+    gx = math.fsum(g * xs)
+    total = math.fsum([lam * p.eps, const, math.fsum(phi), lp, -gx])
+    scale = (lam * p.eps + abs(const) + float(np.sum(np.abs(P(xs)))) + lam * float(np.sum(A1 + A2))
+             + abs(lp) + float(np.sum(np.abs(g * xs))))
+    return Bound(total + ROUNDING_MARGIN * scale, name, lam,
+                 f"{int(np.sum(s < s_star - 1e-15 * dt))} split times lowered")
+
+
+def grid_bound(problem: DistanceProblem, lam: float, *, cells: int | None = None,
+               work: float = 4e7) -> Bound:
+    """Lagrangian dynamic programme over distance cells (see the module docstring).
+
+    Parameters
+    ----------
+    problem : DistanceProblem
+    lam : float
+        Multiplier ``>= 0``.
+    cells : int, optional
+        Number of distance cells; by default as many as ``work`` element operations allow.
+    work : float
+        Budget of element operations when ``cells`` is not given.
+
+    Returns
+    -------
+    Bound
+    """
+    p = problem
+    name = "grid"
+    if not lam >= 0 or not math.isfinite(lam):
+        return Bound(math.inf, name, lam, "invalid multiplier")
+    N = p.N
+    r = rate_limit(p)
+    lo_all, hi_all = p.D1, p.d_max
+    span = hi_all - lo_all
+    if cells is None:
+        # N * M * (2K + 1) ~ work with K ~ r*M/span
+        M = 64
+        while True:
+            M2 = M * 2
+            K2 = math.ceil(r * M2 / span) + 1
+            if N * M2 * (2 * K2 + 1) > work or M2 > 200000:
+                break
+            M = M2
+    else:
+        M = int(cells)
+    edges = np.linspace(lo_all, hi_all, M + 1)
+    width = span / M
+    K = math.ceil(r / width) + 1
+    lower, upper = edges[:-1], edges[1:]
+    Pbest = p.reception(lower)
+    d0_cell = int(np.clip(np.searchsorted(edges, p.d0, side="right") - 1, 0, M - 1))
+    # risk lower bounds for linked cell pairs (i, i+o), independent of the stage
+    offs = np.arange(-K, K + 1)
+    cmin = np.full((offs.size, M), np.inf)
+    idx = np.arange(M)
+    for n, o in enumerate(offs):
+        j = idx + o
+        valid = (j >= 0) & (j < M)
+        i_v, j_v = idx[valid], j[valid]
+        gapd = np.maximum(lower[j_v] - upper[i_v], lower[i_v] - upper[j_v])
+        linked = gapd <= r
+        a_hi, b_hi = upper[i_v], upper[j_v]
+        a_s = np.minimum(a_hi, b_hi + r)
+        b_s = np.minimum(b_hi, a_hi + r)
+        c = tent_risk(p, a_s, b_s)
+        row = np.full(M, np.inf)
+        row[i_v[linked]] = c[linked]
+        cmin[n] = row
+    # backward DP: V[i] bound on sum_{k' >= k} P - lam * risk from stage k in cell i
+    V = Pbest.copy()
+    for _ in range(N - 1):
+        best = np.full(M, -np.inf)
+        for n, o in enumerate(offs):
+            j = idx + o
+            valid = (j >= 0) & (j < M)
+            cand = np.full(M, -np.inf)
+            cand[valid] = V[j[valid]] - lam * cmin[n][valid]
+            np.maximum(best, cand, out=best)
+        V = Pbest + best
+    # stage 0: x_0 = d0 exactly
+    j = np.arange(M)
+    dist = np.maximum(lower - p.d0, p.d0 - upper)
+    link = (dist <= r) & (j >= 0)
+    a_s = np.minimum(p.d0, upper + r)
+    b_s = np.minimum(upper, p.d0 + r)
+    c0 = tent_risk(p, a_s, b_s)
+    first = np.where(link, V - lam * c0, -np.inf)
+    P0 = float(p.reception(np.array([p.d0]))[0])
+    val = P0 + float(np.max(first)) + lam * p.eps
+    scale = float(np.sum(np.abs(Pbest[:1]))) * (N + 1) + lam * (p.eps + float(np.max(c0[link])) * N)
+    _ = d0_cell
+    return Bound(val + 1e-10 * abs(scale) + 1e-12 * abs(val) * N, name, lam,
+                 f"{M} cells of {width:.3g} m")

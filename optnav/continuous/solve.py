@@ -1,0 +1,290 @@
+"""The public entry point: :func:`solve_continuous`."""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..errors import InfeasibleError, InvalidParameterError, OptnavError, SolverError
+from ..evaluate import evaluate_path
+from ..plan import Plan, Status
+from ..problem import DistanceProblem
+from .certificate import Bound, grid_bound, split_tangent_bound
+from .reduction import path_knots, rate_limit, retreat_profile, total_risk
+
+__all__ = ["BACKENDS", "solve_continuous"]
+
+FloatArray = NDArray[np.float64]
+
+
+def _newton(problem: DistanceProblem, start: FloatArray | None, tol: float,
+            max_iterations: int, deadline: float) -> tuple[FloatArray, float, int, str]:
+    from .newton import solve_budget
+
+    res = solve_budget(problem, start=start, tol=tol, deadline=deadline,
+                       max_lam_steps=max(20, max_iterations))
+    status = "converged" if res.converged else "stopped"
+    return res.x, res.lam, res.iterations, f"newton:{status} ({res.lam_steps} multipliers)"
+
+
+def _cvxpy(solver: str) -> Callable[..., tuple[FloatArray, float, int, str]]:
+    def run(problem: DistanceProblem, start: FloatArray | None, tol: float,
+            max_iterations: int, deadline: float) -> tuple[FloatArray, float, int, str]:
+        from .ccp import ccp
+
+        x0 = retreat_profile(problem) if start is None else start
+        res = ccp(problem, x0, tol=tol, max_iterations=max_iterations, solver=solver,
+                  deadline=deadline)
+        last = res.statuses[-1] if res.statuses else "none"
+        return res.x, res.lam, res.iterations, (
+            f"cvxpy-{solver.lower()}:{'converged' if res.converged else 'stopped'} "
+            f"(last status {last})"
+        )
+
+    return run
+
+
+#: Backends: name -> runner(problem, start, tol, max_iterations, deadline)
+#: -> (samples, multiplier, iterations, status text).
+BACKENDS: dict[str, Callable[..., tuple[FloatArray, float, int, str]]] = {
+    "newton": _newton,
+    "cvxpy": _cvxpy("CLARABEL"),
+    "cvxpy-scs": _cvxpy("SCS"),
+}
+#: Fallback order after a backend fails.
+_FALLBACK = {"newton": ["cvxpy", "cvxpy-scs"], "cvxpy": ["cvxpy-scs", "newton"],
+             "cvxpy-scs": ["newton"]}
+
+
+def _auto_backend(problem: DistanceProblem) -> str:
+    from ..models import ReciprocalRisk
+
+    reaches_D2 = problem.d_max + rate_limit(problem) >= problem.D2
+    if reaches_D2 and isinstance(problem.risk, ReciprocalRisk) and problem.N <= 2000:
+        return "cvxpy"  # the exact DC split handles the jump of C at D2
+    return "newton"
+
+
+def _as_samples(problem: DistanceProblem, start: Any) -> FloatArray | None:
+    if start is None:
+        return None
+    if isinstance(start, Plan):
+        x = np.asarray(start.distance, dtype=float)
+    else:
+        x = np.asarray(start, dtype=float)
+    if x.shape != (problem.N + 1,) or not np.all(np.isfinite(x)):
+        raise InvalidParameterError("start", start, f"must be a Plan or {problem.N + 1} finite samples")
+    ev = evaluate_path(problem, *path_knots(problem, x))
+    if not ev.feasible:
+        raise InvalidParameterError("start", "profile", "must be admissible: " + "; ".join(ev.violations))
+    return x
+
+
+def _discrete_start(problem: DistanceProblem) -> tuple[FloatArray | None, str]:
+    from ..discrete import DISCRETE_METHODS, solve_discrete
+
+    method = "exact" if "exact" in DISCRETE_METHODS else "brute"
+    try:
+        plan = solve_discrete(problem, 5, 5, method=method)
+    except OptnavError as exc:
+        return None, f"no discrete start ({type(exc).__name__})"
+    return np.asarray(plan.distance, dtype=float), f"discrete {method} (5,5) start {plan.value:.10g}"
+
+
+def _repair(problem: DistanceProblem, x: FloatArray) -> FloatArray:
+    """Make samples admissible: clip rates, clamp at D1, then blend toward the retreat profile
+    (bisection) until the exact tent risk meets the budget."""
+    r = rate_limit(problem)
+    y = np.empty_like(x)
+    y[0] = problem.d0
+    steps = np.clip(np.diff(x), -r, r)
+    y[1:] = problem.d0 + np.cumsum(steps)
+    if float(np.min(y)) < problem.D1:
+        for k in range(1, y.size):
+            y[k] = max(problem.D1, y[k - 1] + steps[k - 1])
+    if total_risk(problem, y) <= problem.eps:
+        return y
+    ret = retreat_profile(problem)
+    lo, hi = 0.0, 1.0
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        if total_risk(problem, (1 - mid) * y + mid * ret) <= problem.eps:
+            hi = mid
+        else:
+            lo = mid
+    return (1 - hi) * y + hi * ret
+
+
+def solve_continuous(
+    problem: DistanceProblem,
+    tol: float = 1e-6,
+    *,
+    backend: str = "auto",
+    max_iterations: int = 200,
+    time_limit: float | None = None,
+    start: Plan | ArrayLike | None = None,
+) -> Plan:
+    """Best admissible distance profile of the continuous problem, with a certified gap.
+
+    Solves ``max sum_k P(D(t_k))`` over *all* profiles with ``D >= D1``, ``|dD/dt| <= h`` and
+    ``integral C(D) dt <= eps`` through the exact reduction to the ``N + 1`` sample values
+    (tent paths between samples; :mod:`optnav.continuous.reduction`), and bounds the
+    optimum from above rigorously (:mod:`optnav.continuous.certificate`).
+
+    Parameters
+    ----------
+    problem : DistanceProblem
+    tol : float, default 1e-6
+        Target relative gap ``(upper_bound - value)/value``.
+    backend : {"auto", "newton", "cvxpy", "cvxpy-scs"}
+        ``"newton"``: Lagrangian barrier Newton with tridiagonal solves, O(N) per step (any
+        N); ``"cvxpy"``: the convex-concave loop in cvxpy with Clarabel (reference; exact
+        at the ``D2`` jump); ``"cvxpy-scs"``: the same with SCS. ``"auto"`` picks Newton
+        unless profiles can reach ``D2`` at moderate N.
+    max_iterations : int, default 200
+        Convex-concave iterations, or multiplier values for Newton.
+    time_limit : float, optional
+        Seconds; the best plan so far is returned (status ``BRACKETED``) when it runs out.
+    start : Plan or (N+1,) array_like, optional
+        An admissible profile to start from; by default the best discrete plan (5, 5) for
+        the convex-concave loop.
+
+    Returns
+    -------
+    Plan
+        ``method="continuous"``; ``distance`` (N+1,); ``knot_times``/``knot_values`` the tent
+        path (samples and apexes) whose exact risk is ``plan.risk``; ``upper_bound``
+        rigorous; status ``OPTIMAL`` when ``gap <= tol``, ``BRACKETED`` otherwise, ``LOCAL``
+        if no bound applied. ``info`` holds the backend statuses, bounds and fallbacks.
+
+    Raises
+    ------
+    InvalidParameterError
+        For invalid arguments, or a problem with a ``rate_bound`` (not supported here).
+    InfeasibleError
+        When even retreating at the full rate (the least-risk profile) exceeds ``eps``.
+    SolverError
+        When every backend failed (statuses in the message).
+    """
+    t0 = time.perf_counter()
+    if not isinstance(problem, DistanceProblem):
+        raise InvalidParameterError("problem", problem, "must be a DistanceProblem")
+    if isinstance(tol, bool) or not isinstance(tol, int | float) or not (tol > 0 and math.isfinite(tol)):
+        raise InvalidParameterError("tol", tol, "must be a finite number > 0")
+    if backend != "auto" and backend not in BACKENDS:
+        raise InvalidParameterError("backend", backend, f"must be 'auto' or one of {sorted(BACKENDS)}")
+    if isinstance(max_iterations, bool) or not isinstance(max_iterations, int) or max_iterations < 1:
+        raise InvalidParameterError("max_iterations", max_iterations, "must be an integer >= 1")
+    if time_limit is not None and not (isinstance(time_limit, int | float) and time_limit > 0):
+        raise InvalidParameterError("time_limit", time_limit, "must be a number of seconds > 0")
+    if problem.rate_bound is not None:
+        raise InvalidParameterError(
+            "rate_bound", problem.rate_bound,
+            "is not supported by the continuous method (its tent reduction assumes the constant "
+            "bound h); use solve_discrete, which honours distance-dependent rate bounds",
+        )
+    deadline = math.inf if time_limit is None else t0 + float(time_limit)
+    p = problem
+    N = p.N
+    r = rate_limit(p)
+    info: dict[str, Any] = {"backends": []}
+    k = np.arange(N + 1, dtype=float)
+
+    # -- closed-form cases ----------------------------------------------------------------
+    retreat = retreat_profile(p)
+    min_risk = total_risk(p, retreat)
+    if min_risk > p.eps:
+        raise InfeasibleError(
+            p.eps, min_risk,
+            "admissible profiles of the continuous problem (retreating at the full rate h "
+            "minimises the risk)",
+        )
+    nearest = np.maximum(p.D1, p.d0 - k * r)
+    if total_risk(p, nearest) <= p.eps:
+        # P is non-increasing and this profile is pointwise the lowest admissible one.
+        return _plan(p, nearest, t0, Status.OPTIMAL, math.fsum(p.reception(nearest)), 0,
+                     "budget not binding: closing at the full rate is optimal", info)
+
+    # -- local solve with fallbacks -------------------------------------------------------
+    x_start = _as_samples(p, start)
+    name = _auto_backend(p) if backend == "auto" else backend
+    if x_start is None and name.startswith("cvxpy"):
+        x_start, note = _discrete_start(p)
+        info["start"] = note
+    order = [name, *[b for b in _FALLBACK[name] if b != name]]
+    x = lam = None
+    iterations = 0
+    inner_tol = max(1e-12, min(1e-8, 1e-2 * tol))
+    errors: list[str] = []
+    for b in order:
+        try:
+            x, lam, its, text = BACKENDS[b](p, x_start, inner_tol, max_iterations, deadline)
+        except (SolverError, InvalidParameterError) as exc:
+            errors.append(f"{b}: {exc}")
+            info["backends"].append({"backend": b, "status": getattr(exc, "status", "invalid"),
+                                     "detail": str(exc)})
+            continue
+        iterations += its
+        info["backends"].append({"backend": b, "status": text})
+        break
+    if x is None:
+        raise SolverError(name, "all-backends-failed", "; ".join(errors))
+    if errors:
+        info["fallbacks"] = errors
+    x = _repair(p, np.asarray(x, dtype=float))
+
+    # -- certificate ----------------------------------------------------------------------
+    bounds: list[Bound] = []
+    lam_v = float(lam) if lam is not None and math.isfinite(lam) and lam >= 0 else math.nan
+    value = math.fsum(p.reception(x))
+    if math.isfinite(lam_v):
+        bounds.append(split_tangent_bound(p, x, lam_v))
+        best = min(b.value for b in bounds)
+        if (best - value) / value > tol and N <= 2000:
+            bounds.append(grid_bound(p, lam_v))
+    info["bounds"] = [{"method": b.method, "value": b.value, "lam": b.lam, "detail": b.detail}
+                      for b in bounds]
+    finite = [b.value for b in bounds if math.isfinite(b.value)]
+    upper = max(min(finite), value) if finite else math.nan
+    if math.isnan(upper):
+        status = Status.LOCAL
+    elif (upper - value) / value <= tol:
+        status = Status.OPTIMAL
+    else:
+        status = Status.BRACKETED
+    info["multiplier"] = lam_v
+    msg = "; ".join(str(e["status"]) for e in info["backends"])
+    if errors:
+        msg += " | fallback after: " + "; ".join(errors)
+    return _plan(p, x, t0, status, upper, iterations, msg, info)
+
+
+def _plan(p: DistanceProblem, x: FloatArray, t0: float, status: Status, upper: float,
+          iterations: int, message: str, info: dict[str, Any]) -> Plan:
+    times, values = path_knots(p, x)
+    ev = evaluate_path(p, times, values)
+    if not ev.feasible:  # rounding at the apexes: pull toward the retreat profile
+        ret = retreat_profile(p)
+        for frac in (1e-12, 1e-10, 1e-8, 1e-6, 1e-4):
+            y = (1 - frac) * x + frac * ret
+            times, values = path_knots(p, y)
+            ev = evaluate_path(p, times, values)
+            if ev.feasible:
+                x = y
+                break
+    if not math.isnan(upper):
+        upper = max(upper, ev.value)
+    plan = Plan(
+        problem=p, method="continuous", status=status, value=ev.value, risk=ev.risk,
+        seconds=time.perf_counter() - t0, distance=ev.distance, knot_times=times,
+        knot_values=values, upper_bound=upper, iterations=iterations, message=message,
+        info=info,
+    )
+    plan.verify()
+    return plan
+
