@@ -71,12 +71,12 @@ def test_update_readme_preserves_other_sections(tmp_path: Path) -> None:
     readme = tmp_path / "README.md"
     readme.write_text("# B\n## Discrete\nhand-written\n<!-- bench:harness:begin -->\n"
                       "<!-- bench:harness:end -->\n")
-    rows = [{"benchmark": "convergence", "mode": "quick", "status": "ok", "how": "run",
+    rows = [{"benchmark": "demo", "mode": "quick", "status": "ok", "how": "run",
              "seconds": 1.0, "rows": 2, "message": "", "_rows": [{"a": 1}]}]
     updated = harness.update_readme(rows, tmp_path, environment(), 1.0, readme=readme)
     assert updated == ["harness"]
     text = readme.read_text()
-    assert "hand-written" in text and "| convergence | quick | ok |" in text
+    assert "hand-written" in text and "| demo | quick | ok |" in text
 
 
 @pytest.mark.slow
