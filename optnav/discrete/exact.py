@@ -43,6 +43,7 @@ about (30, 30).
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 import numbers
 import time
@@ -133,6 +134,15 @@ def _dominance(level: IntArray, value: FloatArray, risk: FloatArray) -> IntArray
     return order[keep]
 
 
+def _runs(keys: IntArray) -> list[tuple[int, int]]:
+    """``(start, end)`` of the runs of equal values in a non-decreasing array."""
+    if keys.size == 0:
+        return []
+    cuts = np.flatnonzero(np.diff(keys)) + 1
+    bounds = np.concatenate([[0], cuts, [keys.size]])
+    return [(int(a), int(b)) for a, b in itertools.pairwise(bounds)]
+
+
 class _Search:
     """Bidirectional label search on the stage tables of one problem (see the module text)."""
 
@@ -167,6 +177,8 @@ class _Search:
         self.improvements = 0
         self.choice_dtype = np.int8 if st.n_rates <= 127 else np.int16
         self.margin = BOUND_RTOL * scale
+        self.pad = 1e-12 * scale  # rounding allowance of the sorted-edge prefilter
+        self.predecessors = st.predecessors
         self.deadline = deadline
         self.max_labels = max_labels
         self.progress = progress
@@ -274,45 +286,89 @@ class _Search:
         """Replace the labels of layer ``i + 1`` by their pruned extensions back to layer ``i``."""
         self._extend(side, forward=False)
 
+    def _sorted_edges(self, i: int, forward: bool) -> tuple[IntArray, FloatArray, IntArray]:
+        """Edges of interval ``i`` per label level, sorted by their lead-multiplier bound term.
+
+        For a label at level ``m`` (value ``V``, risk ``R``) and an edge ``k``, the bound of
+        the extension for the lead multiplier ``lam`` is ``V + lam*(eps - R) + c[m, k]`` with
+        ``c = value - lam*risk + (completion or prefix bound of the edge's far end)``. Sorting
+        each row of ``c`` in decreasing order makes the edges that can pass the bound test a
+        prefix of the row, found by binary search: candidates are generated only for them.
+
+        Returns
+        -------
+        order : (M, K) int ndarray
+            Rate indices of each row by decreasing ``c``.
+        c_sorted : (M, K) ndarray
+            ``c`` in that order (``-inf`` for inadmissible edges).
+        start : (M, K) int ndarray
+            Start level of each edge (the label's level forward, the predecessor backward).
+        """
+        st, lam = self.st, self.lams[self.lead]
+        w = st.value(i) - lam * st.risk0  # (M, K) by start level, -inf where inadmissible
+        if forward:
+            c = w + self.G[i + 1, :, self.lead][st.dest]
+            start = np.broadcast_to(np.arange(st.n_levels)[:, None], c.shape)
+        else:
+            pred, valid = self.predecessors
+            kidx = np.arange(st.n_rates)[None, :]
+            c = np.where(valid, w[pred, kidx] + self.F[i, :, self.lead][pred], -np.inf)
+            start = pred
+        c = np.where(np.isnan(c), -np.inf, c)
+        order = np.argsort(-c, axis=1, kind="stable")
+        return order, np.take_along_axis(c, order, axis=1), np.asarray(start)
+
     def _extend(self, side: _Side, forward: bool) -> None:
         st = self.st
         i = side.layer if forward else side.layer - 1  # the interval whose edges are added
         new_layer = i + 1 if forward else i
-        M, K, n = st.n_levels, st.n_rates, side.size
+        K, n = st.n_rates, side.size
         vt = st.value(i)
         rest = self.Rsuf[i + 1] if forward else self.Rpre[i]
         table = self.G if forward else self.F
         budget = self.eps_tol * (1 + 1e-14)
-        block = max(1, _BLOCK // max(n, 1))  # rates per vectorised block
         parts: list[tuple[Any, ...]] = []
-        for k0 in range(0, K, block):
+        if n == 0:
+            self._finish_layer(side, new_layer, parts)
+            return
+        order, cs, start = self._sorted_edges(i, forward)
+        lam = self.lams[self.lead]
+        # edges with c >= thr can pass the lead-multiplier bound (thr loosened by a pad, so
+        # the prefilter never drops what the exact test below would keep)
+        thr = (self.incumbent - self.margin - self.pad) - side.value - lam * (self.eps - side.risk)
+        rows = cs[side.level]  # (n, K), decreasing along each row
+        lo = np.zeros(n, dtype=np.int64)
+        hi = np.full(n, K, dtype=np.int64)
+        for _ in range(int(np.ceil(np.log2(K + 1))) + 1):
+            active = lo < hi
+            if not active.any():
+                break
+            mid = (lo + hi) // 2
+            go = rows[np.arange(n), np.minimum(mid, K - 1)] >= thr
+            lo = np.where(active & go, mid + 1, lo)
+            hi = np.where(active & ~go, mid, hi)
+        counts = lo
+        self.pruned_bound += int(n * K - counts.sum())
+        ends = np.cumsum(counts)
+        chunk_id = ends // _BLOCK
+        for c_lo, c_hi in _runs(chunk_id):
             self._check_limits(sum(p[0].size for p in parts))
-            ks = np.arange(k0, min(K, k0 + block))
-            src = np.repeat(np.arange(n), ks.size)
-            kk = np.tile(ks, n)
-            if forward:
-                m = side.level[src]  # edge start level
-                ok = st.admissible[m, kk]
-                src, kk, m = src[ok], kk[ok], m[ok]
-                lev = st.dest[m, kk]  # the new label's level
-            else:
-                m = side.level[src] - (kk - st.n_e)
-                inside = (m >= 0) & (m < M)
-                src, kk, m = src[inside], kk[inside], m[inside]
-                ok = st.admissible[m, kk]
-                src, kk, m = src[ok], kk[ok], m[ok]
-                lev = m
+            cnt = counts[c_lo:c_hi]
+            src = np.repeat(np.arange(c_lo, c_hi), cnt)
+            first = np.cumsum(cnt) - cnt
+            rank = np.arange(src.size) - np.repeat(first, cnt)
+            m_lab = side.level[src]
+            kk = order[m_lab, rank]
+            m = start[m_lab, kk]  # edge start level
+            lev = st.dest[m, kk] if forward else m  # the new label's level
             rsk = side.risk[src] + st.risk[m, kk]
             feas = rsk + rest[lev] <= budget
             self.pruned_feasibility += int(feas.size - feas.sum())
             src, kk, m, lev, rsk = src[feas], kk[feas], m[feas], lev[feas], rsk[feas]
             val = side.value[src] + vt[m, kk]
-            first = self._ub_one(table, new_layer, lev, val, rsk) + self.margin >= self.incumbent
-            n_first = int(first.sum())
-            src, kk, lev, val, rsk = src[first], kk[first], lev[first], val[first], rsk[first]
             ub = self._ub(table, new_layer, lev, val, rsk)
             good = ub + self.margin >= self.incumbent
-            self.pruned_bound += int(first.size - n_first) + int(good.size - good.sum())
+            self.pruned_bound += int(good.size - good.sum())
             parts.append((lev[good], val[good], rsk[good], ub[good], src[good],
                           kk[good].astype(self.choice_dtype)))
             if sum(p[0].size for p in parts) > _COMPACT:  # bound the memory of a layer
