@@ -368,7 +368,9 @@ def solve_budget(
         hi: tuple[float, float] | None = (lam, f) if f <= 0 else None
         factor = 1.0 + 1e-4 if (stage or warm_levels) else 2.0
         grow = 4.0 if (stage or warm_levels) else 1.0
-        while (lo is None or hi is None) and steps < max_lam_steps:
+        expansions = 0
+        while (lo is None or hi is None) and steps < max_lam_steps and expansions < 40:
+            expansions += 1
             lam = lam * factor if hi is None else lam / factor
             factor = min(factor * grow, 64.0)
             f, V = at(lam)

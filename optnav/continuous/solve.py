@@ -120,6 +120,38 @@ def _repair(problem: DistanceProblem, x: FloatArray) -> FloatArray:
     return (1 - hi) * y + hi * ret
 
 
+def _grid_search(p: DistanceProblem, lam: float, deadline: float) -> Bound:
+    """Grid bound at the best multiplier: a coarse golden-section search on log(lam) around the
+    solver's multiplier, then one fine DP there (every DP value is a rigorous bound)."""
+    def coarse(log_lam: float) -> float:
+        return grid_bound(p, math.exp(log_lam), work=2e6).value
+
+    lo, hi = math.log(lam) - math.log(100.0), math.log(lam) + math.log(100.0)
+    phi = (math.sqrt(5.0) - 1.0) / 2.0
+    a, b = hi - phi * (hi - lo), lo + phi * (hi - lo)
+    fa, fb = coarse(a), coarse(b)
+    best_l, best_v = (a, fa) if fa < fb else (b, fb)
+    f0 = coarse(math.log(lam))
+    if f0 <= best_v:
+        best_l, best_v = math.log(lam), f0
+    for _ in range(14):
+        if time.perf_counter() > deadline:
+            break
+        if fa < fb:
+            hi, b, fb = b, a, fa
+            a = hi - phi * (hi - lo)
+            fa = coarse(a)
+        else:
+            lo, a, fa = a, b, fb
+            b = lo + phi * (hi - lo)
+            fb = coarse(b)
+        for ll, ff in ((a, fa), (b, fb)):
+            if ff < best_v:
+                best_l, best_v = ll, ff
+    fine = grid_bound(p, math.exp(best_l))
+    return fine if fine.value <= best_v else grid_bound(p, math.exp(best_l), work=2e6)
+
+
 def solve_continuous(
     problem: DistanceProblem,
     tol: float = 1e-6,
@@ -219,7 +251,7 @@ def solve_continuous(
     order = [name, *[b for b in _FALLBACK[name] if b != name]]
     x = lam = None
     iterations = 0
-    inner_tol = max(1e-12, min(1e-8, 1e-2 * tol))
+    inner_tol = min(1e-6, max(1e-12, 1e-2 * tol))
     errors: list[str] = []
     for b in order:
         try:
@@ -246,7 +278,7 @@ def solve_continuous(
         bounds.append(split_tangent_bound(p, x, lam_v))
         best = min(b.value for b in bounds)
         if (best - value) / value > tol and N <= 2000:
-            bounds.append(grid_bound(p, lam_v))
+            bounds.append(_grid_search(p, lam_v, deadline))
     info["bounds"] = [{"method": b.method, "value": b.value, "lam": b.lam, "detail": b.detail}
                       for b in bounds]
     finite = [b.value for b in bounds if math.isfinite(b.value)]

@@ -1,0 +1,308 @@
+"""Tests of the continuous solver: reduction, certificate, public API, failures."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.integrate import quad
+
+import optnav
+from optnav import InfeasibleError, InvalidParameterError, SolverError
+from optnav.continuous import solve as solve_mod
+from optnav.continuous import solve_continuous
+from optnav.continuous.reduction import (
+    path_knots,
+    rate_limit,
+    retreat_profile,
+    tent_risk,
+    total_risk,
+)
+from optnav.evaluate import evaluate_path
+from optnav.plan import CERTIFIED, Status
+
+
+def _random_samples(problem: optnav.DistanceProblem, rng: np.random.Generator) -> np.ndarray:
+    r = rate_limit(problem)
+    x = [problem.d0]
+    for _ in range(problem.N):
+        x.append(max(problem.D1, x[-1] + rng.uniform(-1.0, 1.0) * r))
+    return np.asarray(x)
+
+
+def _feasible_random(problem: optnav.DistanceProblem, rng: np.random.Generator) -> np.ndarray:
+    """A random admissible profile within the budget (blended toward the retreat profile)."""
+    x = _random_samples(problem, rng)
+    ret = retreat_profile(problem)
+    lo, hi = 0.0, 1.0
+    if total_risk(problem, x) <= problem.eps:
+        return x
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        if total_risk(problem, (1 - mid) * x + mid * ret) <= problem.eps:
+            hi = mid
+        else:
+            lo = mid
+    return (1 - hi) * x + hi * ret
+
+
+# -- the reduction ------------------------------------------------------------------------
+@pytest.mark.parametrize("d0", [50.0, 104.0])
+def test_tent_risk_matches_fine_time_grid(d0: float) -> None:
+    """Sum of closed-form tent risks == the risk integral of the tent path on a fine time grid."""
+    p = optnav.paper_problem(d0=d0, N=20)
+    x = _random_samples(p, np.random.default_rng(1))
+    times, values = path_knots(p, x)
+    fine = np.linspace(0.0, p.T, 400_001)
+    D = np.interp(fine, times, values)
+    grid = np.trapezoid(p.risk_rate(D), fine)
+    assert total_risk(p, x) == pytest.approx(grid, rel=2e-5)
+    assert evaluate_path(p, times, values).risk == pytest.approx(total_risk(p, x), rel=1e-12)
+
+
+@pytest.mark.parametrize(
+    "a, b",
+    [(50.0, 50.1), (50.0, 49.7), (109.5, 109.6), (109.9, 109.95), (108.0, 108.3), (110.0, 110.2)],
+)
+def test_tent_closed_form_vs_quadrature_including_D2(a: float, b: float) -> None:
+    """Closed form (logs, cut-off at D2) against adaptive quadrature over time."""
+    p = optnav.paper_problem(d0=100.0)
+    h, dt = p.h, p.delta
+
+    def tent(s: float) -> float:
+        return min(a + h * s, b + h * (dt - s))
+
+    m = 0.5 * (a + b + h * dt)
+    s_apex = (m - a) / h
+    points = [s_apex] + [s for s in ((p.D2 - a) / h, dt - (p.D2 - b) / h) if 0 < s < dt]
+    ref, _ = quad(lambda s: float(p.risk_rate(np.array([tent(s)]))[0]), 0.0, dt,
+                  points=points, epsabs=1e-14, epsrel=1e-12, limit=200)
+    assert float(tent_risk(p, a, b)) == pytest.approx(ref, rel=1e-9, abs=1e-14)
+
+
+def test_generic_risk_model_uses_model_integral() -> None:
+    """A CallableRisk equal to 1/d gives the same tent risk as the closed form."""
+    p = optnav.paper_problem(d0=100.0)
+    q = p.replace(risk=optnav.CallableRisk(lambda d: 1.0 / d, derivative=lambda d: -1.0 / d**2))
+    a = np.array([50.0, 109.8, 100.0])
+    b = np.array([50.2, 109.9, 99.8])
+    np.testing.assert_allclose(tent_risk(q, a, b), tent_risk(p, a, b), rtol=1e-9)
+
+
+@settings(derandomize=True, max_examples=30, deadline=None)
+@given(seed=st.integers(0, 10**6))
+def test_tent_is_the_least_risk_path_between_samples(seed: int) -> None:
+    """Any admissible zig-zag between two samples has at least the tent's risk."""
+    p = optnav.paper_problem(N=1)
+    rng = np.random.default_rng(seed)
+    r = rate_limit(p)
+    a = 50.0
+    b = a + rng.uniform(-r, r)
+    # random admissible path: 6 pieces with random slopes, then forced to end at b
+    times = np.linspace(0.0, p.T, 8)
+    vals = [a]
+    for k in range(6):
+        vals.append(vals[-1] + rng.uniform(-1, 1) * p.h * (times[k + 1] - times[k]))
+    vals.append(b)
+    vals = np.asarray(vals)
+    slopes = np.diff(vals) / np.diff(times)
+    if np.max(np.abs(slopes)) > p.h:  # not admissible: skip this draw
+        return
+    path_risk = evaluate_path(p, times, vals).risk
+    assert path_risk >= float(tent_risk(p, a, b)) * (1 - 1e-12)
+
+
+# -- solve_continuous on the paper's instance --------------------------------------------
+def test_paper_instance_certified() -> None:
+    p = optnav.paper_problem()
+    plan = solve_continuous(p, tol=1e-6)
+    plan.verify()
+    assert plan.status is Status.OPTIMAL
+    assert plan.gap <= 1e-6
+    assert plan.distance.shape == (p.N + 1,)
+    assert plan.risk <= p.eps * (1 + 1e-9)
+    # the path is admissible at any time
+    t = np.linspace(0.0, p.T, 1001)
+    D = plan.path(t)
+    assert np.all(D >= p.D1 - 1e-12)
+    assert np.all(np.abs(np.diff(D) / np.diff(t)) <= p.h * (1 + 1e-9))
+
+
+@pytest.mark.parametrize("n_e, N_e", [(5, 5), (3, 4), (2, 10), (6, 3)])
+def test_continuous_dominates_discrete(n_e: int, N_e: int) -> None:
+    p = optnav.paper_problem()
+    plan = solve_continuous(p, tol=1e-6)
+    method = "exact" if "exact" in optnav.DISCRETE_METHODS else "brute"
+    disc = optnav.solve_discrete(p, n_e, N_e, method=method)
+    assert plan.value >= disc.value - 1e-12
+    assert plan.upper_bound >= disc.value
+
+
+def test_upper_bound_dominates_random_admissible_profiles() -> None:
+    p = optnav.paper_problem()
+    plan = solve_continuous(p, tol=1e-6)
+    rng = np.random.default_rng(7)
+    best = -math.inf
+    for _ in range(300):
+        x = _feasible_random(p, rng)  # its tent path is admissible with risk total_risk(x)
+        assert total_risk(p, x) <= p.eps
+        value = float(np.sum(p.reception(x)))
+        best = max(best, value)
+        assert value <= plan.upper_bound
+    assert best <= plan.value + 1e-12
+
+
+def test_budget_not_binding_is_closed_form() -> None:
+    p = optnav.paper_problem(eps=5.0)
+    plan = solve_continuous(p)
+    k = np.arange(p.N + 1)
+    np.testing.assert_allclose(plan.distance, np.maximum(p.D1, p.d0 - k * p.h * p.delta))
+    assert plan.status is Status.OPTIMAL and plan.upper_bound == pytest.approx(plan.value)
+
+
+# -- concave reception: one convex solve -------------------------------------------------
+def test_concave_reception_global_and_single_cvxpy_solve_cannot_improve() -> None:
+    """For a concave (here linear) P the problem is convex: the plan is certified, and one
+    cvxpy solve of the convex restriction at the plan (risk majorant, tight there) returns
+    the same value."""
+    import cvxpy as cp
+
+    P = optnav.CallableReception(lambda d: 1.0 - d / 200.0, derivative=lambda d: -np.ones_like(d) / 200.0,
+                                 convex=True, concave=True, name="linear")
+    p = optnav.paper_problem(reception=P, eps=0.9, N=40)
+    plan = solve_continuous(p, tol=1e-7)
+    assert plan.status is Status.OPTIMAL
+    x_hat = plan.distance
+    r, s, h = rate_limit(p), p.risk.scale, p.h
+    m_hat = 0.5 * (x_hat[:-1] + x_hat[1:] + r)
+    w = np.full(p.N + 1, 2.0)
+    w[0] = w[-1] = 1.0
+    x = cp.Variable(p.N + 1)
+    lin_const = float(np.sum(2 * s * np.log(m_hat) - 2 * (s / m_hat) * m_hat))
+    risk = (lin_const + 2 * ((s / m_hat) @ (0.5 * (x[:-1] + x[1:] + r))) - s * (w @ cp.log(x))) / h
+    prob = cp.Problem(cp.Maximize(cp.sum(1 - x / 200.0)),
+                      [x[0] == p.d0, x >= p.D1, cp.diff(x) <= r, cp.diff(x) >= -r, risk <= p.eps])
+    prob.solve(solver="CLARABEL")
+    assert prob.value == pytest.approx(plan.value, rel=1e-6)
+
+
+def test_backends_agree_on_a_convex_instance() -> None:
+    P = optnav.CallableReception(lambda d: 1.0 - d / 200.0, derivative=lambda d: -np.ones_like(d) / 200.0,
+                                 convex=True, concave=True, name="linear")
+    p = optnav.paper_problem(reception=P, eps=0.9, N=30)
+    a = solve_continuous(p, backend="newton", tol=1e-7)
+    b = solve_continuous(p, backend="cvxpy", tol=1e-7, max_iterations=60)
+    assert b.value == pytest.approx(a.value, rel=1e-5)
+    assert min(a.upper_bound, b.upper_bound) >= max(a.value, b.value) * (1 - 1e-9)
+
+
+# -- errors and failures ------------------------------------------------------------------
+def test_infeasible_budget_reports_min_risk() -> None:
+    p = optnav.paper_problem(eps=0.5)
+    with pytest.raises(InfeasibleError) as info:
+        solve_continuous(p)
+    ret = retreat_profile(p)
+    expect = evaluate_path(p, p.times, ret).risk
+    assert info.value.min_risk == pytest.approx(expect, rel=1e-12)
+    assert info.value.eps == 0.5
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"tol": 0.0}, "tol"),
+        ({"tol": float("nan")}, "tol"),
+        ({"backend": "gurobi"}, "backend"),
+        ({"max_iterations": 0}, "max_iterations"),
+        ({"time_limit": -1.0}, "time_limit"),
+        ({"start": np.zeros(3)}, "start"),
+    ],
+)
+def test_invalid_arguments(kwargs: dict, match: str) -> None:
+    with pytest.raises(InvalidParameterError, match=match):
+        solve_continuous(optnav.paper_problem(), **kwargs)
+
+
+class _Bound:
+    def max_rate(self, d, direction):  # type: ignore[no-untyped-def]
+        return np.full(np.shape(d), 0.2)
+
+    def admissible(self, a, b, e):  # type: ignore[no-untyped-def]
+        return np.abs(np.asarray(e)) <= 0.2
+
+
+def test_rate_bound_is_rejected_not_ignored() -> None:
+    p = optnav.paper_problem(rate_bound=_Bound())
+    with pytest.raises(InvalidParameterError, match="rate_bound"):
+        solve_continuous(p)
+
+
+def test_backend_failure_falls_back_and_is_reported(monkeypatch: pytest.MonkeyPatch) -> None:
+    def broken(*args, **kwargs):  # type: ignore[no-untyped-def]
+        raise SolverError("newton", "numerical-error", "injected failure")
+
+    monkeypatch.setitem(solve_mod.BACKENDS, "newton", broken)
+    p = optnav.paper_problem(N=20)
+    plan = solve_continuous(p, backend="newton", max_iterations=5)
+    plan.verify()
+    assert "numerical-error" in plan.message
+    assert plan.info["backends"][0]["status"] == "numerical-error"
+    assert plan.info["backends"][1]["backend"] == "cvxpy"
+
+
+def test_all_backends_failing_raises_solver_error(monkeypatch: pytest.MonkeyPatch) -> None:
+    def broken(*args, **kwargs):  # type: ignore[no-untyped-def]
+        raise SolverError("x", "infeasible_inaccurate", "injected")
+
+    for name in list(solve_mod.BACKENDS):
+        monkeypatch.setitem(solve_mod.BACKENDS, name, broken)
+    with pytest.raises(SolverError, match="all-backends-failed"):
+        solve_continuous(optnav.paper_problem(N=10))
+
+
+# -- harder models ------------------------------------------------------------------------
+def test_near_D2_instance() -> None:
+    """Profiles reach D2 = 110 m, where the paper's risk jumps from 1/D2 to 0."""
+    p0 = optnav.paper_problem(d0=100.0, N=25)
+    eps = 1.3 * total_risk(p0, retreat_profile(p0))
+    p = p0.replace(eps=eps)
+    plan = solve_continuous(p, tol=1e-6, max_iterations=40)
+    plan.verify()
+    assert plan.status in CERTIFIED
+    disc = optnav.solve_discrete(p, 4, 5, method="brute")
+    assert plan.value >= disc.value - 1e-12
+    rng = np.random.default_rng(3)
+    for _ in range(100):
+        x = _feasible_random(p, rng)
+        assert float(np.sum(p.reception(x))) <= plan.upper_bound
+
+
+def test_s_shaped_callable_reception() -> None:
+    """A logistic P (neither convex nor concave): certified by the grid bound."""
+    P = optnav.CallableReception(lambda d: 1.0 / (1.0 + np.exp((d - 45.0) / 4.0)), name="logistic")
+    p = optnav.paper_problem(reception=P, N=25)
+    plan = solve_continuous(p, tol=1e-6, max_iterations=40)
+    plan.verify()
+    assert plan.status in CERTIFIED
+    disc = optnav.solve_discrete(p, 4, 5, method="brute")
+    assert plan.value >= disc.value - 1e-12
+    rng = np.random.default_rng(5)
+    for _ in range(100):
+        x = _feasible_random(p, rng)
+        assert float(np.sum(p.reception(x))) <= plan.upper_bound
+
+
+def test_cli_plan_continuous(capsys: pytest.CaptureFixture[str]) -> None:
+    from pathlib import Path
+
+    from optnav.cli import main
+
+    toml = Path(__file__).resolve().parents[1] / "examples" / "paper.toml"
+    assert main(["plan", str(toml), "--method", "continuous", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["method"] == "continuous" and out["feasible"]
+    assert out["upper_bound"] >= out["value"] and out["gap"] <= 1e-6
