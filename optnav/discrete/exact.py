@@ -92,7 +92,6 @@ class _Side:
     bound: FloatArray
     parents: list[IntArray] = dataclasses.field(default_factory=list)
     choices: list[NDArray[np.integer[Any]]] = dataclasses.field(default_factory=list)
-    total: int = 0
 
     @property
     def size(self) -> int:
@@ -198,12 +197,6 @@ class _Search:
         out = value[:, None] + (self.eps - risk)[:, None] * self.lams[None, :] + rows
         return out.min(axis=1)
 
-    def _ub_one(self, table: FloatArray, layer: int, level: IntArray, value: FloatArray,
-                risk: FloatArray) -> FloatArray:
-        """The completion bound for the single multiplier ``lams[lead]`` (>= the full bound)."""
-        lam = self.lams[self.lead]
-        return value + lam * (self.eps - risk) + table[layer, level, self.lead]
-
     def _check_limits(self, extra: int) -> None:
         if time.perf_counter() > self.deadline:
             raise _Limit("time limit")
@@ -216,7 +209,7 @@ class _Search:
         lev = np.array([st.start], dtype=np.int64)
         z = np.zeros(1)
         ub = self._ub(self.G, 0, lev, z, z)
-        return _Side(0, lev, z, z.copy(), ub, total=1)
+        return _Side(0, lev, z, z.copy(), ub)
 
     def backward_start(self) -> _Side:
         st = self.st
@@ -226,7 +219,7 @@ class _Search:
         ub = self._ub(self.F, last, lev, z, z)
         keep = ub + self.margin >= self.incumbent
         lev = lev[keep]
-        return _Side(last, lev, z[keep], z[keep].copy(), ub[keep], total=int(lev.size))
+        return _Side(last, lev, z[keep], z[keep].copy(), ub[keep])
 
     def _compact(self, parts: list[tuple[Any, ...]]) -> tuple[Any, ...]:
         """Concatenate candidate blocks, prune against the incumbent, drop dominated ones."""
@@ -250,7 +243,6 @@ class _Search:
         side.level, side.value, side.risk, side.bound = lev, val, rsk, ub
         side.parents.append(par.astype(np.int32))
         side.choices.append(ch)
-        side.total += int(lev.size)
         self.labels_created += int(lev.size)
 
     def improve_incumbent(self, side: _Side, forward: bool) -> None:
