@@ -48,7 +48,7 @@ def _summary(cfg: optnav.ScenarioConfig, seed: int = 0, planner: str = "exact") 
 def _timing(quick: bool) -> list[dict[str, Any]]:
     rows = []
     repeats = 1 if quick else 5
-    for planner in ("exact",) if quick else ("exact", "brute"):
+    for planner in ("exact",) if quick else ("exact", "brute", "continuous"):
         runs = [
             _summary(optnav.scenario(1), planner=planner) for _ in range(repeats if planner == "exact" else 1)
         ]
@@ -66,6 +66,7 @@ def _timing(quick: bool) -> list[dict[str, Any]]:
                 "target_seconds": TARGET_SECONDS,
                 "ratio_to_target": total / TARGET_SECONDS,
                 "tracking_error_max": runs[0]["tracking_error_max"],
+                "messages_nl1_nl2": runs[0]["messages_expected_nl1_nl2"],
             }
         )
     return rows
@@ -240,7 +241,15 @@ def readme_block(out: Path) -> str:
     frame = pd.read_csv(Path(out) / "simulation.csv")
     parts = []
     views = {
-        "timing": ["planner", "dt", "repeats", "seconds", "planning_seconds", "ratio_to_target"],
+        "timing": [
+            "planner",
+            "dt",
+            "repeats",
+            "seconds",
+            "planning_seconds",
+            "ratio_to_target",
+            "messages_nl1_nl2",
+        ],
         "dt": ["dt", "tracking_error_max", "tracking_error_rms", "max_abs_rate", "seconds"],
         "offset": [
             "offset",
