@@ -5,6 +5,8 @@
 #     text_representation:
 #       extension: .py
 #       format_name: percent
+#       format_version: '1.3'
+#       jupytext_version: 1.19.7
 #   kernelspec:
 #     display_name: Python 3
 #     language: python
@@ -39,18 +41,21 @@ import optnav
 from optnav.io import load_problem
 
 SMALL = os.environ.get("OPTNAV_NOTEBOOK_SMALL") == "1"
-T = 500.0 if SMALL else 5000.0  # seconds
+T = 500.0 if SMALL else 2000.0  # seconds
 N = int(T)  # one message a second, as in the paper
 examples = Path.cwd().parent / "examples"
 
 # %% [markdown]
 # ## 1. The problem
-# The paper's window from `examples/paper.toml`, stretched to `T` seconds; the risk budget
-# scaled with the horizon.
+# The paper's window from `examples/paper.toml`, stretched to `T` seconds, with the risk
+# budget scaled with the horizon. Over a long horizon the USV could open the distance well past
+# the paper's safe distance `D2 = 110 m`; here `D2` is placed beyond reach (`d0 + h*T`), so that
+# the budget, not the cut-off, shapes the plan (profiles crossing `D2` need the continuous
+# solver's slower general method).
 
 # %%
 base = load_problem(examples / "paper.toml")
-problem = base.replace(T=T, N=N, eps=base.eps * T / base.T)
+problem = base.replace(T=T, N=N, eps=base.eps * T / base.T, D2=base.d0 + base.h * T + 10.0)
 problem
 
 # %% [markdown]
@@ -64,12 +69,12 @@ plan, plan.gap
 
 # %% [markdown]
 # ## 3. The exact discrete solver on the same horizon
-# The paper's class at the paper's resolution per 50 s (`N_e = T/10`, `n_e = 5`): far beyond
-# complete search (`11 ** N_e` profiles). With a time limit the solver returns either the exact
-# optimum or a bracket with a rigorous upper bound.
+# The paper's rate resolution `n_e = 5` on `N_e` equal intervals: far beyond complete search
+# (`11 ** N_e` profiles). With a time limit the solver returns either the exact optimum or a
+# bracket with a rigorous upper bound (status `bracketed`).
 
 # %%
-N_e = 10 if SMALL else 50
+N_e = 10 if SMALL else 40
 discrete = optnav.solve_discrete(problem, n_e=5, N_e=N_e, method="exact", time_limit=10.0)
 print(f"{11.0 ** N_e:.3g} profiles in the class")
 discrete, discrete.status, discrete.upper_bound
