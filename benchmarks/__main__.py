@@ -185,6 +185,28 @@ def update_readme(results: list[dict[str, Any]], out: Path, env: dict[str, Any],
     return updated
 
 
+def _readme_only(names: tuple[str, ...], out: Path, readme: Path = README) -> int:
+    """Rewrite the blocks of ``names`` from the files in ``out`` (no benchmark is run)."""
+    from optnav.io import atomic_write
+
+    text = readme.read_text(encoding="utf-8") if readme.exists() else ""
+    updated = []
+    for name in names:
+        module = importlib.import_module(f"benchmarks.{name}")
+        block = getattr(module, "readme_block", None)
+        if not callable(block):
+            print(f"benchmarks: {name} has no readme_block; skipped", file=sys.stderr)
+            continue
+        text, found = replace_block(text, name, str(block(out)).rstrip() + "\n")
+        if found:
+            updated.append(name)
+    if updated:
+        with atomic_write(readme) as fh:
+            fh.write(text)
+    print(f"benchmarks/README.md blocks updated: {', '.join(updated) or 'none'}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """Command line of the harness; returns 0 when every benchmark that exists succeeded."""
     parser = argparse.ArgumentParser(prog="python -m benchmarks", description=__doc__.splitlines()[0])
@@ -197,7 +219,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--update-readme", action="store_true",
                         help="rewrite the marked blocks of benchmarks/README.md (default with --full)")
     parser.add_argument("--no-readme", action="store_true", help="never touch benchmarks/README.md")
+    parser.add_argument("--readme-only", action="store_true",
+                        help="run nothing: rewrite the README blocks of the --only benchmarks from "
+                             "the results already in --out (modules with readme_block)")
     args = parser.parse_args(argv)
+    if args.readme_only:
+        return _readme_only(tuple(args.only or BENCHMARKS), args.out)
     quick = not args.full
     names = tuple(args.only) if args.only else BENCHMARKS
     out: Path = args.out

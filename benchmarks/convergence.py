@@ -114,6 +114,8 @@ def readme_block(out: Path) -> str:
     rel = os.path.relpath(Path(out).resolve(), here)
     rates = pd.read_csv(Path(out) / "convergence_rates.csv")
     text = (Path(out) / "convergence.md").read_text(encoding="utf-8").split("\n", 2)[2]
+    text = "\n".join("#### " + line[3:] if line.startswith("## ") else line
+                     for line in text.splitlines())
     lines = ["Fitted log-log slopes of the gap V* − V (all instances):", "",
              markdown_table(rates) if not rates.empty else "_no resolved gaps_", "", text, ""]
     for name in INSTANCES:

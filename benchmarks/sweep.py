@@ -90,6 +90,21 @@ def _plot(frame: pd.DataFrame, path: Path) -> None:
         fig.savefig(fh, format="png", dpi=110)
 
 
+def readme_block(out: Path) -> str:
+    """The block of benchmarks/README.md: the timing table and the per-run cost figure."""
+    import json
+
+    from benchmarks import markdown_table
+
+    payload = json.loads((Path(out) / "sweep.json").read_text(encoding="utf-8"))
+    env = payload["environment"]
+    frame = pd.DataFrame(payload["rows"])
+    rel = os.path.relpath(Path(out).resolve(), Path(__file__).resolve().parent)
+    return (f"_Scenario III Monte Carlo, {env['date_utc']}, {env['cpu_count']} cores, load "
+            f"{env['load_1min']:.1f} at the start; seconds include the cluster start._\n\n"
+            + markdown_table(frame) + f"\n![per-run cost]({rel}/sweep.png)\n")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     size = parser.add_mutually_exclusive_group()
