@@ -1,0 +1,30 @@
+"""The continuous benchmark's quick mode runs and writes its files."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import pandas as pd
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from benchmarks import continuous
+
+
+def test_quick_benchmark_writes_tidy_files(tmp_path: Path) -> None:
+    rows = continuous.run(tmp_path, quick=True, methods=("optnav-newton", "cvxpy-naive-ccp"))
+    assert {r["method"] for r in rows} == {"optnav-newton", "cvxpy-naive-ccp"}
+    frame = pd.read_csv(tmp_path / "continuous.csv")
+    for col in ("N", "method", "seconds", "value", "upper_bound", "gap", "peak_rss_mib"):
+        assert col in frame.columns
+    ours = frame[frame.method == "optnav-newton"].iloc[0]
+    peer = frame[frame.method == "cvxpy-naive-ccp"].iloc[0]
+    assert ours.status == "optimal" and ours.gap <= 1e-6
+    assert ours.upper_bound >= peer.value  # the certificate bounds every peer's answer
+    meta = json.loads((tmp_path / "continuous.json").read_text())
+    assert "environment" in meta and meta["meta"]["mode"] == "quick"
+    assert (tmp_path / "continuous_time.png").stat().st_size > 1000
+    ratios = pd.read_csv(tmp_path / "continuous_ratios.csv")
+    assert set(ratios.method) == {"cvxpy-naive-ccp"}
