@@ -89,6 +89,9 @@ class StageTables:
         Offset pattern of each interval: interval ``i`` has value table ``patterns[pattern[i]]``.
     risk0 : (M, K) ndarray
         ``risk`` with 0 instead of ``+inf`` where inadmissible (for Lagrangian weights).
+    bands : tuple of slice, optional
+        Per layer, the levels the Lagrangian programmes consider (see :meth:`restrict`);
+        ``None``: every level reachable from ``d0``.
     """
 
     n_e: int
@@ -103,6 +106,7 @@ class StageTables:
     patterns: FloatArray
     pattern: IntArray
     risk0: FloatArray = dataclasses.field(repr=False)
+    bands: tuple[slice, ...] | None = dataclasses.field(default=None, repr=False)
 
     def value(self, i: int) -> FloatArray:
         """Value table of interval ``i``, shape (M, K): sum of ``P`` over its samples."""
@@ -136,9 +140,30 @@ class StageTables:
         return self.value(i)[None] - np.asarray(lams, dtype=float)[:, None, None] * self.risk0[None]
 
     def band(self, layer: int) -> slice:
-        """Levels reachable from ``d0`` at ``layer`` lie in this slice (``|L| <= n_e * layer``)."""
+        """The levels of ``layer`` the Lagrangian programmes consider: those reachable from
+        ``d0`` (``|L| <= n_e * layer``), within :attr:`bands` when set."""
         reach = self.n_e * layer
-        return slice(max(0, self.start - reach), min(self.n_levels, self.start + reach + 1))
+        lo, hi = max(0, self.start - reach), min(self.n_levels, self.start + reach + 1)
+        if self.bands is not None:
+            lo, hi = max(lo, self.bands[layer].start), min(hi, self.bands[layer].stop)
+        return slice(lo, max(lo, hi))
+
+    def restrict(self, useful: NDArray[np.bool_]) -> StageTables:
+        """A copy whose Lagrangian programmes only visit the levels marked useful.
+
+        Parameters
+        ----------
+        useful : (N_e + 1, M) bool ndarray
+            Levels some feasible path may visit (e.g. least risk to reach plus least risk to
+            finish within the budget). Each layer keeps the smallest slice covering its marks,
+            so the Lagrangian optimum over the restricted lattice still bounds every feasible
+            path (a relaxation that is at least as tight).
+        """
+        bands = []
+        for row in useful:
+            idx = np.flatnonzero(row)
+            bands.append(slice(int(idx[0]), int(idx[-1]) + 1) if idx.size else slice(0, 0))
+        return dataclasses.replace(self, bands=tuple(bands))
 
     def pattern_weights(self, lams: FloatArray) -> list[FloatArray]:
         """:meth:`lagrangian_weights` for each distinct sample pattern (intervals share them)."""

@@ -158,6 +158,7 @@ class _Search:
         max_labels: int,
         progress: Any,
         min_risk_suffix: FloatArray,
+        min_risk_prefix: FloatArray,
     ) -> None:
         self.st = st
         self.eps = eps
@@ -170,7 +171,7 @@ class _Search:
         self.F = np.ascontiguousarray(self.Ft.score.transpose(1, 2, 0))
         self.lead = int(np.argmin(np.abs(lams - lam_star)))  # a first, cheap filter
         self.Rsuf = min_risk_suffix
-        self.Rpre = st.min_risk_forward()
+        self.Rpre = min_risk_prefix
         self.incumbent = incumbent
         self.incumbent_path: list[int] | None = None  # set when the search improves on it
         self.improvements = 0
@@ -526,6 +527,10 @@ def solve_exact(
     min_risk = float(Rsuf[0, st.start])
     if not min_risk <= eps_tol:
         raise InfeasibleError(eps, min_risk, f"rate profiles with n_e={n_e}, N_e={N_e}")
+    # levels no feasible profile visits (least risk to get there and to finish > eps) are
+    # left out of every Lagrangian programme: the bounds stay valid and get cheaper
+    Rpre = st.min_risk_forward()
+    st = st.restrict(Rpre + Rsuf <= eps_tol * (1 + 1e-12))
     dual = _dual(st, eps, eps_tol, min_choice, deadline)
     ks_inc, v_inc, _ = dual["incumbent"]
     finite_values = np.where(st.admissible[None], st.patterns, 0.0)
@@ -559,7 +564,7 @@ def solve_exact(
         )
     lams = np.unique(np.asarray(LAMBDA_FACTORS) * dual["lam"])
     search = _Search(st, eps, eps_tol, lams, dual["lam"], v_inc, scale, deadline, label_cap,
-                     progress, Rsuf)
+                     progress, Rsuf, Rpre)
     fwd = search.forward_start()
     bwd = search.backward_start()
     bar = None
