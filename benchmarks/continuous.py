@@ -50,7 +50,7 @@ FULL_SIZES = [100, 1000, 10_000, 100_000, 1_000_000]
 QUICK_SIZES = [30]
 #: Largest N each method is run at (full mode).
 LIMITS = {"optnav-newton": 1_000_000, "optnav-cvxpy": 1000, "cvxpy-naive-ccp": 10_000,
-          "casadi-ipopt": 100_000, "scipy-slsqp": 200}
+          "casadi-ipopt": 100_000, "scipy-slsqp": 100}
 QUICK_LIMITS = {"optnav-newton": 30, "optnav-cvxpy": 30, "cvxpy-naive-ccp": 30,
                 "casadi-ipopt": 30, "scipy-slsqp": 30}
 #: Seconds after which a run is abandoned (reported as ``timeout``).

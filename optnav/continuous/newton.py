@@ -26,6 +26,7 @@ import scipy.linalg
 from numpy.typing import NDArray
 
 from ..errors import SolverError
+from ..models import ReciprocalRisk
 from ..problem import DistanceProblem
 from ._derivatives import second_derivative
 from .reduction import rate_limit, tent_risk, tent_risk_gradient, tent_risk_hessian
@@ -71,6 +72,34 @@ class _Lagrangian:
         self.p = problem
         self.r = rate_limit(problem)
         self.d0 = problem.d0
+        # Fast path: the paper's risk with D2 out of reach (apexes stay below d_max + r/2).
+        self.fast = isinstance(problem.risk, ReciprocalRisk) and problem.d_max + self.r < problem.D2
+        self.s_h = problem.risk.scale / problem.h if self.fast else 0.0  # type: ignore[attr-defined]
+
+    def _risk_terms(self, x: FloatArray) -> FloatArray:
+        if self.fast:
+            a, b = x[:-1], x[1:]
+            d = b - a
+            return self.s_h * (np.log1p(0.5 * (self.r + d) / a) + np.log1p(0.5 * (self.r - d) / b))
+        return tent_risk(self.p, x[:-1], x[1:])
+
+    def _risk_derivatives(
+        self, x: FloatArray
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+        a, b = x[:-1], x[1:]
+        if self.fast:
+            m = 0.5 * (a + b + self.r)
+            k = self.s_h
+            inv_m2 = 1.0 / (m * m)
+            ga = k * (1.0 / m - 1.0 / a)
+            gb = k * (1.0 / m - 1.0 / b)
+            haa = k * (1.0 / (a * a) - 0.5 * inv_m2)
+            hbb = k * (1.0 / (b * b) - 0.5 * inv_m2)
+            hab = -0.5 * k * inv_m2
+            return ga, gb, haa, hbb, hab
+        ga, gb = tent_risk_gradient(self.p, a, b)
+        haa, hbb, hab = tent_risk_hessian(self.p, a, b)
+        return ga, gb, haa, hbb, hab
 
     def full(self, y: FloatArray) -> FloatArray:
         return np.concatenate([[self.d0], y])
@@ -85,7 +114,7 @@ class _Lagrangian:
         if up.min() <= 0 or dn.min() <= 0 or lo.min() <= 0:
             return -math.inf
         x = self.full(y)
-        obj = float(np.sum(self.p.reception(y))) - lam * float(np.sum(tent_risk(self.p, x[:-1], x[1:])))
+        obj = float(np.sum(self.p.reception(y))) - lam * float(np.sum(self._risk_terms(x)))
         bar = float(np.sum(np.log(up)) + np.sum(np.log(dn)) + np.sum(np.log(lo)))
         return obj + mu * bar
 
@@ -95,9 +124,7 @@ class _Lagrangian:
         """Gradient (N,), Hessian diagonal (N,) and super-diagonal (N-1,)."""
         p = self.p
         x = self.full(y)
-        a, b = x[:-1], x[1:]
-        ga, gb = tent_risk_gradient(p, a, b)
-        haa, hbb, hab = tent_risk_hessian(p, a, b)
+        ga, gb, haa, hbb, hab = self._risk_derivatives(x)
         up, dn, lo = self.slacks(y)
         # barrier on d_k = x_{k+1} - x_k: mu*(log(r - d) + log(r + d))
         bd = mu * (-1.0 / up + 1.0 / dn)
