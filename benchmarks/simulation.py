@@ -206,6 +206,9 @@ def _plot(rows: list[dict[str, Any]], out: Path) -> None:
         tag = "with D1/h limits" if limits else "no limits"
         c.semilogx(sub["a_max"], sub["tracking_error_max"], "o" + style, label=f"max |d - D| (m), {tag}")
         c.semilogx(sub["a_max"], sub["tracking_error_rms"], "s" + style, label=f"RMS |d - D| (m), {tag}")
+    from matplotlib.ticker import NullFormatter
+
+    c.xaxis.set_minor_formatter(NullFormatter())
     c.set_xlabel("acceleration bound a_max (m/s^2)")
     c.set_title("Acceleration-limited tracking (OSQP)")
     c.legend()
