@@ -196,8 +196,10 @@ def test_backends_agree_on_a_convex_instance() -> None:
     p = optnav.paper_problem(reception=P, eps=0.9, N=30)
     a = solve_continuous(p, backend="newton", tol=1e-7)
     b = solve_continuous(p, backend="cvxpy", tol=1e-7, max_iterations=60)
+    c = solve_continuous(p, backend="clarabel", tol=1e-7, max_iterations=60)
     assert b.value == pytest.approx(a.value, rel=1e-5)
-    assert min(a.upper_bound, b.upper_bound) >= max(a.value, b.value) * (1 - 1e-9)
+    assert c.value == pytest.approx(b.value, rel=1e-6)  # same loop, direct vs through cvxpy
+    assert min(a.upper_bound, b.upper_bound, c.upper_bound) >= max(a.value, b.value, c.value) * (1 - 1e-9)
 
 
 # -- errors and failures ------------------------------------------------------------------
@@ -251,7 +253,7 @@ def test_backend_failure_falls_back_and_is_reported(monkeypatch: pytest.MonkeyPa
     plan.verify()
     assert "numerical-error" in plan.message
     assert plan.info["backends"][0]["status"] == "numerical-error"
-    assert plan.info["backends"][1]["backend"] == "cvxpy"
+    assert plan.info["backends"][1]["backend"] == "clarabel"
 
 
 def test_all_backends_failing_raises_solver_error(monkeypatch: pytest.MonkeyPatch) -> None:

@@ -149,6 +149,8 @@ def ccp(
         x_new = _clean(p, x_new)
         v_new = math.fsum(p.reception(x_new))
         if v_new <= value or math.fsum(tent_risk(p, x_new[:-1], x_new[1:])) > p.eps:
+            if math.isnan(lam):
+                lam = lam_new  # the multiplier at the (unchanged) current point
             converged = True
             break
         improvement = (v_new - value) / abs(value)
@@ -166,10 +168,9 @@ def ccp(
 def _clean(p: DistanceProblem, x: FloatArray) -> FloatArray:
     """Project a solver's samples onto the rate/D1 polytope (tiny solver-tolerance violations)."""
     r = rate_limit(p)
-    out = np.empty_like(x)
-    out[0] = p.d0
     steps = np.clip(np.diff(x), -r, r)
-    for k in range(1, x.size):
-        out[k] = max(p.D1, out[k - 1] + steps[k - 1])
-    # keep the rate bound after the D1 clamp
+    out = p.d0 + np.concatenate([[0.0], np.cumsum(steps)])
+    if float(np.min(out)) < p.D1:  # clamp at D1 (then each step stays within the rate bound)
+        for k in range(1, x.size):
+            out[k] = max(p.D1, out[k - 1] + steps[k - 1])
     return out

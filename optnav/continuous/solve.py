@@ -49,24 +49,37 @@ def _cvxpy(solver: str) -> Callable[..., tuple[FloatArray, float, int, str]]:
     return run
 
 
+def _clarabel(problem: DistanceProblem, start: FloatArray | None, tol: float,
+              max_iterations: int, deadline: float) -> tuple[FloatArray, float, int, str]:
+    from .backends import ccp_clarabel
+
+    x0 = retreat_profile(problem) if start is None else start
+    res = ccp_clarabel(problem, x0, tol=tol, max_iterations=max_iterations, deadline=deadline)
+    last = res.statuses[-1] if res.statuses else "none"
+    return res.x, res.lam, res.iterations, (
+        f"clarabel:{'converged' if res.converged else 'stopped'} (last status {last})"
+    )
+
+
 #: Backends: name -> runner(problem, start, tol, max_iterations, deadline)
 #: -> (samples, multiplier, iterations, status text).
 BACKENDS: dict[str, Callable[..., tuple[FloatArray, float, int, str]]] = {
     "newton": _newton,
+    "clarabel": _clarabel,
     "cvxpy": _cvxpy("CLARABEL"),
     "cvxpy-scs": _cvxpy("SCS"),
 }
 #: Fallback order after a backend fails.
-_FALLBACK = {"newton": ["cvxpy", "cvxpy-scs"], "cvxpy": ["cvxpy-scs", "newton"],
-             "cvxpy-scs": ["newton"]}
+_FALLBACK = {"newton": ["clarabel", "cvxpy-scs"], "clarabel": ["cvxpy", "cvxpy-scs", "newton"],
+             "cvxpy": ["cvxpy-scs", "newton"], "cvxpy-scs": ["newton"]}
 
 
 def _auto_backend(problem: DistanceProblem) -> str:
     from ..models import ReciprocalRisk
 
     reaches_D2 = problem.d_max + rate_limit(problem) >= problem.D2
-    if reaches_D2 and isinstance(problem.risk, ReciprocalRisk) and problem.N <= 2000:
-        return "cvxpy"  # the exact DC split handles the jump of C at D2
+    if reaches_D2 and isinstance(problem.risk, ReciprocalRisk):
+        return "clarabel"  # the exact DC split handles the jump of C at D2
     return "newton"
 
 
@@ -173,11 +186,12 @@ def solve_continuous(
     problem : DistanceProblem
     tol : float, default 1e-6
         Target relative gap ``(upper_bound - value)/value``.
-    backend : {"auto", "newton", "cvxpy", "cvxpy-scs"}
+    backend : {"auto", "newton", "clarabel", "cvxpy", "cvxpy-scs"}
         ``"newton"``: Lagrangian barrier Newton with tridiagonal solves, O(N) per step (any
-        N); ``"cvxpy"``: the convex-concave loop in cvxpy with Clarabel (reference; exact
-        at the ``D2`` jump); ``"cvxpy-scs"``: the same with SCS. ``"auto"`` picks Newton
-        unless profiles can reach ``D2`` at moderate N.
+        N); ``"clarabel"``: the convex-concave loop on Clarabel directly, sparse data built
+        once and updated in place (exact at the ``D2`` jump); ``"cvxpy"``: the same loop in
+        cvxpy with Clarabel (the reference formulation); ``"cvxpy-scs"``: cvxpy with SCS.
+        ``"auto"`` picks Newton unless profiles can reach ``D2``, then ``"clarabel"``.
     max_iterations : int, default 200
         Convex-concave iterations, or multiplier values for Newton.
     time_limit : float, optional
@@ -245,7 +259,7 @@ def solve_continuous(
     # -- local solve with fallbacks -------------------------------------------------------
     x_start = _as_samples(p, start)
     name = _auto_backend(p) if backend == "auto" else backend
-    if x_start is None and name.startswith("cvxpy"):
+    if x_start is None and name != "newton" and N <= 20_000:
         x_start, note = _discrete_start(p)
         info["start"] = note
     order = [name, *[b for b in _FALLBACK[name] if b != name]]
