@@ -84,15 +84,19 @@ def solve_brute(
             knots[:, 0] = problem.d0
             np.cumsum(rates * de, axis=1, out=knots[:, 1:])
             knots[:, 1:] += problem.d0
-            samples = knots[:, seg] + rates[:, seg] * offset
-            value = problem.reception(samples).sum(axis=1)
-            risk = piece_risk(problem, knots[:, :-1], knots[:, 1:], de).sum(axis=1)
             ok = knots.min(axis=1) >= problem.D1 * (1 - DISTANCE_SLACK)
             if problem.rate_bound is not None:
                 ok &= np.asarray(
                     problem.rate_bound.admissible(knots[:, :-1], knots[:, 1:], rates), dtype=bool
                 ).all(axis=1)
+            # Models are only defined (and validated) on [D1, d_max]: evaluate admissible rows only.
+            value = np.full(idx.size, -np.inf)
+            risk = np.full(idx.size, np.inf)
             if ok.any():
+                k_ok, r_ok = knots[ok], rates[ok]
+                samples = k_ok[:, seg] + r_ok[:, seg] * offset
+                value[ok] = problem.reception(samples).sum(axis=1)
+                risk[ok] = piece_risk(problem, k_ok[:, :-1], k_ok[:, 1:], de).sum(axis=1)
                 min_risk = min(min_risk, float(risk[ok].min()))
             feas = ok & (risk <= problem.eps * (1 + RISK_SLACK))
             n_feasible += int(feas.sum())
