@@ -5,6 +5,8 @@
 #     text_representation:
 #       extension: .py
 #       format_name: percent
+#       format_version: '1.3'
+#       jupytext_version: 1.19.7
 #   kernelspec:
 #     display_name: Python 3
 #     language: python
@@ -54,7 +56,7 @@ pd.DataFrame({results[k].config.name: {key: results[k].summary()[key] for key in
 # 3-D trajectories (8).
 
 # %%
-for name, figure in plotting.FIGURES.items():
+for figure in plotting.FIGURES.values():
     display(figure(results[1]))  # noqa: F821 - IPython's display
 
 # %% [markdown]

@@ -79,19 +79,30 @@ def test_update_readme_preserves_other_sections(tmp_path: Path) -> None:
     assert "hand-written" in text and "| demo | quick | ok |" in text
 
 
+#: The fuzz campaign (about a minute even in --quick mode) is exercised by its own tests.
+HARNESS_TEST_SKIPS = ("fuzz",)
+
+
 @pytest.mark.slow
 def test_full_quick_harness(tmp_path: Path) -> None:
     """Every sub-benchmark in --quick mode; those not written yet are reported as missing."""
-    code = harness.main(["--quick", "--out", str(tmp_path), "--no-readme"])
+    names = [n for n in BENCHMARKS if n not in HARNESS_TEST_SKIPS]
+    argv = ["--quick", "--out", str(tmp_path), "--no-readme"]
+    for name in names:
+        argv += ["--only", name]
+    code = harness.main(argv)
     summary = pd.read_csv(tmp_path / "harness.csv")
-    assert list(summary["benchmark"]) == list(BENCHMARKS)
+    assert list(summary["benchmark"]) == names
     assert set(summary["status"]) <= {"ok", "missing", "failed"}
     assert code == (0 if set(summary["status"]) <= {"ok", "missing"} else 1)
     assert (summary.loc[summary["benchmark"] == "convergence", "status"] == "ok").all()
 
 
 def test_cli_bench(tmp_path: Path, capsys) -> None:
-    code = cli_main(["bench", "--quick", "--only", "convergence", "--out", str(tmp_path),
+    code = cli_main(["bench", "--quick", "--only", "no_such_benchmark", "--out", str(tmp_path),
                      "--no-readme"])
     assert code == 0
-    assert "convergence  ok" in capsys.readouterr().out
+    captured = capsys.readouterr()
+    assert "no_such_benchmark missing" in captured.out
+    assert "SKIPPED no_such_benchmark" in captured.err
+    assert (tmp_path / "harness.csv").exists() and (tmp_path / "environment.json").exists()
