@@ -101,7 +101,7 @@ def readme_block(out: Path) -> str:
     frame = pd.DataFrame(payload["rows"])
     rel = os.path.relpath(Path(out).resolve(), Path(__file__).resolve().parent)
     return (f"_Scenario III Monte Carlo, {env['date_utc']}, {env['cpu_count']} cores, load "
-            f"{env['load_1min']:.1f} at the start; seconds include the cluster start._\n\n"
+            f"{env['load_1min']:.1f} when written; seconds include the cluster start._\n\n"
             + markdown_table(frame) + f"\n![per-run cost]({rel}/sweep.png)\n")
 
 
