@@ -17,8 +17,10 @@ returned path, feasibility); peers' values are reported as returned with a ``fea
 Each run is a fresh process (spawn) reporting its own peak resident memory.
 
 Writes into ``--out`` (default ``benchmarks/results/continuous``): ``continuous.csv/.json``
-(``N, method, seconds, cpu_seconds, value, upper_bound, gap, feasible, peak_rss_mib,
-status``; ``cpu_seconds`` is the process CPU time, fairer than wall time on a shared machine),
+(``N, method, seconds, cpu_seconds, value, value_repaired, upper_bound, gap, feasible,
+peak_rss_mib, status``; ``value_repaired`` is a peer's value after the repair optnav applies to
+its own samples (rates clipped, then pulled toward the retreat profile until the exact budget
+holds); ``cpu_seconds`` is the process CPU time, fairer than wall time on a shared machine),
 ``continuous_ratios.csv`` (peer time / optnav time and value difference per N),
 ``continuous_fit.json`` (fitted time exponent of optnav from 1e3 up), ``continuous.md`` and
 ``continuous_time.png`` (log-log time against N, all methods).
@@ -49,12 +51,12 @@ DEFAULT_OUT = Path(__file__).resolve().parent / "results" / "continuous"
 FULL_SIZES = [100, 1000, 10_000, 100_000, 1_000_000]
 QUICK_SIZES = [30]
 #: Largest N each method is run at (full mode).
-LIMITS = {"optnav-newton": 1_000_000, "optnav-cvxpy": 1000, "cvxpy-naive-ccp": 10_000,
+LIMITS = {"optnav-newton": 1_000_000, "optnav-cvxpy": 100, "cvxpy-naive-ccp": 1000,
           "casadi-ipopt": 100_000, "scipy-slsqp": 100}
 QUICK_LIMITS = {"optnav-newton": 30, "optnav-cvxpy": 30, "cvxpy-naive-ccp": 30,
                 "casadi-ipopt": 30, "scipy-slsqp": 30}
 #: Seconds after which a run is abandoned (reported as ``timeout``).
-TIME_LIMIT = 300.0
+TIME_LIMIT = 900.0
 
 
 def _peak_rss_mib() -> float:
@@ -194,7 +196,8 @@ def _worker(method: str, N: int, quick: bool, queue: Any) -> None:
             seconds = time.perf_counter() - t0
             plan.verify()
             row.update(seconds=seconds, value=plan.value, upper_bound=plan.upper_bound,
-                       gap=plan.gap, feasible=True, status=str(plan.status),
+                       gap=plan.gap, feasible=True, value_repaired=plan.value,
+                       status=str(plan.status),
                        iterations=plan.iterations)
         else:
             runner = {"cvxpy-naive-ccp": lambda: _naive_ccp(p, quick), "casadi-ipopt": lambda: _casadi(p),
@@ -202,8 +205,15 @@ def _worker(method: str, N: int, quick: bool, queue: Any) -> None:
             out = runner()
             seconds = time.perf_counter() - t0
             value, feasible, _risk = _evaluate(p, out["x"])
+            repaired = value
+            if not feasible:  # the same repair optnav applies to its own samples
+                from optnav.continuous.solve import _repair
+
+                repaired, ok, _ = _evaluate(p, _repair(p, np.asarray(out["x"], float)))
+                repaired = repaired if ok else math.nan
             row.update(seconds=seconds, value=value, upper_bound=math.nan, gap=math.nan,
-                       feasible=feasible, status=out["status"], iterations=out["iterations"])
+                       feasible=feasible, value_repaired=repaired, status=out["status"],
+                       iterations=out["iterations"])
     except ImportError as exc:
         row.update(seconds=math.nan, value=math.nan, upper_bound=math.nan, gap=math.nan,
                    feasible=False, status=f"missing ({exc.name})", iterations=0)
@@ -243,6 +253,7 @@ def _run_one(method: str, N: int, quick: bool) -> dict[str, Any]:
         row = {"N": N, "method": method, "seconds": math.nan, "value": math.nan,
                "upper_bound": math.nan, "gap": math.nan, "feasible": False,
                "status": f"timeout ({limit:.0f} s)", "iterations": 0, "peak_rss_mib": math.nan,
+               "value_repaired": math.nan,
                "cpu_seconds": math.nan}
     proc.join(5)
     if proc.is_alive():
@@ -275,6 +286,8 @@ def _ratios(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
             "time_ratio_vs_optnav": r["seconds"] / b["seconds"] if math.isfinite(r["seconds"]) else math.nan,
             "value_rel_diff_vs_optnav": (r["value"] - b["value"]) / b["value"]
             if math.isfinite(r["value"]) else math.nan,
+            "repaired_value_rel_diff_vs_optnav": (r.get("value_repaired", math.nan) - b["value"])
+            / b["value"],
             "feasible": r["feasible"],
         })
     return out
@@ -332,8 +345,8 @@ def run(out: Path = DEFAULT_OUT, quick: bool = False,
     with atomic_write(out / "continuous_fit.json") as fh:
         json.dump(json_clean(fit), fh, indent=1)
         fh.write("\n")
-    cols = ["N", "method", "seconds", "cpu_seconds", "value", "upper_bound", "gap", "feasible",
-            "peak_rss_mib", "status"]
+    cols = ["N", "method", "seconds", "cpu_seconds", "value", "value_repaired", "upper_bound",
+            "gap", "feasible", "peak_rss_mib", "status"]
     table = pd.DataFrame(rows)[cols]
     text = (markdown_table(table, digits=10) + "\n" +
             (markdown_table(pd.DataFrame(ratios), digits=4) if ratios else "") +

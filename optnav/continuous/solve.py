@@ -314,15 +314,21 @@ def _plan(p: DistanceProblem, x: FloatArray, t0: float, status: Status, upper: f
           iterations: int, message: str, info: dict[str, Any]) -> Plan:
     times, values = path_knots(p, x)
     ev = evaluate_path(p, times, values)
-    if not ev.feasible:  # rounding at the apexes: pull toward the retreat profile
+    if not ev.feasible:
+        # Apexes too close to a sample are replaced by chords (exact slopes), which adds a
+        # little risk: pull toward the retreat profile by the fraction that removes it
+        # (risk is convex along the segment), doubling until the evaluator accepts.
         ret = retreat_profile(p)
-        for frac in (1e-12, 1e-10, 1e-8, 1e-6, 1e-4):
+        room = max(ev.risk - total_risk(p, ret), 1e-300)
+        frac = min(1.0, 1.5 * max(ev.risk - p.eps, 0.0) / room + 1e-15)
+        for _ in range(60):
             y = (1 - frac) * x + frac * ret
-            times, values = path_knots(p, y)
-            ev = evaluate_path(p, times, values)
-            if ev.feasible:
-                x = y
+            times_y, values_y = path_knots(p, y)
+            ev_y = evaluate_path(p, times_y, values_y)
+            if ev_y.feasible:
+                x, times, values, ev = y, times_y, values_y, ev_y
                 break
+            frac = min(1.0, 2.0 * frac)
     if not math.isnan(upper):
         upper = max(upper, ev.value)
     plan = Plan(
