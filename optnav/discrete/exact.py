@@ -30,14 +30,15 @@ returned as ``BRACKETED`` with a rigorous upper bound: the smaller of the Lagran
 and the largest completion bound over the last complete layer of labels, plus a rounding margin.
 
 Reach (``benchmarks/discrete.py``, 2 shared cores): the paper's window is exact at (10, 10)
-(1.7e13 profiles) in a few hundredths of a second with about 1e4 labels, and up to about
-(75, 75) within a minute. Two things end the reach: the level lattice (``2 n_e N_e + 1``
-levels times ``2 n_e + 1`` rates per layer) makes every dynamic programme cost
-``O(n_e^2 N_e^2)``, and the labels that survive are those whose Lagrangian bound lies within
-the duality gap of the incumbent, so a larger gap means more labels. On the paper's window the
-gap is 7e-5 relative at (10, 10) and 4e-6 at (20, 20); with the risk cut-off at ``D2`` in play
-(a window starting beyond ``D2``, where ``C`` jumps) it is about 8e-3 and the reach drops to
-about (30, 30).
+(1.7e13 profiles) in a few hundredths of a second with about 1e4 labels, and up to (75, 75)
+within a minute; (100, 100) stops at the minute bracketed to about 5e-8. Two things end the
+reach: the level lattice (``2 n_e N_e + 1`` levels times ``2 n_e + 1`` rates per layer)
+makes every dynamic programme cost ``O(n_e^2 N_e^2)``, and the labels that survive are those
+whose bound lies within the duality gap of the incumbent, so a larger gap means more labels.
+The Lagrangian programmes only visit levels some feasible profile can visit, which tightens
+the dual: its gap is 7e-5 relative at (10, 10) and 5e-7 at (30, 30) on the paper's window,
+and 7e-4 to 7e-5 on a window starting beyond ``D2`` (where ``C`` jumps), whose exact reach
+in a minute is about (40, 40).
 """
 
 from __future__ import annotations
