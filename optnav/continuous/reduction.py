@@ -185,7 +185,7 @@ def path_knots(problem: DistanceProblem, x: ArrayLike) -> tuple[FloatArray, Floa
     -------
     knot_times, knot_values : (M,) ndarray
         Strictly increasing times (seconds) and the path's values there (metres). An apex is
-        kept when both legs of its tent change ``D`` by more than ``1e-6`` relative;
+        kept when both legs of its tent change ``D`` by more than ``5e-7`` relative;
         otherwise the piece is the chord, at (numerically) full rate.
     """
     xx = np.asarray(x, dtype=float)
@@ -194,10 +194,10 @@ def path_knots(problem: DistanceProblem, x: ArrayLike) -> tuple[FloatArray, Floa
     a, b = xx[:-1], xx[1:]
     m = apex(problem, a, b)
     ta = t[:-1] + (m - a) / h
-    # Apex kept only where both legs rise by >= 1e-6 relative: their slopes, recomputed
+    # Apex kept only where both legs rise by >= 5e-7 relative: their slopes, recomputed
     # from the rounded knot, then stay within h to ~5e-10 relative. Otherwise the piece is
     # the chord (|slope| <= h); the risk it adds is covered by the caller's re-evaluation.
-    rel = 1e-6 * np.maximum(np.abs(m), 1.0)
+    rel = 5e-7 * np.maximum(np.abs(m), 1.0)
     keep = (m - a > rel) & (m - b > rel) & (ta > t[:-1]) & (ta < t[1:])
     m = np.minimum(m, np.minimum(a + h * (ta - t[:-1]), b + h * (t[1:] - ta)))
     n = xx.size

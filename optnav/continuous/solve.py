@@ -320,15 +320,29 @@ def _plan(p: DistanceProblem, x: FloatArray, t0: float, status: Status, upper: f
         # (risk is convex along the segment), doubling until the evaluator accepts.
         ret = retreat_profile(p)
         room = max(ev.risk - total_risk(p, ret), 1e-300)
-        frac = min(1.0, 1.5 * max(ev.risk - p.eps, 0.0) / room + 1e-15)
+        frac = min(1.0, 1.2 * max(ev.risk - p.eps, 0.0) / room + 1e-15)
+        def attempt(f: float) -> tuple[FloatArray, FloatArray, FloatArray, Any]:
+            y = (1 - f) * x + f * ret
+            ty, vy = path_knots(p, y)
+            return y, ty, vy, evaluate_path(p, ty, vy)
+
+        good = None
         for _ in range(60):
-            y = (1 - frac) * x + frac * ret
-            times_y, values_y = path_knots(p, y)
-            ev_y = evaluate_path(p, times_y, values_y)
-            if ev_y.feasible:
-                x, times, values, ev = y, times_y, values_y, ev_y
+            cand = attempt(frac)
+            if cand[3].feasible:
+                good = (frac, cand)
                 break
             frac = min(1.0, 2.0 * frac)
+        if good is not None:
+            lo_f, (hi_f, best) = 0.0, good
+            for _ in range(10):  # shrink the fraction: each step keeps a feasible path
+                mid = 0.5 * (lo_f + hi_f)
+                cand = attempt(mid)
+                if cand[3].feasible:
+                    hi_f, best = mid, cand
+                else:
+                    lo_f = mid
+            x, times, values, ev = best
     if not math.isnan(upper):
         upper = max(upper, ev.value)
     plan = Plan(
