@@ -152,6 +152,10 @@ def _newton_direction(g: FloatArray, diag: FloatArray, off: FloatArray) -> tuple
         try:
             B = A.copy()
             B[1] += shift
+            if n == 1:  # solveh_banded rejects a 1x1 band (N = 1): solve the scalar directly
+                if not B[1, 0] > 0:
+                    raise np.linalg.LinAlgError("not positive definite")
+                return g / B[1, 0], shift
             return scipy.linalg.solveh_banded(B, g, lower=False, check_finite=False), shift
         except np.linalg.LinAlgError:
             shift = max(1e-12 * scale, shift * 10.0)
