@@ -273,3 +273,22 @@ def test_progress_bar_does_not_change_the_answer(capsys):
     assert shown.value == quiet.value
     np.testing.assert_array_equal(shown.rates, quiet.rates)
     assert capsys.readouterr().out == ""  # the bar goes to stderr only
+
+
+@pytest.mark.parametrize("n_e, N_e", [(64, 2), (70, 2), (130, 1)])
+def test_many_rates_use_wide_choice_indices(n_e, N_e):
+    """More than 127 rates: the label history stores rate indices in int16."""
+    _compare(optnav.paper_problem(), n_e, N_e)
+
+
+def test_small_blocks_and_compaction_give_the_same_optimum(monkeypatch):
+    """Tiny candidate blocks and in-layer compaction (the memory bounds) change nothing."""
+    import optnav.discrete.exact as exact_module
+
+    prob = optnav.paper_problem()
+    ref = optnav.solve_discrete(prob, 5, 5, method="brute")
+    monkeypatch.setattr(exact_module, "_BLOCK", 7)
+    monkeypatch.setattr(exact_module, "_COMPACT", 10)
+    plan = optnav.solve_discrete(prob, 5, 5, method="exact")
+    assert math.isclose(plan.value, ref.value, rel_tol=1e-12)
+    assert plan.status is optnav.Status.OPTIMAL
