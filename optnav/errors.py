@@ -68,15 +68,15 @@ class ProblemTooLargeError(OptnavError, ValueError):
     ----------
     what : str
         What was counted (e.g. ``"candidate profiles"``).
-    count : int
-        How many the request needs.
-    limit : int
+    count : float
+        How many the request needs (may be an estimate for astronomically large counts).
+    limit : float
         The current limit.
     hint : str
         How to raise the limit or what to use instead.
     """
 
-    def __init__(self, what: str, count: int, limit: int, hint: str = "") -> None:
+    def __init__(self, what: str, count: float, limit: float, hint: str = "") -> None:
         self.what = what
         self.count = count
         self.limit = limit

@@ -32,7 +32,7 @@ def check_class(n_e: Any, N_e: Any) -> tuple[int, int]:
 
 def rate_grid(problem: DistanceProblem, n_e: int) -> NDArray[np.float64]:
     """The ``2*n_e + 1`` admissible rates ``j*h/n_e``, ``j = -n_e..n_e`` (eq. 12), m/s."""
-    return np.arange(-n_e, n_e + 1) * (problem.h / n_e)
+    return np.arange(-n_e, n_e + 1, dtype=np.float64) * (problem.h / n_e)
 
 
 def sample_layout(problem: DistanceProblem, N_e: int) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
