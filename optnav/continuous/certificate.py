@@ -20,6 +20,10 @@ dropped). Each bound over-estimates that maximum rigorously.
     times are the apex times of the solver's profile, lowered where needed for concavity.
     No solver's reported objective enters the bound.
 
+``budget_grid_bound`` (small N, any non-increasing P and C)
+    The same cells with the accumulated risk as a second state (rounded down per piece):
+    no multiplier, hence no duality gap, for non-concave Lagrangians (S-shaped P, D2).
+
 ``grid_bound`` (small N, any non-increasing P and C, jumps allowed)
     Dynamic programme over a grid of distance cells: for a pair of cells the largest
     ``P`` is at the lower cell edge and the smallest tent risk at the dominating compatible
@@ -33,6 +37,7 @@ Floating-point error is covered by an explicit margin on every returned bound.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 
 import numpy as np
@@ -43,7 +48,7 @@ from ..problem import DistanceProblem
 from ._derivatives import has_monotone_curvature, second_derivative
 from .reduction import rate_limit, reachable_range, tent_risk
 
-__all__ = ["Bound", "chain_lp_bound", "grid_bound", "split_tangent_bound"]
+__all__ = ["Bound", "budget_grid_bound", "chain_lp_bound", "grid_bound", "split_tangent_bound"]
 
 FloatArray = NDArray[np.float64]
 
@@ -348,3 +353,88 @@ def grid_bound(problem: DistanceProblem, lam: float, *, cells: int | None = None
     _ = d0_cell
     return Bound(val + 1e-10 * abs(scale) + 1e-12 * abs(val) * N, name, lam,
                  f"{M} cells of {width:.3g} m")
+
+
+def budget_grid_bound(problem: DistanceProblem, *, cells: int = 400, buckets: int = 2000,
+                      max_N: int = 200) -> Bound:
+    """Dynamic programme over distance cells *and* accumulated risk: no multiplier, no duality gap.
+
+    The state is (cell of ``x_k``, accumulated risk lower bound in units of
+    ``beta = eps/buckets``). Each piece adds its cell-pair risk lower bound (as in
+    :func:`grid_bound`) *rounded down* to a whole number of units, so the accumulated count
+    never exceeds the true risk of any profile mapped to the cell sequence; states above
+    ``eps`` are dropped. Every admissible profile therefore survives with a value dominated by
+    its cells' ``P`` upper bounds: the best surviving value is a rigorous bound, valid for
+    any non-increasing ``P`` and ``C`` (S-shaped, jumps at ``D2``). Its looseness comes from the
+    cells (first order in their width) and at most ``N*beta`` of under-counted risk.
+
+    Parameters
+    ----------
+    problem : DistanceProblem
+    cells, buckets : int
+        Grid sizes.
+    max_N : int
+        Larger problems are declined (work grows like ``N * cells * buckets``).
+
+    Returns
+    -------
+    Bound
+    """
+    p = problem
+    name = "budget-grid"
+    N = p.N
+    if N > max_N:
+        return Bound(math.inf, name, math.nan, f"N > {max_N}")
+    r = rate_limit(p)
+    M, B = int(cells), int(buckets)
+    edges = np.linspace(p.D1, p.d_max, M + 1)
+    lower, upper = edges[:-1], edges[1:]
+    beta = p.eps / B
+    Pbest = p.reception(lower)
+    width = (p.d_max - p.D1) / M
+    K = math.ceil(r / width) + 1
+    idx = np.arange(M)
+    groups: list[tuple[int, list[tuple[int, NDArray[np.int64]]]]] = []
+    for o in range(-K, K + 1):
+        j = idx + o
+        valid = (j >= 0) & (j < M)
+        i_v, j_v = idx[valid], j[valid]
+        gapd = np.maximum(lower[j_v] - upper[i_v], lower[i_v] - upper[j_v])
+        link = gapd <= r
+        i_v, j_v = i_v[link], j_v[link]
+        if i_v.size == 0:
+            continue
+        a_s = np.minimum(upper[i_v], upper[j_v] + r)
+        b_s = np.minimum(upper[j_v], upper[i_v] + r)
+        units = np.floor(tent_risk(p, a_s, b_s) * (1 - 1e-12) / beta).astype(np.int64)
+        keep = units <= B
+        i_v, units = i_v[keep], units[keep]
+        order = np.argsort(units, kind="stable")
+        i_v, units = i_v[order], units[order]
+        starts = np.flatnonzero(np.diff(np.concatenate([[-1], units])))
+        bounds_ = np.concatenate([starts, [units.size]])
+        groups.append((o, [(int(units[s0]), i_v[s0:s1]) for s0, s1 in itertools.pairwise(bounds_)]))
+    # stage 1 from x_0 = d0
+    F = np.full((M, B + 1), -np.inf)
+    dist = np.maximum(lower - p.d0, p.d0 - upper)
+    link0 = np.flatnonzero(dist <= r)
+    a0 = np.minimum(p.d0, upper[link0] + r)
+    b0 = np.minimum(upper[link0], p.d0 + r)
+    u0 = np.floor(tent_risk(p, a0, b0) * (1 - 1e-12) / beta).astype(np.int64)
+    P0 = float(p.reception(np.array([p.d0]))[0])
+    ok = u0 <= B
+    F[link0[ok], u0[ok]] = P0 + Pbest[link0[ok]]
+    for _ in range(N - 1):
+        new = np.full((M, B + 1), -np.inf)
+        for o, grp in groups:
+            for s, rows in grp:
+                cols_src = F[rows, : B + 1 - s]
+                tgt = rows + o
+                new[tgt, s:] = np.maximum(new[tgt, s:], cols_src)
+        new += Pbest[:, None]
+        F = new
+    val = float(np.max(F))
+    if not math.isfinite(val):
+        return Bound(math.inf, name, math.nan, "no cell sequence within the budget")
+    return Bound(val * (1 + 1e-12) + 1e-12 * (N + 1), name, math.nan,
+                 f"{M} cells of {width:.3g} m, {B} risk units of {beta:.3g}")

@@ -14,7 +14,7 @@ from ..errors import InfeasibleError, InvalidParameterError, OptnavError, Solver
 from ..evaluate import evaluate_path
 from ..plan import Plan, Status
 from ..problem import DistanceProblem
-from .certificate import Bound, grid_bound, split_tangent_bound
+from .certificate import Bound, budget_grid_bound, grid_bound, split_tangent_bound
 from .reduction import path_knots, rate_limit, retreat_profile, total_risk
 
 __all__ = ["BACKENDS", "solve_continuous"]
@@ -293,6 +293,10 @@ def solve_continuous(
         best = min(b.value for b in bounds)
         if (best - value) / value > tol and N <= 2000:
             bounds.append(_grid_search(p, lam_v, deadline))
+    best = min((b.value for b in bounds), default=math.inf)
+    if (best - value) / value > tol and N <= 200:
+        side = int(math.sqrt(2e7 / N / 5.0))  # cells * buckets * N ~ 2e7
+        bounds.append(budget_grid_bound(p, cells=max(50, side), buckets=max(250, 5 * side)))
     info["bounds"] = [{"method": b.method, "value": b.value, "lam": b.lam, "detail": b.detail}
                       for b in bounds]
     finite = [b.value for b in bounds if math.isfinite(b.value)]
