@@ -246,7 +246,18 @@ class _TableMixin:
         self.residuals = v - fitted[inverse]
         self.rms_residual = float(np.sqrt(np.average(self.residuals**2, weights=w)))
         self.max_abs_residual = float(np.max(np.abs(self.residuals)))
-        self._pchip = PchipInterpolator(xs, fitted, extrapolate=False)
+        with np.errstate(divide="ignore", over="ignore", invalid="ignore"):
+            slopes = np.diff(fitted) / np.diff(xs)
+        if not np.all(np.isfinite(slopes)):
+            raise InvalidParameterError(
+                f"{role}.distance", distance, "has ranges too close together to interpolate (slopes overflow)"
+            )
+        try:
+            self._pchip = PchipInterpolator(xs, fitted, extrapolate=False)
+        except ValueError as exc:  # pragma: no cover - scipy's own checks, after ours
+            raise InvalidParameterError(
+                f"{role}.distance", distance, f"cannot be interpolated ({exc})"
+            ) from exc
         self._dpchip = self._pchip.derivative()
         self._anti = self._pchip.antiderivative()
         self._anti_end = float(self._anti(xs[-1]))

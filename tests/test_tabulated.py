@@ -191,6 +191,7 @@ def test_missing_csv_file(tmp_path):
         (TableReception, dict(distance=["a", "b"], value=[0.5, 0.4]), "reception.distance"),
         (TableReception, dict(distance=[1, 2], value=[0.5, 0.4], extrapolation="linear"), "extrapolation"),
         (TableReception, dict(distance=None, value=None), "reception.distance"),
+        (TableReception, dict(distance=[0.0, 2.2e-309], value=[1.0, 0.0]), "reception.distance"),
         (TableReception, dict(distance=[1, 2], value=[0.5, 0.4], file="x.csv"), "reception.file"),
     ],
 )
