@@ -263,15 +263,19 @@ def _run_one(method: str, N: int, quick: bool) -> dict[str, Any]:
 
 
 def _fit_exponent(rows: list[dict[str, Any]], method: str = "optnav-newton") -> dict[str, Any]:
-    pts = [(r["N"], r["seconds"]) for r in rows
-           if r["method"] == method and r["N"] >= 1000 and math.isfinite(r["seconds"])]
-    if len(pts) < 2:
-        return {"method": method, "exponent": None, "points": len(pts)}
-    lx = np.log([n for n, _ in pts])
-    ly = np.log([s for _, s in pts])
-    slope = float(np.polyfit(lx, ly, 1)[0])
-    return {"method": method, "exponent": slope, "points": len(pts),
-            "range": [int(min(n for n, _ in pts)), int(max(n for n, _ in pts))]}
+    """Least-squares slope of log(time) against log(N) for N >= 1e3 (wall and CPU time)."""
+    out: dict[str, Any] = {"method": method}
+    for key in ("seconds", "cpu_seconds"):
+        pts = [(r["N"], r[key]) for r in rows
+               if r["method"] == method and r["N"] >= 1000 and math.isfinite(r.get(key, math.nan))]
+        name = "exponent" if key == "seconds" else "exponent_cpu"
+        if len(pts) < 2:
+            out[name] = None
+            continue
+        out[name] = float(np.polyfit(np.log([n for n, _ in pts]), np.log([t for _, t in pts]), 1)[0])
+        out["points"] = len(pts)
+        out["range"] = [int(min(n for n, _ in pts)), int(max(n for n, _ in pts))]
+    return out
 
 
 def _ratios(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -324,9 +328,7 @@ def run(out: Path = DEFAULT_OUT, quick: bool = False,
 
     ``methods`` restricts the methods run (default: all of :data:`LIMITS`).
     """
-    import pandas as pd
 
-    from optnav.io import atomic_write
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -337,6 +339,16 @@ def run(out: Path = DEFAULT_OUT, quick: bool = False,
         for method, cap in limits.items():
             if N <= cap and (methods is None or method in methods):
                 rows.append(_run_one(method, N, quick))
+    write_outputs(out, rows, quick)
+    return rows
+
+
+def write_outputs(out: Path, rows: list[dict[str, Any]], quick: bool) -> None:
+    """Write the CSV/JSON tables, the fit, the Markdown summary and the plot for ``rows``."""
+    import pandas as pd
+
+    from optnav.io import atomic_write
+
     fit = _fit_exponent(rows)
     ratios = _ratios(rows)
     meta = {"mode": "quick" if quick else "full", "fit": fit, "instance": "paper_problem(N=N)"}
@@ -348,13 +360,15 @@ def run(out: Path = DEFAULT_OUT, quick: bool = False,
     cols = ["N", "method", "seconds", "cpu_seconds", "value", "value_repaired", "upper_bound",
             "gap", "feasible", "peak_rss_mib", "status"]
     table = pd.DataFrame(rows)[cols]
+    exp, exp_cpu = fit.get("exponent"), fit.get("exponent_cpu")
     text = (markdown_table(table, digits=10) + "\n" +
             (markdown_table(pd.DataFrame(ratios), digits=4) if ratios else "") +
-            f"\nFitted time exponent of optnav-newton: {fit.get('exponent')}\n")
+            f"\nFitted time exponent of optnav-newton from N = 1e3 up: wall {exp:.3g}, "
+            f"CPU {exp_cpu:.3g}.\n\n![time against N](continuous_time.png)\n"
+            if exp is not None and exp_cpu is not None else "\n")
     with atomic_write(out / "continuous.md") as fh:
         fh.write(text)
     _plot(rows, out / "continuous_time.png")
-    return rows
 
 
 def readme_block(out: Path) -> str:
