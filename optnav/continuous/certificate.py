@@ -250,7 +250,22 @@ def split_tangent_bound(
     P = p.reception
     A1, A2 = _A(p, xs, tau1), _A(p, xs, tau2)
     phi = P(xs) - lam * (A1 + A2)
-    g = P.derivative(xs) - lam * (_A_prime(p, xs, tau1) + _A_prime(p, xs, tau2))
+    slack = 0.0
+    if has_monotone_curvature(P):
+        dP = P.derivative(xs)  # closed form for the built-in models
+    else:
+        # A user's concave P: its derivative may be numerical, so use secant slopes, which
+        # bracket every supergradient of a concave function (sL <= P'(x) <= sR); the
+        # half-width, plus their rounding, is paid for over the reachable range of x_k.
+        eta = 1e-6 * np.maximum(1.0, np.abs(xs))
+        Px = P(xs)
+        sR = (Px - P(xs - eta)) / eta
+        sL = (P(xs + eta) - Px) / eta
+        dP = 0.5 * (sL + sR)
+        half = 0.5 * np.abs(sR - sL) + 8.0 * 2.2e-16 * (np.abs(Px) + 1.0) / eta
+        reach = np.maximum(xs - lo[1:], hi[1:] - xs)
+        slack = math.fsum(half * reach) * (1 + 1e-9)
+    g = dP - lam * (_A_prime(p, xs, tau1) + _A_prime(p, xs, tau2))
     const = float(P(np.array([p.d0]))[0]) - lam * float(_A(p, np.array([p.d0]), np.array([s[0]]))[0])
     # -- exact chain LP of the tangent --------------------------------------------------
     x_lp = _chain_lp_argmax(p, g)
@@ -261,7 +276,7 @@ def split_tangent_bound(
             return Bound(math.inf, name, lam, "LP multipliers for D1 unavailable")
     lp = chain_lp_bound(p, g, nu)
     gx = math.fsum(g * xs)
-    total = math.fsum([lam * p.eps, const, math.fsum(phi), lp, -gx])
+    total = math.fsum([lam * p.eps, const, math.fsum(phi), lp, -gx, slack])
     scale = (lam * p.eps + abs(const) + float(np.sum(np.abs(P(xs)))) + lam * float(np.sum(A1 + A2))
              + abs(lp) + float(np.sum(np.abs(g * xs))))
     return Bound(total + ROUNDING_MARGIN * scale, name, lam,
