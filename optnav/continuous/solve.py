@@ -238,7 +238,7 @@ def solve_continuous(
     p = problem
     N = p.N
     r = rate_limit(p)
-    info: dict[str, Any] = {"backends": []}
+    info: dict[str, Any] = {"backends": [], "bounds": []}
     k = np.arange(N + 1, dtype=float)
 
     # -- closed-form cases ----------------------------------------------------------------
