@@ -408,6 +408,8 @@ def budget_grid_bound(problem: DistanceProblem, *, cells: int = 400, buckets: in
     Pbest = p.reception(lower)
     width = (p.d_max - p.D1) / M
     K = math.ceil(r / width) + 1
+    if N * M * (2 * K + 1) > 5e7:
+        return Bound(math.inf, name, math.nan, "grid too large for the rate window")
     idx = np.arange(M)
     groups: list[tuple[int, list[tuple[int, NDArray[np.int64]]]]] = []
     for o in range(-K, K + 1):

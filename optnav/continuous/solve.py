@@ -139,6 +139,7 @@ def _grid_search(p: DistanceProblem, lam: float, deadline: float) -> Bound:
     def coarse(log_lam: float) -> float:
         return grid_bound(p, math.exp(log_lam), work=2e6).value
 
+    deadline = min(deadline, time.perf_counter() + 3.0)  # a bounded search: any value is valid
     lo, hi = math.log(lam) - math.log(100.0), math.log(lam) + math.log(100.0)
     phi = (math.sqrt(5.0) - 1.0) / 2.0
     a, b = hi - phi * (hi - lo), lo + phi * (hi - lo)
@@ -295,7 +296,7 @@ def solve_continuous(
             bounds.append(_grid_search(p, lam_v, deadline))
     best = min((b.value for b in bounds), default=math.inf)
     if (best - value) / value > tol and N <= 200:
-        side = int(math.sqrt(2e7 / N / 5.0))  # cells * buckets * N ~ 2e7
+        side = min(400, int(math.sqrt(2e7 / N / 5.0)))  # cells * buckets * N ~ 2e7 at most
         bounds.append(budget_grid_bound(p, cells=max(50, side), buckets=max(250, 5 * side)))
     info["bounds"] = [{"method": b.method, "value": b.value, "lam": b.lam, "detail": b.detail}
                       for b in bounds]
