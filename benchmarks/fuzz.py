@@ -243,9 +243,14 @@ def _brief(exc: BaseException) -> str:
 
 
 def run_case(
-    case: dict[str, Any], *, limit: float = TIME_LIMIT, recheck: bool = True
+    case: dict[str, Any],
+    *,
+    limit: float = TIME_LIMIT,
+    recheck: bool = True,
+    methods: list[str] | None = None,
 ) -> list[dict[str, Any]]:
-    """Run every solver on one case; one outcome record per solver (or one for construction)."""
+    """Run every solver (or ``methods``) on one case; one outcome record per solver call (or
+    one for construction), plus cross-check records."""
     out: list[dict[str, Any]] = []
     try:
         with time_limit(limit):
@@ -259,7 +264,10 @@ def run_case(
         return [{"stage": "build", "outcome": f"typed_error:{type(exc).__name__}", "detail": str(exc)[:200]}]
     except Exception as exc:  # a defect: recorded, not raised
         return [{"stage": "build", "outcome": f"untyped_error:{type(exc).__name__}", "detail": _brief(exc)}]
-    methods = [case["method"]] if case.get("method") else _methods()
+    if case.get("method"):
+        methods = [case["method"]]
+    elif methods is None:
+        methods = _methods()
     plans: dict[str, Any] = {}
     for method in methods:
         rec: dict[str, Any] = {"stage": method}

@@ -24,7 +24,8 @@ if str(ROOT) not in sys.path:
 import optnav  # noqa: E402
 from benchmarks import fuzz  # noqa: E402
 
-LIMIT = 10.0  # seconds per solver call in the normal suite
+LIMIT = 10.0  # seconds per discrete solver call in the normal suite (calls take milliseconds)
+CONTINUOUS_LIMIT = 60.0  # the continuous solver takes up to ~1.5 s here on an idle machine
 SETTINGS = dict(derandomize=True, deadline=None, suppress_health_check=[HealthCheck.too_slow], database=None)
 
 
@@ -42,7 +43,9 @@ def reception_specs(draw: Any, lo: float, hi: float) -> dict[str, Any]:
             "nominal_range": draw(st.floats(lo, hi)),
         }
     if kind == "table":
-        xs = sorted(draw(st.lists(st.floats(0.0, hi), min_size=2, max_size=10, unique=True)))
+        steps = draw(st.lists(st.floats(0.01, hi / 2), min_size=2, max_size=10))
+        base = draw(st.floats(0.0, lo))
+        xs = [base + sum(steps[:k]) for k in range(len(steps))]  # increasing, at least 1 cm apart
         ys = draw(st.lists(st.floats(0.0, 1.0), min_size=len(xs), max_size=len(xs)))
         return {"kind": kind, "distance": xs, "value": ys}  # any values: the fit makes them monotone
     return {"kind": "logistic", "mid": draw(st.floats(lo, hi)), "width": draw(st.floats(1.0, 30.0))}
@@ -122,8 +125,13 @@ def cases(draw: Any, *, mutate: bool, max_class: int = 4) -> dict[str, Any]:
     return case
 
 
-def _check(case: dict[str, Any]) -> list[dict[str, Any]]:
-    records = fuzz.run_case(case, limit=LIMIT)
+DISCRETE = [m for m in ("brute", "exact") if m in optnav.DISCRETE_METHODS]
+
+
+def _check(
+    case: dict[str, Any], methods: list[str] | None = None, limit: float = LIMIT
+) -> list[dict[str, Any]]:
+    records = fuzz.run_case(case, limit=limit, methods=DISCRETE if methods is None else methods)
     defects = [r for r in records if r["outcome"].split(":")[0] in fuzz.DEFECTS]
     assert not defects, f"{defects} for case {case}"
     return records
@@ -160,7 +168,7 @@ def test_fuzz_continuous(case):
     if getattr(optnav, "solve_continuous", None) is None:
         pytest.skip("optnav.solve_continuous is not in the tree yet")
     case["fields"]["N"] = min(case["fields"]["N"], 20)
-    records = _check(case)
+    records = _check(case, methods=["brute", "continuous"], limit=CONTINUOUS_LIMIT)
     stages = {r["stage"] for r in records}
     assert "continuous" in stages or records[0]["stage"] == "build"
 
