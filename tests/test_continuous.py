@@ -308,3 +308,19 @@ def test_cli_plan_continuous(capsys: pytest.CaptureFixture[str]) -> None:
     out = json.loads(capsys.readouterr().out)
     assert out["method"] == "continuous" and out["feasible"]
     assert out["upper_bound"] >= out["value"] and out["gap"] <= 1e-6
+
+
+def test_envelope_stages_bound_random_profiles() -> None:
+    """d0 = 20 m: the reachable range extends where the Lagrangian is not concave, so some
+    stages use the concave envelope; the bound must still dominate every admissible profile."""
+    p = optnav.paper_problem(d0=20.0, eps=3.0, N=30)
+    plan = solve_continuous(p, tol=1e-6)
+    split = next(b for b in plan.info["bounds"] if b["method"] == "split-tangent")
+    assert math.isfinite(split["value"]) and "envelope" in split["detail"]
+    assert split["value"] >= plan.value
+    rng = np.random.default_rng(11)
+    for _ in range(200):
+        x = _feasible_random(p, rng)
+        assert float(np.sum(p.reception(x))) <= split["value"]
+    disc = optnav.solve_discrete(p, 5, 5, method="brute")
+    assert disc.value <= plan.value + 1e-12 <= split["value"] + 1e-12

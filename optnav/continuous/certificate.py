@@ -186,6 +186,44 @@ def _tau_required(
     return out
 
 
+def _envelope_at(
+    problem: DistanceProblem, lam: float, lo: float, hi: float, tau1: float, tau2: float,
+    x_hat: float, points: int = 4097,
+) -> tuple[float, float]:
+    """Value and slope at ``x_hat`` of a concave majorant of ``phi`` on ``[lo, hi]``.
+
+    ``phi(x) = P(x) - lam*(A(x, tau1) + A(x, tau2))``. The upper hull of ``phi`` on a uniform
+    grid, raised by ``P''(lo) * w^2 / 8`` (``phi'' <= P'' <= P''(lo)`` as ``A'' >= 0`` and ``P''``
+    decreases; the interpolation error of a function with curvature at most ``c`` on a cell of
+    width ``w`` is at most ``c w^2/8``), lies above ``phi`` everywhere on the interval and is
+    concave, so its tangent at ``x_hat`` bounds ``phi`` on the interval.
+    """
+    p = problem
+    lo_, hi_ = min(lo, x_hat), max(hi, x_hat)
+    if hi_ - lo_ <= 0:
+        v = float(p.reception(np.array([x_hat]))[0]) - lam * float(
+            (_A(p, np.array([x_hat]), np.array([tau1])) + _A(p, np.array([x_hat]), np.array([tau2])))[0])
+        return v, 0.0
+    y = np.linspace(lo_, hi_, points)
+    f = p.reception(y) - lam * (_A(p, y, np.full(points, tau1)) + _A(p, y, np.full(points, tau2)))
+    hull: list[int] = []
+    for j in range(points):  # monotone chain, upper hull
+        while len(hull) >= 2:
+            a, b = hull[-2], hull[-1]
+            if (f[b] - f[a]) * (y[j] - y[a]) <= (f[j] - f[a]) * (y[b] - y[a]):
+                hull.pop()
+            else:
+                break
+        hull.append(j)
+    hx, hf = y[hull], f[hull]
+    w = (hi_ - lo_) / (points - 1)
+    c = max(0.0, float(second_derivative(p.reception, np.array([lo_]))[0]))
+    margin = c * w * w / 8.0 + 1e-12 * (float(np.max(np.abs(f))) + 1.0)
+    i = int(np.clip(np.searchsorted(hx, x_hat, side="right") - 1, 0, len(hx) - 2))
+    slope = (hf[i + 1] - hf[i]) / (hx[i + 1] - hx[i])
+    return float(hf[i] + slope * (x_hat - hx[i]) + margin), float(slope)
+
+
 def split_tangent_bound(
     problem: DistanceProblem, x_hat: FloatArray, lam: float, *, cells: int = 4096
 ) -> Bound:
@@ -237,15 +275,23 @@ def split_tangent_bound(
         jh = np.clip(np.searchsorted(edges, hi, side="left") - 1, j0, cells - 1)
         tau_req = np.maximum(left[jl], right[jh - j0])
     s = s_star.copy()
+    # Stages that no split can make concave on their whole range (tau_req > delta) get a
+    # concave envelope instead (below); the others are made concave by lowering split times.
+    env = np.zeros(N + 1, dtype=bool)
+    env[1:] = tau_req[1:] > dt
+    req = np.where(env, 0.0, tau_req)
     # stage N: tau = delta - s_{N-1}; stage k: tau = s_k + delta - s_{k-1}
-    s[N - 1] = min(s[N - 1], dt - tau_req[N])
+    s[N - 1] = min(s[N - 1], dt - req[N])
     for k in range(N - 1, 0, -1):
-        s[k - 1] = min(s[k - 1], s[k] + dt - tau_req[k])
-    if float(np.min(s)) < 0:
-        return Bound(math.inf, name, lam,
-                     "the Lagrangian cannot be certified concave at this multiplier")
+        s[k - 1] = min(s[k - 1], s[k] + dt - req[k])
+    s = np.clip(s, 0.0, dt)
     tau1 = np.concatenate([s[1:], [0.0]])   # stages 1..N: opening after the sample
     tau2 = dt - s                            # stages 1..N: closing into the sample
+    env[1:] |= tau1 + tau2 < req[1:]
+    env_idx = np.flatnonzero(env[1:])
+    if env_idx.size > 2000:
+        return Bound(math.inf, name, lam,
+                     f"the Lagrangian is not concave at {env_idx.size} stages at this multiplier")
     xs = x[1:]
     P = p.reception
     A1, A2 = _A(p, xs, tau1), _A(p, xs, tau2)
@@ -266,6 +312,14 @@ def split_tangent_bound(
         reach = np.maximum(xs - lo[1:], hi[1:] - xs)
         slack = math.fsum(half * reach) * (1 + 1e-9)
     g = dP - lam * (_A_prime(p, xs, tau1) + _A_prime(p, xs, tau2))
+    if env_idx.size:
+        if not has_monotone_curvature(P):
+            return Bound(math.inf, name, lam, "non-concave stages need a built-in reception model")
+        phi = phi.copy()
+        g = g.copy()
+        for i in env_idx:
+            phi[i], g[i] = _envelope_at(p, lam, float(lo[i + 1]), float(hi[i + 1]),
+                                        float(tau1[i]), float(tau2[i]), float(xs[i]))
     const = float(P(np.array([p.d0]))[0]) - lam * float(_A(p, np.array([p.d0]), np.array([s[0]]))[0])
     # -- exact chain LP of the tangent --------------------------------------------------
     x_lp = _chain_lp_argmax(p, g)
@@ -280,7 +334,8 @@ def split_tangent_bound(
     scale = (lam * p.eps + abs(const) + float(np.sum(np.abs(P(xs)))) + lam * float(np.sum(A1 + A2))
              + abs(lp) + float(np.sum(np.abs(g * xs))))
     return Bound(total + ROUNDING_MARGIN * scale, name, lam,
-                 f"{int(np.sum(s < s_star - 1e-15 * dt))} split times lowered")
+                 f"{int(np.sum(s < s_star - 1e-15 * dt))} split times lowered, "
+                 f"{env_idx.size} stages by concave envelope")
 
 
 def grid_bound(problem: DistanceProblem, lam: float, *, cells: int | None = None,
