@@ -360,7 +360,12 @@ def _jsonable_case(case: dict[str, Any]) -> dict[str, Any]:
 
 
 def campaign(
-    cases: int, seed: int = 0, *, limit: float = TIME_LIMIT, progress: bool = False
+    cases: int,
+    seed: int = 0,
+    *,
+    limit: float = TIME_LIMIT,
+    progress: bool = False,
+    methods: list[str] | None = None,
 ) -> dict[str, Any]:
     """Run ``cases`` random cases; counts of every outcome class and the defects found."""
     rng = np.random.default_rng(seed)
@@ -379,7 +384,7 @@ def campaign(
     for i in range(cases):
         case = random_case(rng)
         n_valid += case["mutation"] is None
-        for rec in run_case(case, limit=limit):
+        for rec in run_case(case, limit=limit, methods=methods):
             counts[rec["outcome"]] += 1
             per_stage[f"{rec['stage']}:{rec['outcome']}"] += 1
             slowest = max(slowest, float(rec.get("seconds", 0.0)))
@@ -399,7 +404,7 @@ def campaign(
         "time_limit_s": limit,
         "seconds": time.perf_counter() - t0,
         "slowest_call_s": slowest,
-        "methods": _methods(),
+        "methods": _methods() if methods is None else list(methods),
         "counts": dict(sorted(counts.items())),
         "per_stage": dict(sorted(per_stage.items())),
         "defects": {k: sum(v for o, v in counts.items() if o.split(":")[0] == k) for k in DEFECTS},
@@ -432,13 +437,19 @@ def _plot(result: dict[str, Any], path: Path) -> None:
 
 
 def run(
-    out: Path, quick: bool, *, cases: int | None = None, seed: int = 0, progress: bool = False
+    out: Path,
+    quick: bool,
+    *,
+    cases: int | None = None,
+    seed: int = 0,
+    progress: bool = False,
+    methods: list[str] | None = None,
 ) -> list[dict[str, Any]]:
     """Harness entry point: run the campaign, write fuzz.csv/.json/.png, return the rows."""
     from benchmarks import write_rows
 
     n = cases if cases is not None else (QUICK_CASES if quick else FULL_CASES)
-    result = campaign(n, seed, progress=progress)
+    result = campaign(n, seed, progress=progress, methods=methods)
     rows = [
         {"outcome": k, "count": v, "defect": k.split(":")[0] in DEFECTS} for k, v in result["counts"].items()
     ]
@@ -458,10 +469,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
     parser.add_argument("--progress", action="store_true")
+    parser.add_argument("--methods", default=None, help="comma-separated solvers (default: all present)")
     args = parser.parse_args(argv)
     if args.cases is not None and args.cases < 1:
         parser.error("--cases must be >= 1")
-    rows = run(args.out, not args.full, cases=args.cases, seed=args.seed, progress=args.progress)
+    methods = None if args.methods is None else [m for m in args.methods.split(",") if m]
+    rows = run(
+        args.out, not args.full, cases=args.cases, seed=args.seed, progress=args.progress, methods=methods
+    )
     for r in sorted(rows, key=lambda r: -r["count"]):
         print(f"{r['count']:8d}  {r['outcome']}{'   <-- defect' if r['defect'] else ''}")
     return 1 if any(r["defect"] for r in rows) else 0
