@@ -15,10 +15,13 @@ import math
 from typing import Any
 
 from .budget import DEFAULT_POLICY, EpsPolicy, policy_from_spec
-from .errors import InvalidParameterError
+from .errors import InvalidParameterError, ProblemTooLargeError
 from .models import ReceptionModel, ReciprocalReception, ReciprocalRisk, RiskModel
 from .tracking import TrackingConfig
 from .vehicles import AUV, USV
+
+#: Largest number of fixed integration steps a scenario may ask for (memory for the traces).
+MAX_STEPS = 2 * 10**7
 
 __all__ = ["ScenarioConfig", "scenario"]
 
@@ -195,6 +198,12 @@ class ScenarioConfig:
         set_(self, "eps_policy", policy_from_spec(self.eps_policy))
         if self.tracking is not None and not isinstance(self.tracking, TrackingConfig):
             raise InvalidParameterError("tracking", self.tracking, "must be a TrackingConfig or None")
+        n_steps = self.duration / self.dt
+        if n_steps > MAX_STEPS:
+            raise ProblemTooLargeError(
+                "integrator steps", n_steps, MAX_STEPS,
+                f"increase dt (got dt={self.dt!r}) or shorten the mission (t0 + K*T = {self.duration!r} s)",
+            )
         steps = self.record_dt / self.dt
         if abs(steps - round(steps)) > 1e-9 * steps or round(steps) < 1:
             raise InvalidParameterError(

@@ -512,8 +512,6 @@ KNOWN_DEFECTS: dict[str, str] = {
     "converge tol negative": "convergence_study accepts continuous_tol <= 0",
     "sweep n_e zero": "sweep(kind='grid') records an invalid class (n_e=0) as a row with status 'error' "
     "instead of refusing it before dispatching the tasks",
-    "scenario absurd steps": "ScenarioConfig accepts dt/K giving 1e14 integrator steps; simulate then "
-    "raises MemoryError instead of ProblemTooLargeError",
 }
 
 OTHER_ROWS += [
