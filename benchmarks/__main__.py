@@ -223,6 +223,9 @@ def main(argv: list[str] | None = None) -> int:
                         help="run nothing: rewrite the README blocks of the --only benchmarks from "
                              "the results already in --out (modules with readme_block)")
     args = parser.parse_args(argv)
+    unknown = sorted(set(args.only or ()) - set(BENCHMARKS))
+    if unknown:
+        parser.error(f"--only {unknown[0]!r} is not a benchmark; choose from {', '.join(BENCHMARKS)}")
     if args.readme_only:
         return _readme_only(tuple(args.only or BENCHMARKS), args.out)
     quick = not args.full

@@ -115,9 +115,10 @@ def _solve_cell(
     max_candidates: int,
 ) -> dict[str, Any]:
     """One cell: the discrete optimum (or bracket) of class ``(n_e, N_e)`` as a row."""
-    candidates = (2 * n_e + 1) ** N_e
+    log10_count = N_e * math.log10(2 * n_e + 1)
+    candidates = float((2 * n_e + 1) ** N_e) if log10_count < 300 else math.inf
     row: dict[str, Any] = {
-        "n_e": n_e, "N_e": N_e, "candidates": float(candidates), "method": method,
+        "n_e": n_e, "N_e": N_e, "candidates": candidates, "method": method,
         "V": math.nan, "V_lower": math.nan, "V_upper": math.nan, "risk": math.nan,
         "seconds": math.nan, "message": "",
     }
@@ -401,6 +402,10 @@ def convergence_study(
     n_e_vals = _as_class_values("n_e_values", n_e_values)
     N_e_vals = _as_class_values("N_e_values", N_e_values)
     solver = _pick_method(method)
+    if isinstance(continuous_tol, bool) or not isinstance(continuous_tol, (int, float)) or not (
+        math.isfinite(continuous_tol) and continuous_tol > 0
+    ):
+        raise InvalidParameterError("continuous_tol", continuous_tol, "must be a finite number > 0")
     if time_limit_per_cell is not None and not time_limit_per_cell > 0:
         raise InvalidParameterError("time_limit_per_cell", time_limit_per_cell, "must be > 0")
     cells = [(n, m) for m in N_e_vals for n in n_e_vals]

@@ -32,9 +32,12 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from .discrete import DISCRETE_METHODS
+from .discrete._common import check_class
 from .errors import InfeasibleError, InvalidParameterError, MissingDependencyError, OptnavError
 from .io import atomic_write
 from .problem import DistanceProblem
+from .scenarios import scenario
 
 __all__ = [
     "SWEEP_KINDS",
@@ -159,6 +162,8 @@ def scenario_tasks(
     nums = [int(k) for k in scenarios]
     if not nums:
         raise InvalidParameterError("scenarios", scenarios, "must not be empty")
+    for k in nums:  # refuse unknown scenarios or bad overrides here, before any task or progress bar
+        scenario(k, **dict(overrides or {}))
     tasks = []
     for k in nums:
         for i in range(0, len(seed_list), batch_size):
@@ -183,6 +188,11 @@ def grid_tasks(
     eps_list = [problem.eps] if eps_values is None else [float(e) for e in eps_values]
     if not eps_list or any(not (math.isfinite(e) and e > 0) for e in eps_list):
         raise InvalidParameterError("eps_values", eps_values, "must be positive finite budgets")
+    for n_e in n_e_values:
+        for N_e in N_e_values:
+            check_class(n_e, N_e)
+    if method not in DISCRETE_METHODS:
+        raise InvalidParameterError("method", method, f"must be one of {sorted(DISCRETE_METHODS)}")
     tasks = []
     for eps in eps_list:
         for N_e in N_e_values:

@@ -101,8 +101,11 @@ def test_full_quick_harness(tmp_path: Path) -> None:
 def test_cli_bench(tmp_path: Path, capsys) -> None:
     code = cli_main(["bench", "--quick", "--only", "no_such_benchmark", "--out", str(tmp_path),
                      "--no-readme"])
-    assert code == 0
+    assert code == 2
     captured = capsys.readouterr()
-    assert "no_such_benchmark missing" in captured.out
-    assert "SKIPPED no_such_benchmark" in captured.err
+    assert "no_such_benchmark" in captured.err and "is not a benchmark" in captured.err
+    assert not (tmp_path / "harness.csv").exists()
+    code = cli_main(["bench", "--quick", "--only", "discrete", "--out", str(tmp_path), "--no-readme"])
+    assert code == 0
+    assert "discrete" in capsys.readouterr().out
     assert (tmp_path / "harness.csv").exists() and (tmp_path / "environment.json").exists()

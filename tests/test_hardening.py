@@ -518,19 +518,9 @@ OTHER_ROWS += [
 
 #: Defects found in other engineers' modules (see the report); strict, so a fix is noticed.
 KNOWN_DEFECTS: dict[str, str] = {
-    "converge absurd class": "convergence._solve_cell computes float((2n_e+1)**N_e): OverflowError",
-    "converge tol negative": "convergence_study accepts continuous_tol <= 0",
-    "sweep n_e zero": "sweep(kind='grid') records an invalid class (n_e=0) as a row with status 'error' "
-    "instead of refusing it before dispatching the tasks",
 }
 
 OTHER_ROWS += [
-    (
-        "converge absurd class",
-        lambda: _convergence(n_e_values=(10**4,), N_e_values=(10**4,)),
-        OptnavError,
-        "",
-    ),
     ("converge tol negative", lambda: _convergence(continuous_tol=-1.0), InvalidParameterError, "tol"),
     (
         "scenario absurd steps",
@@ -811,9 +801,6 @@ CLI_CASES: list[tuple[str, list[str], str]] = [
 ]
 
 CLI_DEFECTS = {
-    "sweep scenario 9 with progress": "optnav sweep starts its progress bar on stderr before validating the "
-    "scenarios, so the error is not the only stderr line",
-    "bench unknown": "optnav bench --only NAME exits 0 for a benchmark that does not exist",
 }
 
 
@@ -928,3 +915,12 @@ def test_an_infeasible_answer_fails_verification(monkeypatch):
     monkeypatch.setitem(DISCRETE_METHODS, "liar", liar)
     with pytest.raises(optnav.VerificationError, match=r"max \|dD/dt\|"):
         optnav.solve_discrete(P(), 3, 3, method="liar")
+
+
+def test_convergence_records_absurd_classes_as_refused_with_their_size() -> None:
+    """A study cell beyond every solver's reach is a row saying so (with the size), not a crash."""
+    frame = _convergence(n_e_values=(10**4,), N_e_values=(10**4,))
+    row = frame.iloc[0]
+    assert row["status"] == "not_run"
+    assert "exceed the limit" in row["message"]
+    assert row["candidates"] == float("inf")

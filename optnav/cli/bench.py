@@ -46,6 +46,11 @@ def run(args: argparse.Namespace) -> int:
     if root not in sys.path:
         sys.path.insert(0, root)
     harness = importlib.import_module("benchmarks.__main__")
+    for name in args.only or []:
+        if name not in harness.BENCHMARKS:
+            raise InvalidParameterError(
+                "--only", name, "is not a benchmark", context=f"choose from {', '.join(harness.BENCHMARKS)}"
+            )
     argv: list[str] = ["--full"] if args.full else ["--quick"]
     if args.out:
         argv += ["--out", args.out]
