@@ -226,7 +226,7 @@ class Model:
         if type(self) is not type(other):
             return NotImplemented
         try:
-            return self.to_dict() == other.to_dict()  # type: ignore[attr-defined]
+            return self.to_dict() == other.to_dict()
         except InvalidParameterError:
             return self is other
 
@@ -370,7 +370,7 @@ class _CallableMixin:
         name: str | None = None,
     ) -> None:
         if not callable(func):
-            raise InvalidParameterError(type(self).role, func, "must be callable")  # type: ignore[attr-defined]
+            raise InvalidParameterError(type(self).role, func, "must be callable")
         self._func = func
         self._derivative = derivative
         self.convex = convex

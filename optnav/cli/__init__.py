@@ -11,6 +11,7 @@ import argparse
 import importlib
 import sys
 from collections.abc import Sequence
+from typing import NoReturn
 
 from ..errors import OptnavError
 
@@ -21,7 +22,7 @@ COMMANDS = ("plan", "simulate", "reproduce", "converge", "bench", "sweep")
 
 
 class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # one line, exit code 2, like argparse
+    def error(self, message: str) -> NoReturn:  # one line, exit code 2, like argparse
         self.exit(2, f"optnav: error: {message}\n")
 
 

@@ -7,6 +7,7 @@ import json
 import sys
 
 from ..io import load_problem
+from ..problem import DistanceProblem
 
 #: Flags that override fields of the problem file (flag name -> field).
 FIELD_FLAGS = {"d0": float, "T": float, "N": int, "D1": float, "D2": float, "h": float, "eps": float}
@@ -19,12 +20,12 @@ def add_problem_arguments(parser: argparse.ArgumentParser) -> None:
         parser.add_argument(f"--{name}", type=typ, default=None, help=f"override the file's {name}")
 
 
-def problem_from_args(args: argparse.Namespace):  # type: ignore[no-untyped-def]
+def problem_from_args(args: argparse.Namespace) -> DistanceProblem:
     """Load the problem file with the override flags applied."""
     return load_problem(args.problem, **{k: getattr(args, k) for k in FIELD_FLAGS})
 
 
-def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("plan", help="plan one window (discrete or continuous)")
     add_problem_arguments(p)
     p.add_argument("--method", default="exact", help="exact | brute | continuous (default exact)")
