@@ -292,10 +292,10 @@ def solve_continuous(
     if math.isfinite(lam_v):
         bounds.append(split_tangent_bound(p, x, lam_v))
         best = min(b.value for b in bounds)
-        if (best - value) / value > tol and N <= 2000:
+        if (best - value) / max(abs(value), 1e-300) > tol and N <= 2000:
             bounds.append(_grid_search(p, lam_v, deadline))
     best = min((b.value for b in bounds), default=math.inf)
-    if (best - value) / value > tol and N <= 200:
+    if (best - value) / max(abs(value), 1e-300) > tol and N <= 200:
         side = min(400, int(math.sqrt(2e7 / N / 5.0)))  # cells * buckets * N ~ 2e7 at most
         bounds.append(budget_grid_bound(p, cells=max(50, side), buckets=max(250, 5 * side)))
     info["bounds"] = [{"method": b.method, "value": b.value, "lam": b.lam, "detail": b.detail}
@@ -304,7 +304,7 @@ def solve_continuous(
     upper = max(min(finite), value) if finite else math.nan
     if math.isnan(upper):
         status = Status.LOCAL
-    elif (upper - value) / value <= tol:
+    elif (upper - value) / max(abs(value), 1e-300) <= tol:
         status = Status.OPTIMAL
     else:
         status = Status.BRACKETED
