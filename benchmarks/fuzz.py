@@ -49,6 +49,8 @@ from optnav.errors import InfeasibleError, OptnavError
 
 DEFAULT_OUT = Path(__file__).resolve().parent / "results" / "fuzz"
 QUICK_CASES = 200
+#: Cases the continuous solver sees in --quick mode (it takes about 0.5 s a case).
+QUICK_CONTINUOUS = 10
 FULL_CASES = 10_000
 #: Seconds per solver call before it counts as a hang (the exact solver gets a third of it as
 #: its own time limit, so it should bracket well before).
@@ -449,7 +451,27 @@ def run(
     from benchmarks import write_rows
 
     n = cases if cases is not None else (QUICK_CASES if quick else FULL_CASES)
-    result = campaign(n, seed, progress=progress, methods=methods)
+    if quick and methods is None and "continuous" in _methods():
+        # --quick stays at seconds: the discrete solvers on every case, the continuous solver
+        # (about 0.5 s a case) with complete search as its cross-check on QUICK_CONTINUOUS cases.
+        discrete = [m for m in _methods() if m != "continuous"]
+        result = campaign(n, seed, progress=progress, methods=discrete)
+        extra = campaign(
+            min(n, QUICK_CONTINUOUS), seed + 1, progress=progress, methods=["brute", "continuous"]
+        )
+        merged = collections.Counter(result["counts"]) + collections.Counter(extra["counts"])
+        result["counts"] = dict(sorted(merged.items()))
+        result["per_stage"] = dict(
+            sorted(
+                (collections.Counter(result["per_stage"]) + collections.Counter(extra["per_stage"])).items()
+            )
+        )
+        result["defects"] = {k: result["defects"][k] + extra["defects"][k] for k in DEFECTS}
+        result["defect_examples"] += extra["defect_examples"]
+        result["continuous_cases"] = extra["cases"]
+        result["methods"] = _methods()
+    else:
+        result = campaign(n, seed, progress=progress, methods=methods)
     rows = [
         {"outcome": k, "count": v, "defect": k.split(":")[0] in DEFECTS} for k, v in result["counts"].items()
     ]
