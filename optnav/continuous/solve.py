@@ -15,6 +15,7 @@ from ..evaluate import evaluate_path
 from ..plan import Plan, Status
 from ..problem import DistanceProblem
 from .certificate import Bound, budget_grid_bound, grid_bound, split_tangent_bound
+from .lattice import HAVE_NUMBA, lattice_budget
 from .reduction import path_knots, rate_limit, retreat_profile, total_risk
 
 __all__ = ["BACKENDS", "solve_continuous"]
@@ -166,6 +167,63 @@ def _grid_search(p: DistanceProblem, lam: float, deadline: float) -> Bound:
     return fine if fine.value <= best_v else grid_bound(p, math.exp(best_l), work=2e6)
 
 
+def _lattice_search(p: DistanceProblem, lam: float, value: float, deadline: float,
+                    work: float = 1.2e9, lam_max: float = 0.0) -> Bound:
+    """Budget-lattice bound minimised over the multiplier.
+
+    The bound is a maximum of affine functions of ``lam`` (one per cell sequence), hence
+    convex: a golden-section search on a coarser lattice over ``[0, 2*lam]`` (``lam`` the
+    solver's multiplier) picks the multiplier, then one fine lattice is run there. Every
+    evaluation is a rigorous bound (states that cannot beat the admissible ``value`` are
+    pruned), so the search needs no accuracy.
+    """
+    N = p.N
+    B = 1000
+    K = int(max(2, min(40, math.sqrt(work / (2.0 * N * N * B)))))
+    Kc, Bc = max(2, K // 2), 500
+    hi = 2.0 * max(lam if math.isfinite(lam) else 0.0, lam_max)
+    hi = hi if hi > 0 else 1.0
+    lam_hat = lam if math.isfinite(lam) and lam > 0 else 0.0
+
+    def run(x: float, k: int, b: int) -> float:
+        return lattice_budget(p, k, b, lam=x, incumbent=value, mu=max(lam_hat - x, 0.0))[0]
+
+    g = (math.sqrt(5.0) - 1.0) / 2.0
+    lo_, hi_ = 0.0, hi
+    a, b = hi_ - g * (hi_ - lo_), lo_ + g * (hi_ - lo_)
+    fa, fb = run(a, Kc, Bc), run(b, Kc, Bc)
+    cands = [(run(0.0, Kc, Bc), 0.0), (fa, a), (fb, b)]
+    for _ in range(8):
+        if time.perf_counter() > deadline:
+            break
+        if fa < fb:
+            hi_, b, fb = b, a, fa
+            a = hi_ - g * (hi_ - lo_)
+            fa = run(a, Kc, Bc)
+            cands.append((fa, a))
+        else:
+            lo_, a, fa = a, b, fb
+            b = lo_ + g * (hi_ - lo_)
+            fb = run(b, Kc, Bc)
+            cands.append((fb, b))
+    best_v, best_l = min(cands)
+    # the coarse lattice's minimiser sits near, not at, the fine one (the dual function has
+    # steep kinks): try a few multipliers just below it on the fine lattice
+    fine, fine_l = math.inf, best_l
+    for f in (1.0, 0.9, 0.8):
+        if f < 1.0 and time.perf_counter() > deadline:
+            break
+        v = run(f * best_l, K, B)
+        if v < fine:
+            fine, fine_l = v, f * best_l
+    r = rate_limit(p)
+    if fine <= best_v:
+        return Bound(fine, "budget-lattice", fine_l,
+                     f"{K} cells per rate step ({r / K:.3g} m), {B} risk units")
+    return Bound(best_v, "budget-lattice", best_l,
+                 f"{Kc} cells per rate step ({r / Kc:.3g} m), {Bc} risk units")
+
+
 def solve_continuous(
     problem: DistanceProblem,
     tol: float = 1e-6,
@@ -295,6 +353,20 @@ def solve_continuous(
         if (best - value) / max(abs(value), 1e-300) > tol and N <= 2000:
             bounds.append(_grid_search(p, lam_v, deadline))
     best = min((b.value for b in bounds), default=math.inf)
+    if (best - value) / max(abs(value), 1e-300) > tol and N <= 200 and HAVE_NUMBA:
+        # primal: the best admissible lattice path, if it beats the local solver
+        Kp = max(2, min(8, int(400 / N)))
+        Bp = int(min(2000, 3e7 / (N * (2 * N * Kp + 3))))  # parent table <= 30 MB
+        _, xl = lattice_budget(p, Kp, max(Bp, 50), primal=True)
+        if xl is not None:
+            xl = _repair(p, xl)
+            vl = math.fsum(p.reception(xl))
+            if vl > value:
+                x, value = xl, vl
+                info["primal"] = f"budget-lattice path {vl:.10g}"
+        lams = [b.lam for b in bounds if math.isfinite(b.lam) and math.isfinite(b.value)]
+        bounds.append(_lattice_search(p, lam_v, value, deadline, lam_max=max(lams, default=0.0)))
+        best = min(b.value for b in bounds)
     if (best - value) / max(abs(value), 1e-300) > tol and N <= 200:
         side = min(400, int(math.sqrt(2e7 / N / 5.0)))  # cells * buckets * N ~ 2e7 at most
         bounds.append(budget_grid_bound(p, cells=max(50, side), buckets=max(250, 5 * side)))
