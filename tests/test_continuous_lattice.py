@@ -98,7 +98,7 @@ def test_d2_instance_gap() -> None:
 
 @pytest.mark.slow
 def test_s_shaped_instance_gap() -> None:
-    """Logistic P centred at 45 m on the paper window, N = 50 (measured 7.2e-2, was 0.30)."""
+    """Logistic P centred at 45 m on the paper window, N = 50 (measured 4.8e-2, was 0.30)."""
     plan = solve_continuous(optnav.paper_problem(reception=_logistic(45.0, 4.0)))
     plan.verify()
-    assert plan.gap <= 0.1
+    assert plan.gap <= 0.07

@@ -217,6 +217,13 @@ def _lattice_search(p: DistanceProblem, lam: float, value: float, deadline: floa
         if v < fine:
             fine, fine_l = v, f * best_l
     r = rate_limit(p)
+    # the same work spent on risk resolution instead (it limits S-shaped P at large lam)
+    K2, B2 = max(2, int(K / 1.7)), 3 * B
+    if time.perf_counter() <= deadline:
+        v2 = run(fine_l, K2, B2)
+        if v2 < min(fine, best_v):
+            return Bound(v2, "budget-lattice", fine_l,
+                         f"{K2} cells per rate step ({r / K2:.3g} m), {B2} risk units")
     if fine <= best_v:
         return Bound(fine, "budget-lattice", fine_l,
                      f"{K} cells per rate step ({r / K:.3g} m), {B} risk units")
