@@ -374,7 +374,8 @@ def solve_continuous(
         lams = [b.lam for b in bounds if math.isfinite(b.lam) and math.isfinite(b.value)]
         bounds.append(_lattice_search(p, lam_v, value, deadline, lam_max=max(lams, default=0.0)))
         best = min(b.value for b in bounds)
-    if (best - value) / max(abs(value), 1e-300) > tol and N <= 200:
+    lattice_ran = any(b.method == "budget-lattice" and math.isfinite(b.value) for b in bounds)
+    if (best - value) / max(abs(value), 1e-300) > tol and N <= 200 and not lattice_ran:
         side = min(400, int(math.sqrt(2e7 / N / 5.0)))  # cells * buckets * N ~ 2e7 at most
         bounds.append(budget_grid_bound(p, cells=max(50, side), buckets=max(250, 5 * side)))
     info["bounds"] = [{"method": b.method, "value": b.value, "lam": b.lam, "detail": b.detail}
