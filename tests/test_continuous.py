@@ -256,14 +256,38 @@ def test_backend_failure_falls_back_and_is_reported(monkeypatch: pytest.MonkeyPa
     assert plan.info["backends"][1]["backend"] == "clarabel"
 
 
-def test_all_backends_failing_raises_solver_error(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_all_backends_failing_falls_back_to_a_certified_start(monkeypatch: pytest.MonkeyPatch) -> None:
+    """With every local backend broken the plan comes from the discrete start, still verified and
+    bounded, and the failures are reported; the bound keeps its meaning."""
     def broken(*args, **kwargs):  # type: ignore[no-untyped-def]
         raise SolverError("x", "infeasible_inaccurate", "injected")
 
+    p = optnav.paper_problem(N=10)
+    reference = solve_continuous(p)
     for name in list(solve_mod.BACKENDS):
         monkeypatch.setitem(solve_mod.BACKENDS, name, broken)
-    with pytest.raises(SolverError, match="all-backends-failed"):
-        solve_continuous(optnav.paper_problem(N=10))
+    plan = solve_continuous(p)
+    plan.verify()
+    assert "infeasible_inaccurate" in plan.message
+    assert "certified fallback" in plan.info["fallback_start"]
+    assert plan.value <= reference.upper_bound * (1 + 1e-12)
+    assert plan.upper_bound >= reference.value * (1 - 1e-12)
+    discrete = optnav.solve_discrete(p, 5, 5, method="exact")
+    assert plan.value >= discrete.value * (1 - 1e-12)
+
+
+def test_table_risk_reaching_D2_is_solved_not_failed() -> None:
+    """Found by the fuzz campaign: the Newton multiplier search cannot bracket this budget
+    (a measured risk curve, start beyond D2) and no other backend takes a table risk."""
+    p = optnav.paper_problem(
+        d0=164.76, T=41.75, N=47, D1=5.309, D2=146.31, h=0.7896, eps=0.1118,
+        risk=optnav.TableRisk([0.0, 50.0, 150.0], [1.0, 0.02, 0.006]),
+    )
+    plan = solve_continuous(p)
+    plan.verify()
+    discrete = optnav.solve_discrete(p, 5, 5, method="exact")
+    assert plan.value >= discrete.value * (1 - 1e-12)
+    assert plan.upper_bound >= plan.value
 
 
 # -- harder models ------------------------------------------------------------------------

@@ -110,6 +110,26 @@ def _discrete_start(problem: DistanceProblem) -> tuple[FloatArray | None, str]:
     return np.asarray(plan.distance, dtype=float), f"discrete {method} (5,5) start {plan.value:.10g}"
 
 
+def _fallback_start(problem: DistanceProblem, x_start: FloatArray | None) -> tuple[FloatArray, str]:
+    """An admissible point of the reduced problem when no local backend succeeded."""
+    candidates: list[tuple[FloatArray, str]] = []
+    if x_start is not None:
+        candidates.append((np.asarray(x_start, dtype=float), "the given start"))
+    xd, note = _discrete_start(problem)
+    if xd is not None:
+        candidates.append((xd, note))
+    candidates.append((retreat_profile(problem), "the least-risk retreat profile"))
+    best, best_note, best_value = None, "", -math.inf
+    for x, text in candidates:
+        y = _repair(problem, x)
+        v = math.fsum(problem.reception(y))
+        if total_risk(problem, y) <= problem.eps and v > best_value:
+            best, best_note, best_value = y, text, v
+    if best is None:  # cannot happen once eps >= the retreat risk has been checked
+        raise SolverError("fallback", "no-admissible-start", "not even the retreat profile fits")
+    return best, f"all local backends failed; certified fallback from {best_note}"
+
+
 def _repair(problem: DistanceProblem, x: FloatArray) -> FloatArray:
     """Make samples admissible: clip rates, clamp at D1, then blend toward the retreat profile
     (bisection) until the exact tent risk meets the budget."""
@@ -345,7 +365,14 @@ def solve_continuous(
         info["backends"].append({"backend": b, "status": text})
         break
     if x is None:
-        raise SolverError(name, "all-backends-failed", "; ".join(errors))
+        # Every local backend failed: fall back to the best admissible start we have (the
+        # discrete optimum's samples, whose tents are no riskier than its straight pieces; else
+        # the least-risk retreat) and still certify it below. Never called optimal unless the
+        # bound proves it.
+        x, note = _fallback_start(p, x_start)
+        lam = None
+        info["fallback_start"] = note
+        info["backends"].append({"backend": "fallback", "status": note})
     if errors:
         info["fallbacks"] = errors
     x = _repair(p, np.asarray(x, dtype=float))
