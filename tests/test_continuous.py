@@ -348,3 +348,13 @@ def test_envelope_stages_bound_random_profiles() -> None:
         assert float(np.sum(p.reception(x))) <= split["value"]
     disc = optnav.solve_discrete(p, 5, 5, method="brute")
     assert disc.value <= plan.value + 1e-12 <= split["value"] + 1e-12
+
+
+def test_arithmetic_overflow_is_a_typed_solver_error(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Overflow deep in the numerics (the fuzz campaign met one at T = 1e308) surfaces typed."""
+    def overflowing(*args, **kwargs):  # type: ignore[no-untyped-def]
+        raise OverflowError("math range error")
+
+    monkeypatch.setattr(solve_mod, "retreat_profile", overflowing)
+    with pytest.raises(SolverError, match="numerical-overflow"):
+        solve_continuous(optnav.paper_problem(N=10))

@@ -301,8 +301,26 @@ def solve_continuous(
     InfeasibleError
         When even retreating at the full rate (the least-risk profile) exceeds ``eps``.
     SolverError
-        When every backend failed (statuses in the message).
+        When the arithmetic overflows (absurd magnitudes such as ``T = 1e308``); a failure of
+        every local backend is not an error but a certified fallback (see ``plan.message``).
     """
+    try:
+        return _solve_continuous(problem, tol, backend, max_iterations, time_limit, start)
+    except ArithmeticError as exc:  # overflow deep in the numerics: say so, typed
+        raise SolverError(
+            "continuous", "numerical-overflow",
+            f"{type(exc).__name__}: {exc}; rescale the problem (seconds, metres) to moderate magnitudes",
+        ) from exc
+
+
+def _solve_continuous(
+    problem: DistanceProblem,
+    tol: float,
+    backend: str,
+    max_iterations: int,
+    time_limit: float | None,
+    start: Plan | ArrayLike | None,
+) -> Plan:
     t0 = time.perf_counter()
     if not isinstance(problem, DistanceProblem):
         raise InvalidParameterError("problem", problem, "must be a DistanceProblem")
