@@ -31,8 +31,8 @@ from numpy.typing import NDArray
 from ..errors import InvalidParameterError, MissingDependencyError, SolverError
 from ..models import ReciprocalRisk
 from ..problem import DistanceProblem
-from .ccp import CCPResult, _clean
-from .reduction import apex, rate_limit, tent_risk
+from .ccp import Ascent, CCPResult
+from .reduction import apex, rate_limit
 
 __all__ = ["ccp_clarabel"]
 
@@ -135,17 +135,13 @@ def ccp_clarabel(
         settings.input_sparse_dropzeros = False
     P = sp.csc_matrix((2 * n, 2 * n))
 
-    x_cur = np.asarray(x0, dtype=float).copy()
-    value = math.fsum(p.reception(x_cur))
-    values = [value]
+    ascent = Ascent(p, x0)
     statuses: list[str] = []
-    lam = math.nan
     solver = None
-    converged = False
     its = 0
     for _ in range(max_iterations):
         its += 1
-        m_hat = apex(p, x_cur[:-1], x_cur[1:])
+        m_hat = apex(p, ascent.x[:-1], ascent.x[1:])
         mc = np.minimum(m_hat, p.D2)
         Cm = p.risk_rate(m_hat)
         coef = np.zeros(n)
@@ -157,7 +153,7 @@ def ccp_clarabel(
         data[x_pos] = coef
         A.data = data
         b[risk_row] = p.eps - const
-        q = np.concatenate([-p.reception.derivative(x_cur), np.zeros(n)])
+        q = np.concatenate([-p.reception.derivative(ascent.x), np.zeros(n)])
         if solver is None:
             solver = clarabel.DefaultSolver(P, q, A, b, cones, settings)
         else:
@@ -168,21 +164,7 @@ def ccp_clarabel(
         if "Solved" not in status:
             raise SolverError("clarabel", status, "convex-concave subproblem not solved")
         v = np.asarray(sol.x, dtype=float)
-        x_new = _clean(p, v[:n])
         lam_new = float(np.asarray(sol.z)[risk_row])
-        v_new = math.fsum(p.reception(x_new))
-        if v_new <= value or math.fsum(tent_risk(p, x_new[:-1], x_new[1:])) > p.eps:
-            if math.isnan(lam):
-                lam = lam_new  # the multiplier at the (unchanged) current point
-            converged = True
+        if ascent.offer(v[:n], lam_new, tol) or time.perf_counter() > deadline:
             break
-        improvement = (v_new - value) / abs(value)
-        x_cur, value, lam = x_new, v_new, lam_new
-        values.append(value)
-        if improvement < tol:
-            converged = True
-            break
-        if time.perf_counter() > deadline:
-            break
-    return CCPResult(x=x_cur, lam=lam, values=values, iterations=its, statuses=statuses,
-                     converged=converged)
+    return ascent.result(its, statuses)

@@ -119,51 +119,72 @@ def ccp(
             "backend", "cvxpy", "needs the built-in reciprocal risk model (use backend='newton')"
         )
     s, h, r, N = p.risk.scale, p.h, rate_limit(p), p.N
-    x_cur = np.asarray(x0, dtype=float).copy()
-    value = math.fsum(p.reception(x_cur))
-    values = [value]
+    ascent = Ascent(p, x0)
     statuses: list[str] = []
-    lam = math.nan
     w = np.full(N + 1, 2.0)
     w[0] = w[-1] = 1.0
-    converged = False
     x = cp.Variable(N + 1)
     base = [x[0] == p.d0, x >= p.D1, cp.diff(x) <= r, cp.diff(x) >= -r]
     negG = -s * cp.log(cp.minimum(x, p.D2))  # -G(x) up to the constant s*log(D1)
     its = 0
     for _ in range(max_iterations):
         its += 1
-        m_hat = apex(p, x_cur[:-1], x_cur[1:])
+        m_hat = apex(p, ascent.x[:-1], ascent.x[1:])
         mc = np.minimum(m_hat, p.D2)
         Cm = p.risk_rate(m_hat)
         # 2 G(m^) + 2 C(m^) (m - m^), with G(x) = s log(min(x, D2)) (same constant dropped)
         lin_const = float(np.sum(2.0 * s * np.log(mc) - 2.0 * Cm * m_hat))
         m_expr = 0.5 * (x[:-1] + x[1:] + r)
         risk_major = (lin_const + 2.0 * (Cm @ m_expr) + w @ negG) / h
-        grad = p.reception.derivative(x_cur)
+        grad = p.reception.derivative(ascent.x)
         prob = cp.Problem(cp.Maximize(grad @ x), [*base, risk_major <= p.eps])
         statuses.append(_solve(prob, solver))
         x_new = np.asarray(x.value, dtype=float)
         dual = prob.constraints[-1].dual_value
         lam_new = float(np.asarray(dual).item()) if dual is not None else math.nan
+        if ascent.offer(x_new, lam_new, tol) or time.perf_counter() > deadline:
+            break
+    return ascent.result(its, statuses)
+
+
+
+class Ascent:
+    """Bookkeeping shared by the convex-concave loops (cvxpy and direct Clarabel).
+
+    A step is accepted only if it raises the value and keeps the exact tent risk within the
+    budget, so the accepted values ascend monotonically and every iterate is admissible.
+    """
+
+    def __init__(self, problem: DistanceProblem, x0: FloatArray) -> None:
+        self.problem = problem
+        self.x = np.asarray(x0, dtype=float).copy()
+        self.value = math.fsum(problem.reception(self.x))
+        self.values = [self.value]
+        self.lam = math.nan
+        self.converged = False
+
+    def offer(self, x_new: FloatArray, lam_new: float, tol: float) -> bool:
+        """Consider the subproblem's solution; return True when the loop should stop."""
+        p = self.problem
         x_new = _clean(p, x_new)
         v_new = math.fsum(p.reception(x_new))
-        if v_new <= value or math.fsum(tent_risk(p, x_new[:-1], x_new[1:])) > p.eps:
-            if math.isnan(lam):
-                lam = lam_new  # the multiplier at the (unchanged) current point
-            converged = True
-            break
-        improvement = (v_new - value) / abs(value)
-        x_cur, value, lam = x_new, v_new, lam_new
-        values.append(value)
+        if v_new <= self.value or math.fsum(tent_risk(p, x_new[:-1], x_new[1:])) > p.eps:
+            if math.isnan(self.lam):
+                self.lam = lam_new  # the multiplier at the (unchanged) current point
+            self.converged = True
+            return True
+        improvement = (v_new - self.value) / abs(self.value)
+        self.x, self.value, self.lam = x_new, v_new, lam_new
+        self.values.append(v_new)
         if improvement < tol:
-            converged = True
-            break
-        if time.perf_counter() > deadline:
-            break
-    return CCPResult(x=x_cur, lam=lam, values=values, iterations=its, statuses=statuses,
-                     converged=converged)
+            self.converged = True
+            return True
+        return False
 
+    def result(self, iterations: int, statuses: list[str]) -> CCPResult:
+        """The loop's outcome."""
+        return CCPResult(x=self.x, lam=self.lam, values=self.values, iterations=iterations,
+                         statuses=statuses, converged=self.converged)
 
 def _clean(p: DistanceProblem, x: FloatArray) -> FloatArray:
     """Project a solver's samples onto the rate/D1 polytope (tiny solver-tolerance violations)."""
