@@ -212,22 +212,11 @@ def maximise_lagrangian(
     while True:
         F = obj.value(y, lam, mu)
         for _ in range(80):
-            g, diag, off = obj.derivatives(y, lam, mu)
-            dy, _shift = _newton_direction(g, diag, off)
-            dec = float(g @ dy)
             its += 1
-            if dec <= max(1e-9 * mu * y.size, floor) or not math.isfinite(dec):
-                break
-            alpha = _max_step(obj, y, dy)
-            while alpha > 1e-12:
-                y_new = y + alpha * dy
-                F_new = obj.value(y_new, lam, mu)
-                if F_new >= F + 1e-4 * alpha * dec:
-                    break
-                alpha *= 0.5
-            else:
-                break  # no ascent possible at this precision: centred
-            y, F = y_new, F_new
+            step = _newton_step(obj, y, F, lam, mu, floor)
+            if step is None:
+                break  # centred (decrement below the floor, or no ascent at this precision)
+            y, F = step
             if time.perf_counter() > deadline:
                 return y, its
         if mu <= mu_end:
@@ -243,26 +232,38 @@ def _center(
     F = obj.value(y, lam, mu)
     its = 0
     for _ in range(max_steps):
-        g, diag, off = obj.derivatives(y, lam, mu)
-        dy, _shift = _newton_direction(g, diag, off)
-        dec = float(g @ dy)
         its += 1
-        if dec <= max(1e-9 * mu * y.size, floor) or not math.isfinite(dec):
+        step = _newton_step(obj, y, F, lam, mu, floor)
+        if step is None:
             break
-        alpha = _max_step(obj, y, dy)
-        while alpha > 1e-12:
-            y_new = y + alpha * dy
-            F_new = obj.value(y_new, lam, mu)
-            if F_new >= F + 1e-4 * alpha * dec:
-                break
-            alpha *= 0.5
-        else:
-            break
-        gain = F_new - F
-        y, F = y_new, F_new
+        gain = step[1] - F
+        y, F = step
         if gain <= floor or time.perf_counter() > deadline:
             break  # progress below the rounding level of F
     return y, its
+
+
+def _newton_step(
+    obj: _Lagrangian, y: FloatArray, F: float, lam: float, mu: float, floor: float
+) -> tuple[FloatArray, float] | None:
+    """One damped Newton ascent step of the barrier Lagrangian (Armijo backtracking).
+
+    Returns the new point and its objective, or ``None`` when ``y`` is centred: the Newton
+    decrement is below ``floor`` (or not finite), or no step gives ascent at this precision.
+    """
+    g, diag, off = obj.derivatives(y, lam, mu)
+    dy, _shift = _newton_direction(g, diag, off)
+    dec = float(g @ dy)
+    if dec <= max(1e-9 * mu * y.size, floor) or not math.isfinite(dec):
+        return None
+    alpha = _max_step(obj, y, dy)
+    while alpha > 1e-12:
+        y_new = y + alpha * dy
+        F_new = obj.value(y_new, lam, mu)
+        if F_new >= F + 1e-4 * alpha * dec:
+            return y_new, F_new
+        alpha *= 0.5
+    return None
 
 
 def _polish(p: DistanceProblem, x_in: FloatArray, x_out: FloatArray) -> tuple[FloatArray, float, float]:
