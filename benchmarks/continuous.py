@@ -67,7 +67,7 @@ def _peak_rss_mib() -> float:
 
 def _evaluate(problem: Any, x: np.ndarray) -> tuple[float, bool, float]:
     """Value, feasibility and risk of samples joined by their tents (the best path through them)."""
-    from optnav.continuous.reduction import rate_limit, total_risk
+    from optnav.solvers.continuous.reduction import rate_limit, total_risk
 
     r = rate_limit(problem)
     ok_rate = bool(np.all(np.abs(np.diff(x)) <= r * (1 + 1e-9))) and abs(x[0] - problem.d0) < 1e-9
@@ -141,7 +141,7 @@ def _casadi(problem: Any) -> dict[str, Any]:
 def _slsqp(problem: Any, quick: bool) -> dict[str, Any]:
     from scipy.optimize import minimize
 
-    from optnav.continuous.reduction import tent_risk, tent_risk_gradient
+    from optnav.solvers.continuous.reduction import tent_risk, tent_risk_gradient
 
     p = problem
     N, r = p.N, p.h * p.delta
@@ -207,7 +207,7 @@ def _worker(method: str, N: int, quick: bool, queue: Any) -> None:
             value, feasible, _risk = _evaluate(p, out["x"])
             repaired = value
             if not feasible:  # the same repair optnav applies to its own samples
-                from optnav.continuous.solve import _repair
+                from optnav.solvers.continuous.solve import _repair
 
                 repaired, ok, _ = _evaluate(p, _repair(p, np.asarray(out["x"], float)))
                 repaired = repaired if ok else math.nan

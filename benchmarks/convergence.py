@@ -33,7 +33,7 @@ import pandas as pd
 
 import optnav
 from benchmarks import DEFAULT_OUT, markdown_table, write_rows
-from optnav.convergence import convergence_study, fit_rates, to_markdown
+from optnav.studies.convergence import convergence_study, fit_rates, to_markdown
 
 #: The three instances (DistanceProblem changes to the paper's window).
 INSTANCES: dict[str, dict[str, Any]] = {
@@ -70,7 +70,7 @@ def run(
     DataFrame
         Every cell of every instance (columns of ``optnav.convergence.CELL_COLUMNS``).
     """
-    from optnav.convergence_plots import save_convergence_figures
+    from optnav.plotting.convergence import save_convergence_figures
 
     grid = QUICK_GRID if quick else FULL_GRID
     limit = time_limit if time_limit is not None else (2.0 if quick else 20.0)

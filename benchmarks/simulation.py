@@ -179,7 +179,7 @@ def _plot(rows: list[dict[str, Any]], out: Path) -> None:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    from optnav.plotting import save_figure
+    from optnav.plotting.simulation import save_figure
 
     frame = pd.DataFrame(rows)
     fig = Figure(figsize=(11, 8), layout="constrained")

@@ -24,7 +24,7 @@ if __package__ in (None, ""):  # run as a script: make the benchmarks package im
 import pandas as pd
 
 from benchmarks import DEFAULT_OUT, write_rows
-from optnav.sweep import sweep, write_table
+from optnav.studies.sweeps import sweep, write_table
 
 VOLATILE = ("seconds", "planning_seconds", "cpu_seconds")
 

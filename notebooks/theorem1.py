@@ -5,6 +5,8 @@
 #     text_representation:
 #       extension: .py
 #       format_name: percent
+#       format_version: '1.3'
+#       jupytext_version: 1.19.8
 #   kernelspec:
 #     display_name: Python 3
 #     language: python
@@ -21,16 +23,16 @@
 # bracket), `V*` comes with a rigorous upper bound from the continuous solver, and `V` must
 # increase along nested classes (`n_e` doubling; `N_e` multiplying).
 #
-# All numbers come from `optnav.convergence.convergence_study`; figures from
-# `optnav.convergence_plots`. `OPTNAV_NOTEBOOK_SMALL=1` runs a small grid (what CI does).
+# All numbers come from `optnav.studies.convergence.convergence_study`; figures from
+# `optnav.plotting.convergence`. `OPTNAV_NOTEBOOK_SMALL=1` runs a small grid (what CI does).
 
 # %%
 # %matplotlib inline
 import os
 
 import optnav
-from optnav.convergence import convergence_study, fit_rates, to_markdown
-from optnav.convergence_plots import plot_gap_heatmap, plot_gap_loglog
+from optnav.plotting.convergence import plot_gap_heatmap, plot_gap_loglog
+from optnav.studies.convergence import convergence_study, fit_rates, to_markdown
 
 SMALL = os.environ.get("OPTNAV_NOTEBOOK_SMALL") == "1"
 n_e_values = (1, 2, 4) if SMALL else (1, 2, 4, 8)

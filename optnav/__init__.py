@@ -9,11 +9,7 @@ a continuous trajectory optimisation with a certified global optimality gap.
 
 from __future__ import annotations
 
-from .acoustic import AcousticReception
-from .budget import FixedEps, FractionEps, MissionBudget
-from .continuous import solve_continuous
-from .discrete import DISCRETE_METHODS, solve_discrete
-from .errors import (
+from optnav.errors import (
     InfeasibleError,
     InvalidParameterError,
     MissingDependencyError,
@@ -22,8 +18,9 @@ from .errors import (
     SolverError,
     VerificationError,
 )
-from .evaluate import Evaluation, evaluate_path, evaluate_rates, piece_risk
-from .models import (
+from optnav.evaluate import Evaluation, evaluate_path, evaluate_rates, piece_risk
+from optnav.models import (
+    AcousticReception,
     CallableReception,
     CallableRisk,
     ExponentialReception,
@@ -32,23 +29,35 @@ from .models import (
     ReciprocalReception,
     ReciprocalRisk,
     RiskModel,
+    TableReception,
+    TableRisk,
     model_from_dict,
     register_model,
 )
-from .plan import Plan, Status
-from .problem import DistanceProblem, RateBound, paper_problem
-from .ratebound import SpeedRateBound
-from .scenarios import ScenarioConfig, scenario
-from .simulate import SimulationResult, simulate
-from .tabulated import TableReception, TableRisk
-from .tracking import TrackingConfig
-from .vehicles import AUV, USV
+from optnav.navigation.kinematics import AUV, USV
+from optnav.navigation.ratebound import SpeedRateBound
+from optnav.navigation.tracking import TrackingConfig
+from optnav.plan import Plan, Status
+from optnav.problem import DistanceProblem, RateBound, paper_problem
+from optnav.simulation.budget import FixedEps, FractionEps, MissionBudget
+from optnav.simulation.closed_loop import SimulationResult, simulate
+from optnav.simulation.scenarios import ScenarioConfig, scenario
+from optnav.solvers import (
+    DISCRETE_METHODS,
+    METHODS,
+    register_method,
+    solve,
+    solve_continuous,
+    solve_discrete,
+)
+from optnav.studies import convergence_study, sweep
 
 __version__ = "0.1.0"
 
 __all__ = [
     "AUV",
     "DISCRETE_METHODS",
+    "METHODS",
     "USV",
     "AcousticReception",
     "CallableReception",
@@ -81,14 +90,18 @@ __all__ = [
     "TrackingConfig",
     "VerificationError",
     "__version__",
+    "convergence_study",
     "evaluate_path",
     "evaluate_rates",
     "model_from_dict",
     "paper_problem",
     "piece_risk",
+    "register_method",
     "register_model",
     "scenario",
     "simulate",
+    "solve",
     "solve_continuous",
     "solve_discrete",
+    "sweep",
 ]

@@ -18,10 +18,11 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
-from .errors import InvalidParameterError
-from .problem import DistanceProblem
+from optnav._types import FloatArray
+from optnav.errors import InvalidParameterError
+from optnav.problem import DistanceProblem
 
 __all__ = [
     "FEASIBILITY_RTOL",
@@ -32,7 +33,6 @@ __all__ = [
     "rates_to_knots",
 ]
 
-FloatArray = NDArray[np.float64]
 
 #: Relative tolerance on ``risk <= eps`` and ``|rate| <= h`` shared by all solvers and the
 #: evaluator, so that every method agrees on which profiles are feasible.

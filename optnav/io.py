@@ -11,8 +11,8 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import IO, Any
 
-from .errors import InvalidParameterError
-from .problem import DistanceProblem
+from optnav.errors import InvalidParameterError
+from optnav.problem import DistanceProblem
 
 __all__ = ["atomic_write", "load_problem", "read_toml", "write_json"]
 

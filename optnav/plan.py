@@ -8,15 +8,15 @@ import math
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
-from .errors import InvalidParameterError, VerificationError
-from .evaluate import Evaluation, evaluate_path
-from .problem import DistanceProblem
+from optnav._types import FloatArray
+from optnav.errors import InvalidParameterError, VerificationError
+from optnav.evaluate import Evaluation, evaluate_path
+from optnav.problem import DistanceProblem
 
 __all__ = ["CERTIFIED", "Plan", "Status"]
 
-FloatArray = NDArray[np.float64]
 
 
 class Status(enum.StrEnum):

@@ -20,8 +20,9 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .errors import InvalidParameterError, ProblemTooLargeError
-from .models import (
+from optnav._types import FloatArray
+from optnav.errors import InvalidParameterError, ProblemTooLargeError
+from optnav.models import (
     Model,
     ReceptionModel,
     ReciprocalReception,
@@ -32,7 +33,6 @@ from .models import (
 
 __all__ = ["MAX_SAMPLES", "DistanceProblem", "RateBound", "paper_problem"]
 
-FloatArray = NDArray[np.float64]
 
 #: Largest ``N`` accepted: every solver and the evaluator hold arrays of ``N + 1`` floats (80 MB
 #: each at this size); larger requests raise ProblemTooLargeError instead of exhausting memory.
@@ -234,7 +234,7 @@ class DistanceProblem:
             if role in kwargs and not isinstance(kwargs[role], Model):
                 kwargs[role] = model_from_dict(role, kwargs[role])
         if "rate_bound" in kwargs and isinstance(kwargs["rate_bound"], Mapping):
-            from .ratebound import rate_bound_from_dict  # local: optional feature
+            from optnav.navigation.ratebound import rate_bound_from_dict  # local: optional feature
 
             kwargs["rate_bound"] = rate_bound_from_dict(kwargs["rate_bound"])
         return cls(**kwargs)

@@ -16,10 +16,10 @@ import time
 from pathlib import Path
 from typing import Any
 
-from .io import atomic_write, write_json
-from .scenarios import scenario
-from .simulate import SimulationResult, simulate
-from .tracking import TrackingConfig
+from optnav.io import atomic_write, write_json
+from optnav.navigation.tracking import TrackingConfig
+from optnav.simulation.closed_loop import SimulationResult, simulate
+from optnav.simulation.scenarios import scenario
 
 __all__ = ["offset_position", "reproduce", "write_outputs"]
 
@@ -45,7 +45,7 @@ def write_outputs(
     summary["config"] = _plain(result.config.to_dict())
     write_json(written["summary"], summary)
     if figures:
-        from .plotting import plot_all
+        from optnav.plotting.simulation import plot_all
 
         written.update(plot_all(result, out))
     return written

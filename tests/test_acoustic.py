@@ -12,7 +12,8 @@ from scipy import integrate
 
 import optnav
 import optnav.io
-from optnav.acoustic import (
+from optnav.errors import InvalidParameterError
+from optnav.models.acoustic import (
     PRESETS,
     AcousticReception,
     ambient_noise_db,
@@ -20,7 +21,6 @@ from optnav.acoustic import (
     thorp_absorption_db_per_km,
     transmission_loss_db,
 )
-from optnav.errors import InvalidParameterError
 
 
 # -- published values --------------------------------------------------------------------------

@@ -13,17 +13,17 @@ from scipy.integrate import quad
 
 import optnav
 from optnav import InfeasibleError, InvalidParameterError, SolverError
-from optnav.continuous import solve as solve_mod
-from optnav.continuous import solve_continuous
-from optnav.continuous.reduction import (
+from optnav.evaluate import evaluate_path
+from optnav.plan import CERTIFIED, Status
+from optnav.solvers.continuous import solve as solve_mod
+from optnav.solvers.continuous import solve_continuous
+from optnav.solvers.continuous.reduction import (
     path_knots,
     rate_limit,
     retreat_profile,
     tent_risk,
     total_risk,
 )
-from optnav.evaluate import evaluate_path
-from optnav.plan import CERTIFIED, Status
 
 
 def _random_samples(problem: optnav.DistanceProblem, rng: np.random.Generator) -> np.ndarray:

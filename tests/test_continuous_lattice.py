@@ -10,10 +10,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import optnav
-from optnav.continuous import solve_continuous
-from optnav.continuous.lattice import HAVE_NUMBA, lattice_budget
-from optnav.continuous.reduction import path_knots, rate_limit, retreat_profile, total_risk
 from optnav.evaluate import evaluate_path
+from optnav.solvers.continuous import solve_continuous
+from optnav.solvers.continuous.certificate.lattice import HAVE_NUMBA, lattice_budget
+from optnav.solvers.continuous.reduction import path_knots, rate_limit, retreat_profile, total_risk
 
 pytestmark = pytest.mark.skipif(not HAVE_NUMBA, reason="the lattice kernel needs numba")
 

@@ -10,8 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import optnav
-from optnav.budget import FixedEps, FractionEps, MissionBudget, policy_from_spec, risk_range
-from optnav.control import (
+from optnav.navigation.control import (
     cos_alpha,
     heading_rate,
     nl1_inputs,
@@ -20,9 +19,10 @@ from optnav.control import (
     track_geometry,
     wrap_angle,
 )
-from optnav.ratebound import SpeedRateBound, rate_bound_from_dict
-from optnav.tracking import SpeedTracker, TrackingConfig
-from optnav.vehicles import AUV, USV
+from optnav.navigation.kinematics import AUV, USV
+from optnav.navigation.ratebound import SpeedRateBound, rate_bound_from_dict
+from optnav.navigation.tracking import SpeedTracker, TrackingConfig
+from optnav.simulation.budget import FixedEps, FractionEps, MissionBudget, policy_from_spec, risk_range
 
 
 # -- sliding-mode headings (eqs. 8-10) --------------------------------------------------------

@@ -10,7 +10,7 @@ import pytest
 
 import optnav
 from optnav.cli import main as cli_main
-from optnav.convergence import (
+from optnav.studies.convergence import (
     CELL_COLUMNS,
     RATE_COLUMNS,
     check_nesting,
@@ -157,7 +157,7 @@ def test_cli_converge_rejects_bad_lists(capsys) -> None:
 
 
 def test_nested_lower_bounds_use_sub_class_plans() -> None:
-    from optnav.convergence import nested_lower_bounds
+    from optnav.studies.convergence import nested_lower_bounds
 
     frame = pd.DataFrame({"n_e": [1, 2, 2, 3], "N_e": [1, 1, 2, 1],
                           "V_lower": [0.5, 0.4, math.nan, 0.1]})

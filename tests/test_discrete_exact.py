@@ -10,8 +10,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import optnav
-from optnav.discrete._common import RISK_SLACK
-from optnav.discrete.exact import solve_exact
+from optnav.solvers.discrete.common import RISK_SLACK
+from optnav.solvers.discrete.exact import solve_exact
 
 PAPER_VALUE = 0.9484233723
 PAPER_RATES = [0.3, 0.3, -0.24, -0.24, -0.18]
@@ -283,7 +283,7 @@ def test_many_rates_use_wide_choice_indices(n_e, N_e):
 
 def test_small_blocks_and_compaction_give_the_same_optimum(monkeypatch):
     """Tiny candidate blocks and in-layer compaction (the memory bounds) change nothing."""
-    import optnav.discrete.exact as exact_module
+    import optnav.solvers.discrete.exact as exact_module
 
     prob = optnav.paper_problem()
     ref = optnav.solve_discrete(prob, 5, 5, method="brute")

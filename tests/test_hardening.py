@@ -482,14 +482,14 @@ OTHER_ROWS: list[Row] = [
 
 
 def _convergence(**kw: Any) -> Any:
-    mod = pytest.importorskip("optnav.convergence")
+    mod = pytest.importorskip("optnav.studies.convergence")
     args = dict(n_e_values=(1,), N_e_values=(1,), time_limit_per_cell=5.0)
     args.update(kw)
     return mod.convergence_study(P(), **args)
 
 
 def _sweep(**kw: Any) -> Any:
-    mod = pytest.importorskip("optnav.sweep")
+    mod = pytest.importorskip("optnav.studies.sweeps")
     return mod.sweep(progress=False, scheduler="serial", **kw)
 
 
@@ -664,7 +664,7 @@ def test_writers_leave_nothing_behind_when_interrupted(tmp_path, monkeypatch):
         ("write_json", lambda p: optnav.io.write_json(p / "x.json", {"a": 1})),
     ]
     try:
-        from optnav.sweep import write_table
+        from optnav.studies.sweeps import write_table
     except ImportError:
         pass
     else:
@@ -887,7 +887,7 @@ def test_solver_value_disagreeing_with_the_evaluator_is_refused(method, monkeypa
     """If the independent evaluator disagrees with a solver, the solver raises, never returns."""
     import dataclasses
 
-    import optnav.discrete._common as common
+    import optnav.solvers.discrete.common as common
 
     real = common.evaluate_rates
 
@@ -902,8 +902,8 @@ def test_solver_value_disagreeing_with_the_evaluator_is_refused(method, monkeypa
 
 def test_an_infeasible_answer_fails_verification(monkeypatch):
     """A (fake) solver claiming a profile that breaks the rate bound cannot return it."""
-    from optnav.discrete import DISCRETE_METHODS
-    from optnav.discrete._common import plan_from_rates
+    from optnav.solvers.discrete import DISCRETE_METHODS
+    from optnav.solvers.discrete.common import plan_from_rates
 
     def liar(problem, n_e, N_e):
         rates = np.full(N_e, 2.0 * problem.h)

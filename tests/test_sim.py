@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import math
-import warnings
 
 import numpy as np
 import pandas as pd
@@ -13,7 +12,7 @@ import pytest
 import optnav
 from optnav.cli import main
 from optnav.report import offset_position
-from optnav.simulate import COLUMNS
+from optnav.simulation.closed_loop import COLUMNS
 
 REQUIRED = [
     "t",
@@ -173,26 +172,9 @@ def test_planners_agree():
         assert w1["plan_value"] == pytest.approx(w2["plan_value"], rel=1e-10)
 
 
-def test_exact_falls_back_to_brute(monkeypatch):
-    from optnav import discrete
-
-    monkeypatch.delitem(discrete.DISCRETE_METHODS, "exact")
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        res = optnav.simulate(optnav.scenario(1, K=1, dt=0.05))
-    assert res.planner == "brute" and "brute" in res.notes[0]
-    assert any(issubclass(w.category, RuntimeWarning) for w in caught)
-
-
-def test_continuous_planner_or_clear_error():
-    try:
-        from optnav.continuous import solve_continuous  # noqa: F401
-    except ImportError:
-        with pytest.raises(optnav.InvalidParameterError, match="continuous"):
-            optnav.simulate(optnav.scenario(1, K=1, dt=0.05), planner="continuous")
-    else:
-        res = optnav.simulate(optnav.scenario(1, K=1, dt=0.05), planner="continuous")
-        assert res.planner == "continuous" and res.summary()["tracking_error_max"] < 0.1
+def test_continuous_planner_runs():
+    res = optnav.simulate(optnav.scenario(1, K=1, dt=0.05), planner="continuous")
+    assert res.planner == "continuous" and res.summary()["tracking_error_max"] < 0.1
 
 
 @pytest.mark.parametrize(
@@ -283,7 +265,7 @@ def test_window_starting_below_D1_retreats():
 def test_continuous_dispatch_with_a_stand_in(monkeypatch):
     # the dispatch path, independent of whether engineer B's solver is installed: a stand-in
     # returning a plan with extra knots (as a continuous plan has) must be followed exactly
-    import optnav.continuous as cont
+    import optnav.solvers.continuous as cont
 
     calls = []
 

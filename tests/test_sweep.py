@@ -9,9 +9,9 @@ import pandas as pd
 import pytest
 
 import optnav
-from optnav import sweep as sweep_mod
 from optnav.cli import main as cli_main
-from optnav.sweep import grid_tasks, run_tasks, scenario_tasks, sweep, write_table
+from optnav.studies import sweeps as sweep_mod
+from optnav.studies.sweeps import grid_tasks, run_tasks, scenario_tasks, sweep, write_table
 
 #: Scenario runs kept cheap: two windows at a coarser integrator step.
 CHEAP = {"K": 2, "dt": 0.05, "record_dt": 0.5}

@@ -12,7 +12,7 @@ from scipy.optimize import isotonic_regression
 import optnav
 import optnav.io
 from optnav.errors import InvalidParameterError
-from optnav.tabulated import TableReception, TableRisk, isotonic_nonincreasing, read_table_csv
+from optnav.models.tabulated import TableReception, TableRisk, isotonic_nonincreasing, read_table_csv
 
 
 def synthetic_trial(seed: int = 0):

@@ -13,7 +13,7 @@ import sys
 from collections.abc import Sequence
 from typing import NoReturn
 
-from ..errors import OptnavError
+from optnav.errors import OptnavError
 
 __all__ = ["main"]
 
@@ -29,7 +29,7 @@ class _Parser(argparse.ArgumentParser):
 def build_parser() -> argparse.ArgumentParser:
     """The top-level parser with every available sub-command."""
     parser = _Parser(prog="optnav", description="Plan USV motion for acoustic data offload from an AUV.")
-    from .. import __version__
+    from optnav import __version__
 
     parser.add_argument("--version", action="version", version=f"optnav {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)

@@ -7,7 +7,7 @@ import importlib
 import sys
 from pathlib import Path
 
-from ..errors import InvalidParameterError
+from optnav.errors import InvalidParameterError
 
 
 def benchmarks_folder() -> Path:

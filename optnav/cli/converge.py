@@ -7,8 +7,8 @@ import math
 import sys
 from pathlib import Path
 
-from ..errors import InvalidParameterError
-from .plan import add_problem_arguments, problem_from_args
+from optnav.cli.plan import add_problem_arguments, problem_from_args
+from optnav.errors import InvalidParameterError
 
 
 def int_list(text: str) -> tuple[int, ...]:
@@ -43,8 +43,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..convergence import convergence_study, fit_rates, to_markdown
-    from ..io import atomic_write, write_json
+    from optnav.io import atomic_write, write_json
+    from optnav.studies.convergence import convergence_study, fit_rates, to_markdown
 
     problem = problem_from_args(args)
     name = args.name or Path(args.problem).stem
@@ -73,7 +73,7 @@ def run(args: argparse.Namespace) -> int:
                 for k, v in table.attrs["continuous"].items()}
         write_json(out / f"{name}_continuous.json", cont)
         if not args.no_plots:
-            from ..convergence_plots import save_convergence_figures
+            from optnav.plotting.convergence import save_convergence_figures
 
             save_convergence_figures(table, out, prefix=f"{name}_convergence", title=name)
     return 0

@@ -6,8 +6,8 @@ import argparse
 import json
 import sys
 
-from ..io import load_problem
-from ..problem import DistanceProblem
+from optnav.io import load_problem
+from optnav.problem import DistanceProblem
 
 #: Flags that override fields of the problem file (flag name -> field).
 FIELD_FLAGS = {"d0": float, "T": float, "N": int, "D1": float, "D2": float, "h": float, "eps": float}
@@ -39,11 +39,11 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..discrete import solve_discrete
+    from optnav.solvers.discrete import solve_discrete
 
     problem = problem_from_args(args)
     if args.method == "continuous":
-        from ..continuous import solve_continuous
+        from optnav.solvers.continuous import solve_continuous
 
         plan = solve_continuous(problem, tol=args.tol)
     else:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from .simulate import add_run_arguments, overrides_from_args
+from optnav.cli.simulate import add_run_arguments, overrides_from_args
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg,unused-ignore]
@@ -24,7 +24,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg,
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from ..report import reproduce
+    from optnav.report import reproduce
 
     summaries = reproduce(
         args.out,

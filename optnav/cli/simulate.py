@@ -98,10 +98,10 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg,
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..report import write_outputs
-    from ..scenarios import scenario
-    from ..simulate import simulate
-    from ..tracking import TrackingConfig
+    from optnav.navigation.tracking import TrackingConfig
+    from optnav.report import write_outputs
+    from optnav.simulation.closed_loop import simulate
+    from optnav.simulation.scenarios import scenario
 
     overrides = overrides_from_args(args)
     if args.speed_feasible:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from .converge import int_list
+from optnav.cli.converge import int_list
 
 
 def float_list(text: str) -> tuple[float, ...]:
@@ -42,9 +42,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..errors import InvalidParameterError
-    from ..io import load_problem
-    from ..sweep import sweep
+    from optnav.errors import InvalidParameterError
+    from optnav.io import load_problem
+    from optnav.studies.sweeps import sweep
 
     if args.runs < 1:
         raise InvalidParameterError("--runs", args.runs, "must be >= 1")

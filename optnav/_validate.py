@@ -1,0 +1,66 @@
+"""The one number validator: every public parameter is checked here before any work starts."""
+
+from __future__ import annotations
+
+import math
+import numbers
+from typing import Any
+
+from optnav.errors import InvalidParameterError
+
+__all__ = ["real", "real_vector"]
+
+
+def real(
+    name: str,
+    value: Any,
+    *,
+    lo: float | None = None,
+    hi: float | None = None,
+    lo_open: bool = False,
+    hi_open: bool = False,
+) -> float:
+    """``value`` as a finite float within the stated bounds, or a typed error naming ``name``.
+
+    Parameters
+    ----------
+    name : str
+        The parameter's name as the user wrote it (``"reception.offset"``, ``"W[2]"``).
+    value : object
+        Any real number (``bool`` is refused: ``True`` is not a distance).
+    lo, hi : float, optional
+        Bounds; closed unless ``lo_open`` / ``hi_open``.
+
+    Returns
+    -------
+    float
+
+    Raises
+    ------
+    InvalidParameterError
+        ``"<name> must be a real number"``, ``"... must be finite"`` or ``"... must be > lo"``,
+        with the value given.
+    """
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise InvalidParameterError(name, value, "must be a real number")
+    v = float(value)
+    if not math.isfinite(v):
+        raise InvalidParameterError(name, value, "must be finite")
+    if lo is not None and (v <= lo if lo_open else v < lo):
+        raise InvalidParameterError(name, value, f"must be {'>' if lo_open else '>='} {lo:g}")
+    if hi is not None and (v >= hi if hi_open else v > hi):
+        raise InvalidParameterError(name, value, f"must be {'<' if hi_open else '<='} {hi:g}")
+    return v
+
+
+def real_vector(name: str, value: Any, n: int, *, lo: float | None = None) -> tuple[float, ...]:
+    """``value`` as ``n`` finite floats (each checked by :func:`real` as ``name[i]``)."""
+    if isinstance(value, (str, bytes)):
+        raise InvalidParameterError(name, value, f"must be a sequence of {n} numbers")
+    try:
+        items = tuple(value)
+    except TypeError as exc:
+        raise InvalidParameterError(name, value, f"must be a sequence of {n} numbers") from exc
+    if len(items) != n:
+        raise InvalidParameterError(name, value, f"must have {n} components")
+    return tuple(real(f"{name}[{i}]", x, lo=lo) for i, x in enumerate(items))

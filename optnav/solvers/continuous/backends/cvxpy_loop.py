@@ -1,0 +1,196 @@
+"""Convex-concave (minorise-maximise) loop on the reduced problem, in cvxpy.
+
+The tent risk is a difference of convex functions for every non-increasing ``C``:
+``c(a, b) = (2 G(m) - G(a) - G(b))/h`` with ``G`` concave (``G' = C >= 0``, ``G'' = C' <= 0``;
+the cut-off at ``D2`` only adds a concave kink). Replacing the concave ``2 G(m)`` by its
+tangent at the current samples gives a convex *majorant* of the risk; replacing a convex
+``P`` by its tangent gives a *minorant* of the objective. Each iteration solves
+
+    maximise   sum_k P'(x^_k) x_k
+    subject to x_0 = d0, x_k >= D1, -h*delta <= x_{k+1} - x_k <= h*delta,
+               sum_k [2 (G(m^_k) + C(m^_k)(m_k - m^_k)) - G(x_k) - G(x_{k+1})] / h <= eps,
+
+whose solution is feasible for the true problem (majorant) and no worse than the current
+point (minorant, tangent at a feasible point): the loop ascends monotonically. For
+``C(d) = s/d``, ``-G(x) = -s*log(min(x, D2)/D1)`` is DCP (exponential cones), and the cut-off
+at ``D2`` is handled exactly.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+
+import numpy as np
+
+from optnav._types import FloatArray
+from optnav.errors import InvalidParameterError, SolverError
+from optnav.problem import DistanceProblem
+from optnav.solvers.continuous.reduction import apex, rate_limit, tent_risk
+
+__all__ = ["CCPResult", "ccp"]
+
+
+
+@dataclasses.dataclass
+class CCPResult:
+    """Outcome of the convex-concave loop.
+
+    Attributes
+    ----------
+    x : (N+1,) ndarray
+        Samples of the last (feasible) iterate, metres.
+    lam : float
+        Dual multiplier of the risk constraint in the last subproblem.
+    values : list of float
+        ``sum P`` after each iteration (non-decreasing).
+    iterations : int
+    statuses : list of str
+        Solver status of each subproblem.
+    converged : bool
+        The last relative improvement was below the tolerance.
+    """
+
+    x: FloatArray
+    lam: float
+    values: list[float]
+    iterations: int
+    statuses: list[str]
+    converged: bool
+
+
+def _solve(prob: object, solver: str) -> str:
+    import cvxpy as cp
+
+    assert isinstance(prob, cp.Problem)
+    try:
+        prob.solve(solver=solver, ignore_dpp=True)
+    except cp.error.SolverError as exc:
+        raise SolverError(solver.lower(), "solver-error", str(exc)) from exc
+    status = str(prob.status)
+    if status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
+        raise SolverError(solver.lower(), status, "convex-concave subproblem not solved")
+    return status
+
+
+def ccp(
+    problem: DistanceProblem,
+    x0: FloatArray,
+    *,
+    tol: float = 1e-9,
+    max_iterations: int = 100,
+    solver: str = "CLARABEL",
+    deadline: float = math.inf,
+) -> CCPResult:
+    """Run the convex-concave loop from a feasible profile.
+
+    Parameters
+    ----------
+    problem : DistanceProblem
+        With :class:`~optnav.models.ReciprocalRisk` (other risk models: use the Newton
+        backend).
+    x0 : (N+1,) ndarray
+        Samples of a feasible profile (e.g. the best discrete plan), metres.
+    tol : float
+        Stop when an iteration improves ``sum P`` by less than ``tol`` relative.
+    max_iterations : int
+    solver : str
+        cvxpy solver name (``"CLARABEL"``, ``"SCS"``, ...).
+    deadline : float
+        ``time.perf_counter()`` deadline.
+
+    Returns
+    -------
+    CCPResult
+
+    Raises
+    ------
+    SolverError
+        If a subproblem fails (status reported).
+    """
+    import cvxpy as cp
+
+    p = problem
+    s = p.risk.reciprocal_scale
+    if s is None:
+        raise InvalidParameterError(
+            "backend", "cvxpy", "needs a risk model of the form s/d (use backend='newton')"
+        )
+    h, r, N = p.h, rate_limit(p), p.N
+    ascent = Ascent(p, x0)
+    statuses: list[str] = []
+    w = np.full(N + 1, 2.0)
+    w[0] = w[-1] = 1.0
+    x = cp.Variable(N + 1)
+    base = [x[0] == p.d0, x >= p.D1, cp.diff(x) <= r, cp.diff(x) >= -r]
+    negG = -s * cp.log(cp.minimum(x, p.D2))  # -G(x) up to the constant s*log(D1)
+    its = 0
+    for _ in range(max_iterations):
+        its += 1
+        m_hat = apex(p, ascent.x[:-1], ascent.x[1:])
+        mc = np.minimum(m_hat, p.D2)
+        Cm = p.risk_rate(m_hat)
+        # 2 G(m^) + 2 C(m^) (m - m^), with G(x) = s log(min(x, D2)) (same constant dropped)
+        lin_const = float(np.sum(2.0 * s * np.log(mc) - 2.0 * Cm * m_hat))
+        m_expr = 0.5 * (x[:-1] + x[1:] + r)
+        risk_major = (lin_const + 2.0 * (Cm @ m_expr) + w @ negG) / h
+        grad = p.reception.derivative(ascent.x)
+        prob = cp.Problem(cp.Maximize(grad @ x), [*base, risk_major <= p.eps])
+        statuses.append(_solve(prob, solver))
+        x_new = np.asarray(x.value, dtype=float)
+        dual = prob.constraints[-1].dual_value
+        lam_new = float(np.asarray(dual).item()) if dual is not None else math.nan
+        if ascent.offer(x_new, lam_new, tol) or time.perf_counter() > deadline:
+            break
+    return ascent.result(its, statuses)
+
+
+
+class Ascent:
+    """Bookkeeping shared by the convex-concave loops (cvxpy and direct Clarabel).
+
+    A step is accepted only if it raises the value and keeps the exact tent risk within the
+    budget, so the accepted values ascend monotonically and every iterate is admissible.
+    """
+
+    def __init__(self, problem: DistanceProblem, x0: FloatArray) -> None:
+        self.problem = problem
+        self.x = np.asarray(x0, dtype=float).copy()
+        self.value = math.fsum(problem.reception(self.x))
+        self.values = [self.value]
+        self.lam = math.nan
+        self.converged = False
+
+    def offer(self, x_new: FloatArray, lam_new: float, tol: float) -> bool:
+        """Consider the subproblem's solution; return True when the loop should stop."""
+        p = self.problem
+        x_new = _clean(p, x_new)
+        v_new = math.fsum(p.reception(x_new))
+        if v_new <= self.value or math.fsum(tent_risk(p, x_new[:-1], x_new[1:])) > p.eps:
+            if math.isnan(self.lam):
+                self.lam = lam_new  # the multiplier at the (unchanged) current point
+            self.converged = True
+            return True
+        improvement = (v_new - self.value) / abs(self.value)
+        self.x, self.value, self.lam = x_new, v_new, lam_new
+        self.values.append(v_new)
+        if improvement < tol:
+            self.converged = True
+            return True
+        return False
+
+    def result(self, iterations: int, statuses: list[str]) -> CCPResult:
+        """The loop's outcome."""
+        return CCPResult(x=self.x, lam=self.lam, values=self.values, iterations=iterations,
+                         statuses=statuses, converged=self.converged)
+
+def _clean(p: DistanceProblem, x: FloatArray) -> FloatArray:
+    """Project a solver's samples onto the rate/D1 polytope (tiny solver-tolerance violations)."""
+    r = rate_limit(p)
+    steps = np.clip(np.diff(x), -r, r)
+    out = p.d0 + np.concatenate([[0.0], np.cumsum(steps)])
+    if float(np.min(out)) < p.D1:  # clamp at D1 (then each step stays within the rate bound)
+        for k in range(1, x.size):
+            out[k] = max(p.D1, out[k - 1] + steps[k - 1])
+    return out

@@ -1,0 +1,99 @@
+"""Pieces shared by the discrete solvers: argument checks, the rate grid, and plan assembly."""
+
+from __future__ import annotations
+
+import math
+import numbers
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from optnav.errors import InvalidParameterError, VerificationError
+from optnav.evaluate import evaluate_rates
+from optnav.plan import Plan, Status
+from optnav.problem import DistanceProblem
+
+#: Solvers accept ``D >= D1 * (1 - DISTANCE_SLACK)`` to absorb rounding of the level arithmetic.
+DISTANCE_SLACK = 1e-10
+#: Solvers accept ``risk <= eps * (1 + RISK_SLACK)``.
+RISK_SLACK = 1e-12
+
+
+def check_class(n_e: Any, N_e: Any) -> tuple[int, int]:
+    """Validate the discrete class ``(n_e, N_e)`` (eqs. 11-12): positive integers."""
+    for name, value in (("n_e", n_e), ("N_e", N_e)):
+        if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+            raise InvalidParameterError(name, value, "must be a positive integer")
+        if value < 1:
+            raise InvalidParameterError(name, value, "must be >= 1")
+    return int(n_e), int(N_e)
+
+
+def rate_grid(problem: DistanceProblem, n_e: int) -> NDArray[np.float64]:
+    """The ``2*n_e + 1`` admissible rates ``j*h/n_e``, ``j = -n_e..n_e`` (eq. 12), m/s."""
+    return np.arange(-n_e, n_e + 1, dtype=np.float64) * (problem.h / n_e)
+
+
+def sample_layout(problem: DistanceProblem, N_e: int) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+    """For each sample time, the rate interval it lies in and its offset into it (seconds).
+
+    The sample at an interval boundary belongs to the interval that starts there; the last
+    sample (``t = T``) belongs to the last interval.
+    """
+    k = np.arange(problem.N + 1)
+    seg = np.minimum((k * N_e) // problem.N, N_e - 1)
+    offset = problem.times - seg * (problem.T / N_e)
+    return seg.astype(np.int64), offset
+
+
+def plan_from_rates(
+    problem: DistanceProblem,
+    rates: NDArray[np.float64],
+    *,
+    method: str,
+    n_e: int,
+    N_e: int,
+    seconds: float,
+    claimed_value: float,
+    status: Status = Status.OPTIMAL,
+    upper_bound: float | None = None,
+    iterations: int = 0,
+    message: str = "",
+    info: dict[str, Any] | None = None,
+) -> Plan:
+    """Assemble a :class:`Plan` from a solver's rates, re-evaluated independently and verified.
+
+    Raises
+    ------
+    VerificationError
+        If the evaluator's value differs from the solver's own by more than 1e-9 relative, or
+        the profile violates a constraint.
+    """
+    ev = evaluate_rates(problem, rates)
+    if not math.isclose(ev.value, claimed_value, rel_tol=1e-9, abs_tol=1e-12):
+        raise VerificationError(
+            f"{method}: solver value {claimed_value!r} disagrees with the evaluator's {ev.value!r}"
+        )
+    times = np.linspace(0.0, problem.T, N_e + 1)
+    knots = problem.d0 + np.concatenate([[0.0], np.cumsum(rates * (problem.T / N_e))])
+    plan = Plan(
+        problem=problem,
+        method=method,
+        status=status,
+        value=ev.value,
+        risk=ev.risk,
+        seconds=seconds,
+        distance=ev.distance,
+        knot_times=times,
+        knot_values=knots,
+        rates=np.asarray(rates, dtype=float),
+        n_e=n_e,
+        N_e=N_e,
+        upper_bound=ev.value if upper_bound is None else max(float(upper_bound), ev.value),
+        iterations=iterations,
+        message=message,
+        info=dict(info or {}),
+    )
+    plan.verify()
+    return plan

@@ -1,0 +1,632 @@
+"""Exact solver for the discrete class: bidirectional label search with Lagrangian bounds.
+
+The class of section 4 of the paper (rates ``j*h/n_e`` constant on ``N_e`` equal intervals) is a
+resource-constrained longest path on a layered DAG (see :mod:`._stages`): layer ``i`` holds the
+lattice levels ``D = d0 + L*s`` at time ``i*T/N_e``, an edge is a (level, rate) pair with a
+value (``P`` summed over the interval's samples) and a risk (the exact integral of ``C``).
+
+Why not plain Pareto labels: on the paper's models ``P/C`` is nearly constant, so value and
+risk are almost proportional and nearly every partial path is Pareto-optimal (NOTES.md
+section 5). The solver therefore combines
+
+1. **Lagrangian relaxation** solved exactly by dynamic programming over the levels: for a
+   multiplier ``lambda >= 0`` the best path of ``value - lambda*(risk - eps)`` is a plain
+   longest path; minimising over ``lambda`` (exactly, by intersecting the lines of the
+   paths found) gives the dual bound and feasible incumbents, and the backward/forward DP
+   tables ``G_lambda(i, L)`` / ``F_lambda(i, L)`` give, for several multipliers, an upper
+   bound on every completion of a partial path.
+2. **Label search from both ends** (meet in the middle): forward labels (prefix value, prefix
+   risk) from ``d0`` and backward labels (suffix value, suffix risk) from every end level,
+   extending whichever side is smaller, with three prunings, all vectorised in numpy:
+   *feasibility* (prefix risk + least risk to finish ``> eps``), *bound* (the Lagrangian
+   bound of the best completion is below the incumbent) and *dominance* per level (sort by
+   risk, keep strict running maxima of value).
+3. **Combination** at the meeting layer: per level, each forward label is paired with the
+   best backward label that fits the remaining budget (a sorted search), which is exact.
+
+The result is the optimum of the class, the same as complete search (:mod:`.brute`), with the
+same feasibility slacks. When a time or label limit stops the search, the best plan found is
+returned as ``BRACKETED`` with a rigorous upper bound: the smaller of the Lagrangian dual bound
+and the largest completion bound over the last complete layer of labels, plus a rounding margin.
+
+Reach (``benchmarks/discrete.py``, 2 shared cores): the paper's window is exact at (10, 10)
+(1.7e13 profiles) in a few hundredths of a second with about 1e4 labels, and up to (75, 75)
+within a minute; (100, 100) stops at the minute bracketed to about 5e-8. Two things end the
+reach: the level lattice (``2 n_e N_e + 1`` levels times ``2 n_e + 1`` rates per layer)
+makes every dynamic programme cost ``O(n_e^2 N_e^2)``, and the labels that survive are those
+whose bound lies within the duality gap of the incumbent, so a larger gap means more labels.
+The Lagrangian programmes only visit levels some feasible profile can visit, which tightens
+the dual: its gap is 7e-5 relative at (10, 10) and 5e-7 at (30, 30) on the paper's window,
+and 7e-4 to 7e-5 on a window starting beyond ``D2`` (where ``C`` jumps), whose exact reach
+in a minute is about (40, 40).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+import numbers
+import time
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from optnav._types import FloatArray, IntArray
+from optnav.errors import InfeasibleError, InvalidParameterError
+from optnav.plan import Plan, Status
+from optnav.problem import DistanceProblem
+from optnav.solvers.discrete.common import RISK_SLACK, check_class, plan_from_rates
+from optnav.solvers.discrete.stages import StageTables, build_stages
+
+__all__ = ["DEFAULT_MAX_LABELS", "LAMBDA_FACTORS", "solve_exact"]
+
+
+#: Default cap on the labels stored (all layers; about 5 bytes each for the history plus 40 for
+#: the current layers): beyond it the plan is bracketed.
+DEFAULT_MAX_LABELS = 10_000_000
+#: Multipliers used for completion bounds, as multiples of the optimal dual multiplier.
+LAMBDA_FACTORS = (0.9, 1.0, 1.1)
+#: Relative rounding margin added to every floating-point bound (sums of at most a few
+#: hundred terms of size <= the scale, each rounded to 1e-16 relative).
+BOUND_RTOL = 1e-11
+#: Candidate labels generated per vectorised block (small temporaries stay in cache).
+_BLOCK = 2**16
+#: Candidates accumulated in one layer before dominance is applied to them (memory bound).
+_COMPACT = 2**22
+
+
+class _Limit(Exception):
+    """Internal: a time or label limit was hit."""
+
+
+@dataclasses.dataclass
+class _Side:
+    """Labels of one search direction at its current layer, with the history for backtracking."""
+
+    layer: int
+    level: IntArray
+    value: FloatArray
+    risk: FloatArray
+    bound: FloatArray
+    parents: list[IntArray] = dataclasses.field(default_factory=list)
+    choices: list[NDArray[np.integer[Any]]] = dataclasses.field(default_factory=list)
+
+    @property
+    def size(self) -> int:
+        return int(self.level.size)
+
+
+def _check_options(time_limit: Any, max_labels: Any) -> tuple[float, int]:
+    if time_limit is None:
+        limit = math.inf
+    elif isinstance(time_limit, bool) or not isinstance(time_limit, numbers.Real) or not (
+        float(time_limit) > 0
+    ):
+        raise InvalidParameterError("time_limit", time_limit, "must be a positive number of seconds")
+    else:
+        limit = float(time_limit)
+    if max_labels is None:
+        labels = DEFAULT_MAX_LABELS
+    elif isinstance(max_labels, bool) or not isinstance(max_labels, numbers.Integral) or max_labels < 1:
+        raise InvalidParameterError("max_labels", max_labels, "must be a positive integer")
+    else:
+        labels = int(max_labels)
+    return limit, labels
+
+
+def _dominance(level: IntArray, value: FloatArray, risk: FloatArray) -> IntArray:
+    """Indices of the labels not dominated at their level (value >= and risk <=), sorted by
+    (level, risk ascending); within a level the kept values then increase strictly."""
+    if level.size == 0:
+        return np.zeros(0, dtype=np.int64)
+    order = np.lexsort((-value, risk, level))
+    lv, vv = level[order], value[order]
+    _, vrank = np.unique(vv, return_inverse=True)  # dense ranks: ties get equal ranks
+    n = np.int64(vv.size + 1)
+    key = lv.astype(np.int64) * n + vrank.astype(np.int64)
+    best = np.maximum.accumulate(key)
+    keep = np.empty(order.size, dtype=bool)
+    keep[0] = True
+    keep[1:] = key[1:] > best[:-1]
+    return order[keep]
+
+
+def _runs(keys: IntArray) -> list[tuple[int, int]]:
+    """``(start, end)`` of the runs of equal values in a non-decreasing array."""
+    if keys.size == 0:
+        return []
+    cuts = np.flatnonzero(np.diff(keys)) + 1
+    bounds = np.concatenate([[0], cuts, [keys.size]])
+    return [(int(a), int(b)) for a, b in itertools.pairwise(bounds)]
+
+
+class _Search:
+    """Bidirectional label search on the stage tables of one problem (see the module text)."""
+
+    def __init__(
+        self,
+        st: StageTables,
+        eps: float,
+        eps_tol: float,
+        lams: FloatArray,
+        lam_star: float,
+        incumbent: float,
+        scale: float,
+        deadline: float,
+        max_labels: int,
+        progress: Any,
+        min_risk_suffix: FloatArray,
+        min_risk_prefix: FloatArray,
+    ) -> None:
+        self.st = st
+        self.eps = eps
+        self.eps_tol = eps_tol
+        self.lams = lams
+        self.Gt = st.lagrangian_backward(lams)  # completions: bounds and incumbents
+        self.Ft = st.lagrangian_forward(lams)  # prefixes: bounds and incumbents
+        # bound tables laid out (layer, level, multiplier) so a label's row is contiguous
+        self.G = np.ascontiguousarray(self.Gt.score.transpose(1, 2, 0))
+        self.F = np.ascontiguousarray(self.Ft.score.transpose(1, 2, 0))
+        self.lead = int(np.argmin(np.abs(lams - lam_star)))  # a first, cheap filter
+        self.Rsuf = min_risk_suffix
+        self.Rpre = min_risk_prefix
+        self.incumbent = incumbent
+        self.incumbent_path: list[int] | None = None  # set when the search improves on it
+        self.improvements = 0
+        self.choice_dtype = np.int8 if st.n_rates <= 127 else np.int16
+        self.margin = BOUND_RTOL * scale
+        self.pad = 1e-12 * scale  # rounding allowance of the sorted-edge prefilter
+        self.predecessors = st.predecessors
+        self.deadline = deadline
+        self.max_labels = max_labels
+        self.progress = progress
+        self.labels_created = 0
+        self.peak_labels = 0
+        self.pruned_bound = 0
+        self.pruned_dominance = 0
+        self.pruned_feasibility = 0
+
+    # -- bounds --------------------------------------------------------------------------
+    def _ub(self, table: FloatArray, layer: int, level: IntArray, value: FloatArray,
+            risk: FloatArray) -> FloatArray:
+        """min over multipliers of value + lambda*(eps - risk) + table[lambda, layer, level]."""
+        if level.size == 0:
+            return np.zeros(0)
+        rows = table[layer, level]  # (n, nl)
+        out = value[:, None] + (self.eps - risk)[:, None] * self.lams[None, :] + rows
+        return out.min(axis=1)
+
+    def _check_limits(self, extra: int) -> None:
+        if time.perf_counter() > self.deadline:
+            raise _Limit("time limit")
+        if self.labels_created + extra > self.max_labels:
+            raise _Limit("label limit")
+
+    # -- sides ---------------------------------------------------------------------------
+    def forward_start(self) -> _Side:
+        st = self.st
+        lev = np.array([st.start], dtype=np.int64)
+        z = np.zeros(1)
+        ub = self._ub(self.G, 0, lev, z, z)
+        return _Side(0, lev, z, z.copy(), ub)
+
+    def backward_start(self) -> _Side:
+        st = self.st
+        last = st.N_e
+        lev = np.flatnonzero(self.Rpre[last] <= self.eps_tol).astype(np.int64)
+        z = np.zeros(lev.size)
+        ub = self._ub(self.F, last, lev, z, z)
+        keep = ub + self.margin >= self.incumbent
+        lev = lev[keep]
+        return _Side(last, lev, z[keep], z[keep].copy(), ub[keep])
+
+    def _compact(self, parts: list[tuple[Any, ...]]) -> tuple[Any, ...]:
+        """Concatenate candidate blocks, prune against the incumbent, drop dominated ones."""
+        if parts:
+            lev, val, rsk, ub, par, ch = (np.concatenate(x) for x in zip(*parts, strict=True))
+        else:
+            lev = par = np.zeros(0, dtype=np.int64)
+            val = rsk = ub = np.zeros(0)
+            ch = np.zeros(0, dtype=self.choice_dtype)
+        # the incumbent may have improved during the layer: prune again, then dominance
+        keep = ub + self.margin >= self.incumbent
+        self.pruned_bound += int(keep.size - keep.sum())
+        lev, val, rsk, ub, par, ch = lev[keep], val[keep], rsk[keep], ub[keep], par[keep], ch[keep]
+        idx = _dominance(lev, val, rsk)
+        self.pruned_dominance += int(lev.size - idx.size)
+        return lev[idx], val[idx], rsk[idx], ub[idx], par[idx], ch[idx]
+
+    def _finish_layer(self, side: _Side, layer: int, parts: list[tuple[Any, ...]]) -> None:
+        lev, val, rsk, ub, par, ch = self._compact(parts)
+        side.layer = layer
+        side.level, side.value, side.risk, side.bound = lev, val, rsk, ub
+        side.parents.append(par.astype(np.int32))
+        side.choices.append(ch)
+        self.labels_created += int(lev.size)
+
+    def improve_incumbent(self, side: _Side, forward: bool) -> None:
+        """Complete every label of ``side`` by the Lagrangian-optimal completion of each
+        multiplier; a feasible completion better than the incumbent replaces it."""
+        if side.size == 0:
+            return
+        table = self.Gt if forward else self.Ft
+        lev = side.level
+        tv = side.value[None, :] + table.value[:, side.layer, lev]
+        tr = side.risk[None, :] + table.risk[:, side.layer, lev]
+        ok = np.isfinite(table.score[:, side.layer, lev]) & (tr <= self.eps_tol)
+        tv = np.where(ok, tv, -np.inf)
+        flat = int(np.argmax(tv))
+        li, idx = divmod(flat, side.size)
+        if not tv[li, idx] > self.incumbent:
+            return
+        m = int(lev[idx])
+        if forward:
+            ks = self.forward_path(side, idx) + self.st.backward_completion(table, li, side.layer, m)
+        else:
+            ks = self.st.forward_completion(table, li, side.layer, m) + self.backward_path(side, idx)
+        v, r, adm = self.st.path_totals(np.asarray(ks, dtype=np.int64))
+        if adm and r <= self.eps_tol and v > self.incumbent:
+            self.incumbent, self.incumbent_path = v, ks
+            self.improvements += 1
+
+    def extend_forward(self, side: _Side) -> None:
+        """Replace the labels of layer ``i`` by their pruned extensions to layer ``i + 1``."""
+        self._extend(side, forward=True)
+
+    def extend_backward(self, side: _Side) -> None:
+        """Replace the labels of layer ``i + 1`` by their pruned extensions back to layer ``i``."""
+        self._extend(side, forward=False)
+
+    def _sorted_edges(self, i: int, forward: bool) -> tuple[IntArray, FloatArray, IntArray]:
+        """Edges of interval ``i`` per label level, sorted by their lead-multiplier bound term.
+
+        For a label at level ``m`` (value ``V``, risk ``R``) and an edge ``k``, the bound of
+        the extension for the lead multiplier ``lam`` is ``V + lam*(eps - R) + c[m, k]`` with
+        ``c = value - lam*risk + (completion or prefix bound of the edge's far end)``. Sorting
+        each row of ``c`` in decreasing order makes the edges that can pass the bound test a
+        prefix of the row, found by binary search: candidates are generated only for them.
+
+        Returns
+        -------
+        order : (M, K) int ndarray
+            Rate indices of each row by decreasing ``c``.
+        c_sorted : (M, K) ndarray
+            ``c`` in that order (``-inf`` for inadmissible edges).
+        start : (M, K) int ndarray
+            Start level of each edge (the label's level forward, the predecessor backward).
+        """
+        st, lam = self.st, self.lams[self.lead]
+        w = st.value(i) - lam * st.risk0  # (M, K) by start level, -inf where inadmissible
+        if forward:
+            c = w + self.G[i + 1, :, self.lead][st.dest]
+            start = np.broadcast_to(np.arange(st.n_levels)[:, None], c.shape)
+        else:
+            pred, valid = self.predecessors
+            kidx = np.arange(st.n_rates)[None, :]
+            c = np.where(valid, w[pred, kidx] + self.F[i, :, self.lead][pred], -np.inf)
+            start = pred
+        c = np.where(np.isnan(c), -np.inf, c)
+        order = np.argsort(-c, axis=1, kind="stable")
+        return order, np.take_along_axis(c, order, axis=1), np.asarray(start)
+
+    def _extend(self, side: _Side, forward: bool) -> None:
+        st = self.st
+        i = side.layer if forward else side.layer - 1  # the interval whose edges are added
+        new_layer = i + 1 if forward else i
+        K, n = st.n_rates, side.size
+        vt = st.value(i)
+        rest = self.Rsuf[i + 1] if forward else self.Rpre[i]
+        table = self.G if forward else self.F
+        budget = self.eps_tol * (1 + 1e-14)
+        parts: list[tuple[Any, ...]] = []
+        if n == 0:
+            self._finish_layer(side, new_layer, parts)
+            return
+        order, cs, start = self._sorted_edges(i, forward)
+        lam = self.lams[self.lead]
+        # edges with c >= thr can pass the lead-multiplier bound (thr loosened by a pad, so
+        # the prefilter never drops what the exact test below would keep)
+        thr = (self.incumbent - self.margin - self.pad) - side.value - lam * (self.eps - side.risk)
+        rows = cs[side.level]  # (n, K), decreasing along each row
+        lo = np.zeros(n, dtype=np.int64)
+        hi = np.full(n, K, dtype=np.int64)
+        for _ in range(int(np.ceil(np.log2(K + 1))) + 1):
+            active = lo < hi
+            if not active.any():
+                break
+            mid = (lo + hi) // 2
+            go = rows[np.arange(n), np.minimum(mid, K - 1)] >= thr
+            lo = np.where(active & go, mid + 1, lo)
+            hi = np.where(active & ~go, mid, hi)
+        counts = lo
+        self.pruned_bound += int(n * K - counts.sum())
+        ends = np.cumsum(counts)
+        chunk_id = ends // _BLOCK
+        for c_lo, c_hi in _runs(chunk_id):
+            self._check_limits(sum(p[0].size for p in parts))
+            cnt = counts[c_lo:c_hi]
+            src = np.repeat(np.arange(c_lo, c_hi), cnt)
+            first = np.cumsum(cnt) - cnt
+            rank = np.arange(src.size) - np.repeat(first, cnt)
+            m_lab = side.level[src]
+            kk = order[m_lab, rank]
+            m = start[m_lab, kk]  # edge start level
+            lev = st.dest[m, kk] if forward else m  # the new label's level
+            rsk = side.risk[src] + st.risk[m, kk]
+            feas = rsk + rest[lev] <= budget
+            self.pruned_feasibility += int(feas.size - feas.sum())
+            src, kk, m, lev, rsk = src[feas], kk[feas], m[feas], lev[feas], rsk[feas]
+            val = side.value[src] + vt[m, kk]
+            ub = self._ub(table, new_layer, lev, val, rsk)
+            good = ub + self.margin >= self.incumbent
+            self.pruned_bound += int(good.size - good.sum())
+            parts.append((lev[good], val[good], rsk[good], ub[good], src[good],
+                          kk[good].astype(self.choice_dtype)))
+            if sum(p[0].size for p in parts) > _COMPACT:  # bound the memory of a layer
+                self._check_limits(0)
+                parts = [self._compact(parts)]
+        self._finish_layer(side, new_layer, parts)
+        self.improve_incumbent(side, forward=forward)
+
+    # -- reconstruction ------------------------------------------------------------------
+    @staticmethod
+    def forward_path(side: _Side, index: int) -> list[int]:
+        """Rate indices of the prefix ending at label ``index`` of the current forward layer."""
+        ks: list[int] = []
+        for par, ch in zip(reversed(side.parents), reversed(side.choices), strict=True):
+            ks.append(int(ch[index]))
+            index = int(par[index])
+        return ks[::-1]
+
+    @staticmethod
+    def backward_path(side: _Side, index: int) -> list[int]:
+        """Rate indices of the suffix starting at label ``index`` of the current backward layer."""
+        ks: list[int] = []
+        for par, ch in zip(reversed(side.parents), reversed(side.choices), strict=True):
+            ks.append(int(ch[index]))
+            index = int(par[index])
+        return ks
+
+    def combine(self, fwd: _Side, bwd: _Side) -> tuple[float, int, int]:
+        """Best pair (forward label, backward label) at the same level within the budget."""
+        best, bf, bb = -np.inf, -1, -1
+        if fwd.size == 0 or bwd.size == 0:
+            return best, bf, bb
+        # both sides are sorted by (level, risk) with strictly increasing value per level
+        f_levels, f_start = np.unique(fwd.level, return_index=True)
+        f_end = np.append(f_start[1:], fwd.size)
+        b_levels, b_start = np.unique(bwd.level, return_index=True)
+        b_end = np.append(b_start[1:], bwd.size)
+        common, fi, bi = np.intersect1d(f_levels, b_levels, assume_unique=True, return_indices=True)
+        for a, b in zip(fi, bi, strict=True):
+            fs, fe, bs, be = f_start[a], f_end[a], b_start[b], b_end[b]
+            rb = bwd.risk[bs:be]
+            pos = np.searchsorted(rb, self.eps_tol - fwd.risk[fs:fe], side="right") - 1
+            ok = pos >= 0
+            if not ok.any():
+                continue
+            tot = np.where(ok, fwd.value[fs:fe] + bwd.value[bs:be][np.maximum(pos, 0)], -np.inf)
+            t = int(np.argmax(tot))
+            if tot[t] > best:
+                best, bf, bb = float(tot[t]), int(fs + t), int(bs + pos[t])
+        del common
+        return best, bf, bb
+
+
+def _dual(st: StageTables, eps: float, eps_tol: float, min_choice: NDArray[np.integer[Any]],
+          deadline: float) -> dict[str, Any]:
+    """Minimise the Lagrangian dual ``g(lam) = max_path [value - lam*(risk - eps)]`` exactly.
+
+    ``g`` is the upper envelope of one line per path; starting from the best unconstrained path
+    (risk above ``eps``) and the least-risk path (feasible), each step evaluates ``g`` by dynamic
+    programming at the intersection of the current two lines and keeps the new path on the
+    side of ``eps`` it falls; it stops when the new path lies on the intersection (or at the
+    deadline: every ``g`` evaluated is a valid bound).
+
+    Parameters
+    ----------
+    min_choice : (N_e, M) int ndarray
+        First edges of least-risk completions (from :meth:`StageTables.min_risk_backward`).
+    deadline : float
+        ``time.perf_counter()`` value after which no further step is started.
+
+    Returns
+    -------
+    dict
+        ``lam`` (multiplier of the smallest ``g``), ``bound`` (that ``g``, before the rounding
+        margin), ``incumbent`` (rate indices, value, risk of the best feasible path seen),
+        ``steps``, ``optimal`` (the unconstrained optimum is feasible), ``stopped``.
+    """
+    ks0, v0, r0 = st.lagrangian_path(0.0)
+    if r0 <= eps_tol:
+        return {"lam": 0.0, "bound": v0, "incumbent": (ks0, v0, r0), "steps": 1, "optimal": True,
+                "stopped": False}
+    choice = min_choice
+    ksm = np.empty(st.N_e, dtype=np.int64)
+    m = st.start
+    for i in range(st.N_e):
+        ksm[i] = choice[i, m]
+        m = int(st.dest[m, ksm[i]])
+    vm, rm, _ = st.path_totals(ksm)
+    inc = (ksm, vm, rm)
+    lo, hi = (v0, r0), (vm, rm)
+    bound, best_lam, steps, stopped = v0, 0.0, 1, False
+    for _ in range(200):
+        if lo[1] - hi[1] <= 0:
+            break
+        if time.perf_counter() > deadline:
+            stopped = True
+            break
+        lam = max(0.0, (lo[0] - hi[0]) / (lo[1] - hi[1]))
+        ks, v, r = st.lagrangian_path(lam)
+        steps += 1
+        g = v - lam * (r - eps)
+        if g < bound:
+            bound, best_lam = g, lam
+        if r <= eps_tol and v > inc[1]:
+            inc = (ks, v, r)
+        line = hi[0] - lam * (hi[1] - eps)
+        if g <= line + 1e-13 * max(1.0, abs(line)):
+            break
+        if r > eps:
+            lo = (v, r)
+        else:
+            hi = (v, r)
+    return {"lam": best_lam, "bound": bound, "incumbent": inc, "steps": steps, "optimal": False,
+            "stopped": stopped}
+
+
+def solve_exact(
+    problem: DistanceProblem,
+    n_e: int,
+    N_e: int,
+    *,
+    time_limit: float | None = None,
+    max_labels: int | None = None,
+    progress: bool | None = None,
+) -> Plan:
+    """Optimum of the discrete class without complete search. See :func:`optnav.solve_discrete`.
+
+    Parameters
+    ----------
+    problem : DistanceProblem
+    n_e, N_e : int
+        The class: rates ``j*h/n_e``, ``|j| <= n_e``, constant on ``N_e`` equal intervals.
+    time_limit : float, optional
+        Seconds; when exceeded the best plan found is returned as ``BRACKETED``. The limit is
+        checked between steps of the Lagrangian dual and between blocks of labels; the set-up
+        (stage tables, the least-risk programme and one Lagrangian programme, each
+        ``O(n_e^2 N_e^2)``) always runs, so very large classes can overrun it.
+    max_labels : int, optional
+        Cap on the labels held (default :data:`DEFAULT_MAX_LABELS`); when exceeded the plan is
+        ``BRACKETED``.
+    progress : bool, optional
+        Show a progress bar over the label layers (default: never).
+
+    Returns
+    -------
+    Plan
+        ``OPTIMAL`` with ``upper_bound == value``, or ``BRACKETED`` with a rigorous
+        ``upper_bound``. ``info`` holds label counts and the dual bound.
+
+    Raises
+    ------
+    InfeasibleError
+        When no profile of the class meets the budget, with the exact least risk of the class.
+    """
+    t0 = time.perf_counter()
+    n_e, N_e = check_class(n_e, N_e)
+    limit, label_cap = _check_options(time_limit, max_labels)
+    deadline = t0 + limit
+    st = build_stages(problem, n_e, N_e)
+    eps = problem.eps
+    eps_tol = eps * (1 + RISK_SLACK)
+    Rsuf, min_choice = st.min_risk_backward()
+    min_risk = float(Rsuf[0, st.start])
+    if not min_risk <= eps_tol:
+        raise InfeasibleError(eps, min_risk, f"rate profiles with n_e={n_e}, N_e={N_e}")
+    # levels no feasible profile visits (least risk to get there and to finish > eps) are
+    # left out of every Lagrangian programme: the bounds stay valid and get cheaper
+    Rpre = st.min_risk_forward()
+    st = st.restrict(Rpre + Rsuf <= eps_tol * (1 + 1e-12))
+    dual = _dual(st, eps, eps_tol, min_choice, deadline)
+    ks_inc, v_inc, _ = dual["incumbent"]
+    finite_values = np.where(st.admissible[None], st.patterns, 0.0)
+    value_scale = float(np.abs(finite_values).max(axis=(1, 2))[st.pattern].sum())
+    risk_scale = float(np.where(st.admissible, st.risk, 0.0).max()) * N_e
+    scale = max(1.0, value_scale + dual["lam"] * (eps + risk_scale))
+    info: dict[str, Any] = {
+        "candidates": (2 * n_e + 1) ** N_e,
+        "levels": st.n_levels,
+        "lambda": dual["lam"],
+        "dual_bound": dual["bound"] + BOUND_RTOL * scale,
+        "dual_steps": dual["steps"],
+        "min_risk": min_risk,
+    }
+    if dual["optimal"]:
+        info.update(labels=0, peak_labels=0)
+        return plan_from_rates(
+            problem, st.rates[ks_inc], method="exact", n_e=n_e, N_e=N_e,
+            seconds=time.perf_counter() - t0, claimed_value=v_inc, status=Status.OPTIMAL,
+            upper_bound=None, message="unconstrained optimum meets the budget", info=info,
+        )
+    if dual["stopped"] or time.perf_counter() > deadline:
+        info.update(labels=0, peak_labels=0, stopped="time limit")
+        seconds = time.perf_counter() - t0
+        return plan_from_rates(
+            problem, st.rates[ks_inc], method="exact", n_e=n_e, N_e=N_e, seconds=seconds,
+            claimed_value=v_inc, status=Status.BRACKETED, upper_bound=info["dual_bound"],
+            message=f"time limit reached after {seconds:.3g} s (in the Lagrangian dual); "
+            "best plan with the dual bound",
+            info=info,
+        )
+    lams = np.unique(np.asarray(LAMBDA_FACTORS) * dual["lam"])
+    search = _Search(st, eps, eps_tol, lams, dual["lam"], v_inc, scale, deadline, label_cap,
+                     progress, Rsuf, Rpre)
+    fwd = search.forward_start()
+    bwd = search.backward_start()
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=N_e, unit="layer", desc="exact", leave=False)
+    stopped = ""
+    try:
+        while fwd.layer < bwd.layer:
+            if fwd.size <= bwd.size:
+                search.extend_forward(fwd)
+            else:
+                search.extend_backward(bwd)
+            search.peak_labels = max(search.peak_labels, fwd.size + bwd.size)
+            if bar is not None:
+                bar.update(1)
+    except _Limit as exc:
+        stopped = str(exc)
+    finally:
+        if bar is not None:
+            bar.close()
+    ks_best = np.asarray(ks_inc, dtype=np.int64)
+    v_best = v_inc
+    if search.incumbent_path is not None:
+        ks_best = np.asarray(search.incumbent_path, dtype=np.int64)
+        v_best = search.incumbent
+    if not stopped:
+        best, bf, bb = search.combine(fwd, bwd)
+        if bf >= 0 and best > v_best:
+            ks_best = np.asarray(
+                search.forward_path(fwd, bf) + search.backward_path(bwd, bb), dtype=np.int64
+            )
+            v_best = best
+    info.update(
+        labels=search.labels_created,
+        peak_labels=search.peak_labels,
+        pruned_bound=search.pruned_bound,
+        pruned_dominance=search.pruned_dominance,
+        pruned_feasibility=search.pruned_feasibility,
+        incumbent_improvements=search.improvements,
+        meet_layer=fwd.layer,
+    )
+    v_chk, _, _ = st.path_totals(ks_best)
+    seconds = time.perf_counter() - t0
+    if stopped:
+        side_bounds = [dual["bound"]]
+        for side in (fwd, bwd):
+            side_bounds.append(max(v_best, float(side.bound.max()) if side.size else -np.inf))
+        upper = min(side_bounds) + BOUND_RTOL * scale
+        info["stopped"] = stopped
+        return plan_from_rates(
+            problem, st.rates[ks_best], method="exact", n_e=n_e, N_e=N_e, seconds=seconds,
+            claimed_value=v_chk, status=Status.BRACKETED, upper_bound=max(upper, v_chk),
+            iterations=search.labels_created,
+            message=f"{stopped} reached after {seconds:.3g} s; best plan with a rigorous bound",
+            info=info,
+        )
+    return plan_from_rates(
+        problem, st.rates[ks_best], method="exact", n_e=n_e, N_e=N_e, seconds=seconds,
+        claimed_value=v_chk, status=Status.OPTIMAL, upper_bound=None,
+        iterations=search.labels_created,
+        message=f"label search met at layer {fwd.layer}; {search.labels_created} labels",
+        info=info,
+    )

@@ -1,0 +1,413 @@
+"""Stage tables of the discrete class on its level lattice, and exact dynamic programmes over them.
+
+With the rate constant on each of the ``N_e`` intervals (length ``tau = T/N_e``) and equal to
+``j*h/n_e``, the distance at an interval boundary lies on the lattice
+
+    D_L = d0 + L * s,    s = (h / n_e) * tau,    |L| <= n_e * N_e.
+
+An interval's contribution to the objective (``P`` summed over its samples) and its exact risk
+depend only on the interval, the level ``L`` it starts from and the rate index ``j``. The
+discrete problem is thus a longest path with one resource (the risk) on a layered DAG whose
+layer ``i`` (boundary ``i*tau``) holds the levels, and whose edges are the admissible
+``(level, rate)`` pairs. This module builds those tables and runs the label-free dynamic
+programmes that the exact solver needs: Lagrangian longest paths (value minus ``lambda`` times
+risk) forward and backward, and shortest-risk paths forward and backward.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from optnav._types import FloatArray, IntArray
+from optnav.errors import ProblemTooLargeError
+from optnav.evaluate import piece_risk
+from optnav.problem import DistanceProblem
+from optnav.solvers.discrete.common import DISTANCE_SLACK, rate_grid, sample_layout
+
+ChoiceArray = NDArray[np.integer[Any]]
+
+__all__ = ["MAX_TABLE_ENTRIES", "LagrangianTable", "StageTables", "build_stages"]
+
+#: Largest number of (pattern, level, rate) value entries tabulated (8 bytes each); the
+#: Lagrangian tables and temporaries are a small multiple of ``levels x rates`` on top.
+MAX_TABLE_ENTRIES = 40_000_000
+
+
+@dataclasses.dataclass(frozen=True)
+class LagrangianTable:
+    """Dynamic-programme table of ``sum(value - lambda*risk)`` for several multipliers.
+
+    Attributes
+    ----------
+    score : (nl, N_e + 1, M) ndarray
+        Best Lagrangian score per multiplier, layer and level.
+    value, risk : (nl, N_e + 1, M) ndarray
+        Value and risk of the maximising partial path.
+    choice : (nl, N_e, M) int ndarray
+        Rate index of the first (backward table) or last (forward table) edge of that path.
+    """
+
+    score: FloatArray
+    value: FloatArray
+    risk: FloatArray
+    choice: ChoiceArray
+
+
+@dataclasses.dataclass(frozen=True)
+class StageTables:
+    """Per-edge data of the layered DAG of one discrete class.
+
+    Attributes
+    ----------
+    n_e, N_e : int
+        The class (rate resolution, number of intervals).
+    level_min : int
+        Lattice index ``L`` of level index 0 (levels are stored as ``m = L - level_min``).
+    distance : (M,) ndarray
+        ``D`` of each stored level, metres (all ``>= D1`` up to ``DISTANCE_SLACK``).
+    start : int
+        Level index of ``d0`` (``L = 0``).
+    rates : (K,) ndarray
+        The ``K = 2 n_e + 1`` rates ``j*h/n_e``, m/s; column ``k`` is ``j = k - n_e``.
+    admissible : (M, K) bool ndarray
+        Edge from level ``m`` with rate index ``k`` stays on stored levels (``D >= D1``) and
+        satisfies the problem's ``rate_bound``.
+    dest : (M, K) int ndarray
+        End level index ``m + k - n_e`` (clipped into range where inadmissible).
+    risk : (M, K) ndarray
+        Exact risk integral of the edge (``+inf`` where inadmissible).
+    patterns : (P, M, K) ndarray
+        Sum of ``P`` over the samples of an interval, for each distinct pattern of sample
+        offsets inside an interval (``-inf`` where inadmissible).
+    pattern : (N_e,) int ndarray
+        Offset pattern of each interval: interval ``i`` has value table ``patterns[pattern[i]]``.
+    risk0 : (M, K) ndarray
+        ``risk`` with 0 instead of ``+inf`` where inadmissible (for Lagrangian weights).
+    bands : tuple of slice, optional
+        Per layer, the levels the Lagrangian programmes consider (see :meth:`restrict`);
+        ``None``: every level reachable from ``d0``.
+    """
+
+    n_e: int
+    N_e: int
+    level_min: int
+    distance: FloatArray
+    start: int
+    rates: FloatArray
+    admissible: NDArray[np.bool_]
+    dest: IntArray
+    risk: FloatArray
+    patterns: FloatArray
+    pattern: IntArray
+    risk0: FloatArray = dataclasses.field(repr=False)
+    bands: tuple[slice, ...] | None = dataclasses.field(default=None, repr=False)
+
+    def value(self, i: int) -> FloatArray:
+        """Value table of interval ``i``, shape (M, K): sum of ``P`` over its samples."""
+        return self.patterns[self.pattern[i]]
+
+    @property
+    def n_levels(self) -> int:
+        """Number of stored levels ``M``."""
+        return int(self.distance.size)
+
+    @property
+    def n_rates(self) -> int:
+        """Number of rates ``K = 2 n_e + 1``."""
+        return int(self.rates.size)
+
+    def path_totals(self, ks: IntArray) -> tuple[float, float, bool]:
+        """Value, risk and admissibility of the path with rate indices ``ks`` (shape (N_e,))."""
+        m = self.start
+        v = r = 0.0
+        ok = True
+        for i, k in enumerate(ks):
+            ok = ok and bool(self.admissible[m, k])
+            v += float(self.patterns[self.pattern[i], m, k])
+            r += float(self.risk[m, k])
+            m = int(self.dest[m, k])
+        return v, r, ok
+
+    def lagrangian_weights(self, i: int, lams: FloatArray) -> FloatArray:
+        """Edge weights ``value - lambda*risk`` of interval ``i``, shape (nl, M, K), ``-inf`` where
+        inadmissible."""
+        return self.value(i)[None] - np.asarray(lams, dtype=float)[:, None, None] * self.risk0[None]
+
+    def band(self, layer: int) -> slice:
+        """The levels of ``layer`` the Lagrangian programmes consider: those reachable from
+        ``d0`` (``|L| <= n_e * layer``), within :attr:`bands` when set."""
+        reach = self.n_e * layer
+        lo, hi = max(0, self.start - reach), min(self.n_levels, self.start + reach + 1)
+        if self.bands is not None:
+            lo, hi = max(lo, self.bands[layer].start), min(hi, self.bands[layer].stop)
+        return slice(lo, max(lo, hi))
+
+    def restrict(self, useful: NDArray[np.bool_]) -> StageTables:
+        """A copy whose Lagrangian programmes only visit the levels marked useful.
+
+        Parameters
+        ----------
+        useful : (N_e + 1, M) bool ndarray
+            Levels some feasible path may visit (e.g. least risk to reach plus least risk to
+            finish within the budget). Each layer keeps the smallest slice covering its marks,
+            so the Lagrangian optimum over the restricted lattice still bounds every feasible
+            path (a relaxation that is at least as tight).
+        """
+        bands = []
+        for row in useful:
+            idx = np.flatnonzero(row)
+            bands.append(slice(int(idx[0]), int(idx[-1]) + 1) if idx.size else slice(0, 0))
+        return dataclasses.replace(self, bands=tuple(bands))
+
+    def pattern_weights(self, lams: FloatArray) -> list[FloatArray]:
+        """:meth:`lagrangian_weights` for each distinct sample pattern (intervals share them)."""
+        lam = np.asarray(lams, dtype=float)[:, None, None]
+        return [pat[None] - lam * self.risk0[None] for pat in self.patterns]
+
+    # -- label-free dynamic programmes -----------------------------------------------------
+    def lagrangian_backward(self, lams: FloatArray) -> LagrangianTable:
+        """Best ``sum(value - lams[l]*risk)`` from each level of each layer to the end.
+
+        Parameters
+        ----------
+        lams : (nl,) ndarray
+            Multipliers ``lambda >= 0``.
+
+        Returns
+        -------
+        LagrangianTable
+            ``score[l, i, m]`` (``-inf`` where no admissible completion exists), the value and
+            risk of the maximising completion, and its first rate index.
+        """
+        lams = np.asarray(lams, dtype=float)
+        M, N_e, nl = self.n_levels, self.N_e, lams.size
+        G = np.full((nl, N_e + 1, M), -np.inf)
+        Gv = np.zeros((nl, N_e + 1, M))
+        Gr = np.zeros((nl, N_e + 1, M))
+        choice = np.zeros((nl, N_e, M), dtype=np.int16)
+        G[:, N_e, :] = 0.0
+        rows = np.arange(M)[None, :]
+        lidx = np.arange(nl)[:, None]
+        weights = self.pattern_weights(lams)
+        for i in range(N_e - 1, -1, -1):
+            b = self.band(i)  # only levels reachable from d0 at layer i are ever queried
+            r = rows[:, b]
+            w = weights[self.pattern[i]][:, b] + G[:, i + 1, :][:, self.dest[b]]
+            ch = np.argmax(w, axis=2)
+            choice[:, i, b] = ch
+            G[:, i, b] = np.take_along_axis(w, ch[:, :, None], axis=2)[:, :, 0]
+            nxt = self.dest[r, ch]
+            Gv[:, i, b] = self.value(i)[r, ch] + Gv[:, i + 1, :][lidx, nxt]
+            Gr[:, i, b] = self.risk0[r, ch] + Gr[:, i + 1, :][lidx, nxt]
+        return LagrangianTable(score=G, value=Gv, risk=Gr, choice=choice)
+
+    @property
+    def predecessors(self) -> tuple[IntArray, NDArray[np.bool_]]:
+        """``pred[m, k]``: start level of the edge with rate index ``k`` ending at level ``m``, and
+        whether that edge exists and is admissible; both (M, K)."""
+        M, K = self.n_levels, self.n_rates
+        raw = np.arange(M)[:, None] - (np.arange(K)[None, :] - self.n_e)
+        inside = (raw >= 0) & (raw < M)
+        pred = np.clip(raw, 0, M - 1)
+        return pred, inside & self.admissible[pred, np.arange(K)[None, :]]
+
+    def lagrangian_forward(self, lams: FloatArray) -> LagrangianTable:
+        """Best ``sum(value - lams[l]*risk)`` from ``d0`` to each level of each layer.
+
+        Returns
+        -------
+        LagrangianTable
+            ``score[l, i, m]`` (``-inf`` where level ``m`` is unreachable at layer ``i``), the
+            value and risk of the maximising prefix, and the rate index of its last edge.
+        """
+        lams = np.asarray(lams, dtype=float)
+        M, N_e, nl = self.n_levels, self.N_e, lams.size
+        F = np.full((nl, N_e + 1, M), -np.inf)
+        Fv = np.zeros((nl, N_e + 1, M))
+        Fr = np.zeros((nl, N_e + 1, M))
+        choice = np.zeros((nl, N_e, M), dtype=np.int16)
+        F[:, 0, self.start] = 0.0
+        finite_risk = self.risk0
+        pred, valid = self.predecessors
+        kidx = np.broadcast_to(np.arange(self.n_rates)[None, :], pred.shape)
+        rows = np.arange(M)[None, :]
+        lidx = np.arange(nl)[:, None]
+        # weights by end level (nl, M, K), -inf where no admissible edge ends there
+        weights = [np.where(valid[None], w[:, pred, kidx], -np.inf) for w in self.pattern_weights(lams)]
+        for i in range(N_e):
+            b = self.band(i + 1)  # levels reachable at layer i + 1
+            cand = F[:, i, :][:, pred[b]] + weights[self.pattern[i]][:, b]
+            ch = np.argmax(cand, axis=2)
+            choice[:, i, b] = ch
+            F[:, i + 1, b] = np.take_along_axis(cand, ch[:, :, None], axis=2)[:, :, 0]
+            src = pred[rows[:, b], ch]
+            Fv[:, i + 1, b] = Fv[:, i, :][lidx, src] + self.value(i)[src, ch]
+            Fr[:, i + 1, b] = Fr[:, i, :][lidx, src] + finite_risk[src, ch]
+        return LagrangianTable(score=F, value=Fv, risk=Fr, choice=choice)
+
+    def backward_completion(self, table: LagrangianTable, li: int, layer: int, m: int) -> list[int]:
+        """Rate indices of the maximising completion of ``table`` (from :meth:`lagrangian_backward`)."""
+        ks = []
+        for i in range(layer, self.N_e):
+            k = int(table.choice[li, i, m])
+            ks.append(k)
+            m = int(self.dest[m, k])
+        return ks
+
+    def forward_completion(self, table: LagrangianTable, li: int, layer: int, m: int) -> list[int]:
+        """Rate indices of the maximising prefix of ``table`` (from :meth:`lagrangian_forward`)."""
+        ks = []
+        for i in range(layer - 1, -1, -1):
+            k = int(table.choice[li, i, m])
+            ks.append(k)
+            m -= k - self.n_e
+        return ks[::-1]
+
+    def lagrangian_path(self, lam: float) -> tuple[IntArray, float, float]:
+        """A path maximising ``sum(value - lam*risk)``: its rate indices, value and risk."""
+        M, N_e = self.n_levels, self.N_e
+        G = np.zeros(M)
+        choice = np.zeros((N_e, M), dtype=np.int16)
+        weights = [w[0] for w in self.pattern_weights(np.array([lam]))]
+        for i in range(N_e - 1, -1, -1):
+            b = self.band(i)
+            w = weights[self.pattern[i]][b] + G[self.dest[b]]
+            choice[i, b] = np.argmax(w, axis=1)
+            Gn = np.full(M, -np.inf)
+            Gn[b] = np.take_along_axis(w, choice[i, b][:, None], axis=1)[:, 0]
+            G = Gn
+        ks = np.empty(N_e, dtype=np.int64)
+        m = self.start
+        for i in range(N_e):
+            ks[i] = choice[i, m]
+            m = int(self.dest[m, ks[i]])
+        v, r, _ = self.path_totals(ks)
+        return ks, v, r
+
+    def min_risk_backward(self) -> tuple[FloatArray, ChoiceArray]:
+        """``R[i, m]``: smallest risk from level ``m`` at layer ``i`` to the end, and the argmin rates.
+
+        Returns
+        -------
+        R : (N_e + 1, M) ndarray
+            ``+inf`` where no admissible completion exists.
+        choice : (N_e, M) int ndarray
+            Rate index of a minimising first edge.
+        """
+        M, N_e = self.n_levels, self.N_e
+        R = np.full((N_e + 1, M), np.inf)
+        R[N_e] = 0.0
+        choice = np.zeros((N_e, M), dtype=np.int16)
+        for i in range(N_e - 1, -1, -1):
+            w = self.risk + R[i + 1][self.dest]
+            choice[i] = np.argmin(w, axis=1)
+            R[i] = w[np.arange(M), choice[i]]
+        return R, choice
+
+    def min_risk_forward(self) -> FloatArray:
+        """``R[i, m]``: smallest risk from ``d0`` to level ``m`` at layer ``i`` (``+inf``: unreachable).
+
+        Returns
+        -------
+        (N_e + 1, M) ndarray
+        """
+        M, N_e = self.n_levels, self.N_e
+        R = np.full((N_e + 1, M), np.inf)
+        R[0, self.start] = 0.0
+        pred, valid = self.predecessors
+        edge = np.where(valid, self.risk[pred, np.arange(self.n_rates)[None, :]], np.inf)
+        for i in range(N_e):
+            R[i + 1] = np.min(R[i][pred] + edge, axis=1)
+        return R
+
+
+def build_stages(problem: DistanceProblem, n_e: int, N_e: int) -> StageTables:
+    """Tabulate value, risk and admissibility of every (interval, level, rate) edge.
+
+    Uses the same sample layout as the complete search (:func:`._common.sample_layout`: a sample
+    on an interval boundary belongs to the interval that starts there) and the same ``D1``
+    slack, so that both methods search exactly the same class.
+
+    Parameters
+    ----------
+    problem : DistanceProblem
+    n_e, N_e : int
+        The class.
+
+    Returns
+    -------
+    StageTables
+    """
+    tau = problem.T / N_e
+    step = (problem.h / n_e) * tau
+    # Refuse oversized classes before allocating anything: the levels at or above D1 number
+    # n_e*N_e - L_low + 1 (up to rounding of L_low by one), each with 2*n_e + 1 rates.
+    # The dynamic programmes also hold (N_e + 1) x levels tables, so N_e >> n_e is bounded too.
+    top = n_e * N_e
+    below = (problem.D1 * (1 - DISTANCE_SLACK) - problem.d0) / step  # <= 0; -inf for huge d0
+    L_low = -top if not below > -top else math.ceil(below)
+    for what, count, shape in (
+        ("stage-table entries", (top - L_low) * (2 * n_e + 1), f"{2 * n_e + 1} rates"),
+        ("dynamic-programme entries", (top - L_low) * (N_e + 1), f"{N_e + 1} interval boundaries"),
+    ):
+        if count > MAX_TABLE_ENTRIES:
+            raise ProblemTooLargeError(
+                what, count, MAX_TABLE_ENTRIES,
+                f"the lattice has about {top - L_low + 1} levels x {shape}; "
+                "use a coarser class or the continuous solver",
+            )
+    L_all = np.arange(-n_e * N_e, n_e * N_e + 1)
+    D_all: FloatArray = np.asarray(problem.d0 + L_all * step, dtype=np.float64)
+    keep = D_all >= problem.D1 * (1 - DISTANCE_SLACK)
+    keep[L_all == 0] = True  # d0 >= D1 is validated; never lose the start to rounding
+    first = int(np.argmax(keep))  # levels above D1 form a contiguous top range
+    L = L_all[first:]
+    D = D_all[first:]
+    M = L.size
+    start = int(-L[0])
+    rates = rate_grid(problem, n_e)
+    K = rates.size
+    js = np.arange(K) - n_e
+    dest_raw = np.arange(M)[:, None] + js[None, :]
+    inside = (dest_raw >= 0) & (dest_raw < M)
+    dest = np.clip(dest_raw, 0, M - 1)
+    a = np.broadcast_to(D[:, None], (M, K))
+    b = np.where(inside, D[dest], a)
+    e = np.broadcast_to(rates[None, :], (M, K))
+    adm = inside.copy()
+    if problem.rate_bound is not None:
+        adm &= np.asarray(problem.rate_bound.admissible(a, b, e), dtype=bool).reshape(M, K)
+    risk = np.where(adm, piece_risk(problem, a, b, tau), np.inf)
+    seg, offset = sample_layout(problem, N_e)
+    keys: dict[bytes, int] = {}
+    pattern = np.empty(N_e, dtype=np.int64)
+    offsets: list[FloatArray] = []
+    for i in range(N_e):
+        off = offset[seg == i]
+        pattern[i] = keys.setdefault(off.tobytes(), len(keys))
+        if pattern[i] == len(offsets):
+            offsets.append(off)
+    entries = M * K * len(offsets)
+    if entries > MAX_TABLE_ENTRIES:
+        raise ProblemTooLargeError(
+            "stage-table entries", entries, MAX_TABLE_ENTRIES,
+            f"the lattice has {M} levels x {K} rates x {len(offsets)} sample patterns; "
+            "use a coarser class or the continuous solver",
+        )
+    patterns = np.zeros((len(offsets), M, K))
+    for p, off in enumerate(offsets):
+        for chunk in np.array_split(off, max(1, off.size * M * K // 2**22)):
+            if chunk.size:
+                pts = a[:, :, None] + e[:, :, None] * chunk[None, None, :]
+                patterns[p] += problem.reception(pts).sum(axis=2)
+    patterns = np.where(adm[None], patterns, -np.inf)
+    return StageTables(
+        n_e=n_e, N_e=N_e, level_min=int(L[0]), distance=D, start=start, rates=rates,
+        admissible=adm, dest=dest, risk=risk, patterns=patterns, pattern=pattern,
+        risk0=np.where(adm, risk, 0.0),
+    )
