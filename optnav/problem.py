@@ -21,6 +21,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from optnav._types import FloatArray
+from optnav._validate import real
 from optnav.errors import InvalidParameterError, ProblemTooLargeError
 from optnav.models import (
     Model,
@@ -55,15 +56,6 @@ class RateBound(Protocol):
     def admissible(self, a: ArrayLike, b: ArrayLike, e: ArrayLike) -> NDArray[np.bool_]:
         """Whether the constant rate ``e`` is admissible all along the piece from ``a`` to ``b``."""
         ...
-
-
-def _real(name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise InvalidParameterError(name, value, "must be a real number")
-    v = float(value)
-    if not math.isfinite(v):
-        raise InvalidParameterError(name, value, "must be finite")
-    return v
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True, eq=True)
@@ -113,7 +105,7 @@ class DistanceProblem:
     def __post_init__(self) -> None:
         set_ = object.__setattr__
         for name in ("d0", "T", "D1", "D2", "h", "eps"):
-            set_(self, name, _real(name, getattr(self, name)))
+            set_(self, name, real(name, getattr(self, name)))
         if isinstance(self.N, bool) or not isinstance(self.N, numbers.Integral):
             raise InvalidParameterError("N", self.N, "must be an integer")
         set_(self, "N", int(self.N))

@@ -1,4 +1,4 @@
-"""Reference values of the paper's instance (NOTES.md section 5)."""
+"""Reference values of the paper's instance at (n_e, N_e) = (5, 5): optimum, rates and feasible count."""
 
 import numpy as np
 

@@ -52,6 +52,7 @@ from numpy.typing import ArrayLike
 from scipy import special
 
 from optnav._types import FloatArray
+from optnav._validate import real
 from optnav.errors import InvalidParameterError
 from optnav.models.base import ReceptionModel, register_model
 
@@ -162,21 +163,6 @@ def _gamma_for_ber(ber: float, modulation: str) -> float:
     if modulation == "bpsk":
         return float(special.erfcinv(2.0 * ber)) ** 2
     return -2.0 * math.log(2.0 * ber)
-
-
-def _real(
-    name: str, value: Any, *, lo: float | None = None, hi: float | None = None, lo_open: bool = False
-) -> float:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise InvalidParameterError(name, value, "must be a real number")
-    v = float(value)
-    if not math.isfinite(v):
-        raise InvalidParameterError(name, value, "must be finite")
-    if lo is not None and (v <= lo if lo_open else v < lo):
-        raise InvalidParameterError(name, value, f"must be {'>' if lo_open else '>='} {lo:g}")
-    if hi is not None and v > hi:
-        raise InvalidParameterError(name, value, f"must be <= {hi:g}")
-    return v
 
 
 #: Modem classes (see :meth:`AcousticReception.preset` and docs/models.md). ``nominal_range``
@@ -348,14 +334,14 @@ class AcousticReception(ReceptionModel):
                     "cannot be combined with margin_db",
                     context=f"margin_db={margin_db!r}",
                 )
-            nominal = _real("reception.nominal_range", nominal_range, lo=0.0, lo_open=True)
+            nominal = real("reception.nominal_range", nominal_range, lo=0.0, lo_open=True)
         params.update({k: v for k, v in given.items() if v is not None})
-        self.frequency_khz = _real("reception.frequency_khz", params["frequency_khz"], lo=0.0, lo_open=True)
-        self.bandwidth_khz = _real("reception.bandwidth_khz", params["bandwidth_khz"], lo=0.0, lo_open=True)
-        self.source_level_db = _real("reception.source_level_db", params["source_level_db"])
-        self.spreading = _real("reception.spreading", params["spreading"], lo=1.0, hi=2.0)
-        self.shipping = _real("reception.shipping", params["shipping"], lo=0.0, hi=1.0)
-        self.wind_speed = _real("reception.wind_speed", params["wind_speed"], lo=0.0)
+        self.frequency_khz = real("reception.frequency_khz", params["frequency_khz"], lo=0.0, lo_open=True)
+        self.bandwidth_khz = real("reception.bandwidth_khz", params["bandwidth_khz"], lo=0.0, lo_open=True)
+        self.source_level_db = real("reception.source_level_db", params["source_level_db"])
+        self.spreading = real("reception.spreading", params["spreading"], lo=1.0, hi=2.0)
+        self.shipping = real("reception.shipping", params["shipping"], lo=0.0, hi=1.0)
+        self.wind_speed = real("reception.wind_speed", params["wind_speed"], lo=0.0)
         bits = params["packet_bits"]
         if isinstance(bits, bool) or not isinstance(bits, numbers.Integral) or bits < 1:
             raise InvalidParameterError("reception.packet_bits", bits, "must be an integer >= 1")
@@ -367,11 +353,11 @@ class AcousticReception(ReceptionModel):
         self.modulation: str = params["modulation"]
         rate = params["bit_rate_bps"]
         self.bit_rate_bps = (
-            None if rate is None else _real("reception.bit_rate_bps", rate, lo=0.0, lo_open=True)
+            None if rate is None else real("reception.bit_rate_bps", rate, lo=0.0, lo_open=True)
         )
-        self.margin_db = _real("reception.margin_db", params["margin_db"])
+        self.margin_db = real("reception.margin_db", params["margin_db"])
         thr = params["detection_threshold_db"]
-        self.detection_threshold_db = None if thr is None else _real("reception.detection_threshold_db", thr)
+        self.detection_threshold_db = None if thr is None else real("reception.detection_threshold_db", thr)
         if params["band_method"] not in BAND_METHODS:
             raise InvalidParameterError(
                 "reception.band_method", params["band_method"], f"must be one of {list(BAND_METHODS)}"
@@ -460,7 +446,7 @@ class AcousticReception(ReceptionModel):
     def required_snr_db(self, probability: float) -> float:
         """The SNR (dB, after the margin) at which the packet success probability equals
         ``probability`` (in (0, 1))."""
-        p = _real("probability", probability, lo=0.0, lo_open=True)
+        p = real("probability", probability, lo=0.0, lo_open=True)
         if p >= 1.0:
             raise InvalidParameterError("probability", probability, "must be < 1")
         ber = -math.expm1(math.log(p) / self.packet_bits)
