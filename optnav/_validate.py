@@ -8,7 +8,7 @@ from typing import Any
 
 from optnav.errors import InvalidParameterError
 
-__all__ = ["real", "real_vector"]
+__all__ = ["integer", "real", "real_vector"]
 
 
 def real(
@@ -64,3 +64,20 @@ def real_vector(name: str, value: Any, n: int, *, lo: float | None = None) -> tu
     if len(items) != n:
         raise InvalidParameterError(name, value, f"must have {n} components")
     return tuple(real(f"{name}[{i}]", x, lo=lo) for i, x in enumerate(items))
+
+
+def integer(name: str, value: Any, *, lo: int | None = None) -> int:
+    """``value`` as an ``int`` of at least ``lo``, or a typed error naming ``name``.
+
+    Raises
+    ------
+    InvalidParameterError
+        ``"<name> must be an integer"`` (``bool`` and ``1.5`` are refused) or
+        ``"... must be >= lo"``, with the value given.
+    """
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise InvalidParameterError(name, value, "must be an integer")
+    v = int(value)
+    if lo is not None and v < lo:
+        raise InvalidParameterError(name, value, f"must be >= {lo}")
+    return v
