@@ -9,6 +9,8 @@ a continuous trajectory optimisation with a certified global optimality gap.
 
 from __future__ import annotations
 
+from typing import Any
+
 from optnav.errors import (
     InfeasibleError,
     InvalidParameterError,
@@ -50,9 +52,19 @@ from optnav.solvers import (
     solve_continuous,
     solve_discrete,
 )
-from optnav.studies import convergence_study, sweep
 
 __version__ = "0.1.0"
+
+#: Names whose modules import pandas or Dask: loaded on first use, so ``import optnav`` stays light.
+_LAZY = {"convergence_study": "optnav.studies.convergence", "sweep": "optnav.studies.sweeps"}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'optnav' has no attribute {name!r}")
 
 __all__ = [
     "AUV",
