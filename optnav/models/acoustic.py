@@ -49,7 +49,6 @@ from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy import special
 
 from optnav._types import FloatArray
 from optnav._validate import real
@@ -145,6 +144,8 @@ def bit_error_rate(gamma: ArrayLike, modulation: str = "bpsk") -> FloatArray:
     """
     g = np.maximum(np.asarray(gamma, dtype=np.float64), 0.0)
     if modulation == "bpsk":
+        from scipy import special  # imported on first use: import optnav stays light
+
         return 0.5 * special.erfc(np.sqrt(g))
     if modulation == "bfsk":
         return 0.5 * np.exp(-0.5 * g)
@@ -161,6 +162,8 @@ def _dber_dgamma(gamma: FloatArray, modulation: str) -> FloatArray:
 def _gamma_for_ber(ber: float, modulation: str) -> float:
     """Inverse of :func:`bit_error_rate`: the ``Eb/N0`` (linear) giving ``ber``."""
     if modulation == "bpsk":
+        from scipy import special
+
         return float(special.erfcinv(2.0 * ber)) ** 2
     return -2.0 * math.log(2.0 * ber)
 

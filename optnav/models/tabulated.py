@@ -34,7 +34,6 @@ from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy.interpolate import PchipInterpolator
 
 from optnav._types import FloatArray
 from optnav.errors import InvalidParameterError
@@ -50,7 +49,7 @@ _WEIGHT_COLUMNS = ("weight", "n", "trials", "count")
 
 
 def isotonic_nonincreasing(values: ArrayLike, weights: ArrayLike | None = None) -> FloatArray:
-    """Weighted least-squares non-increasing fit (pool-adjacent-violators), O(n).
+    """Weighted least-squares non-increasing fit (:func:`scipy.optimize.isotonic_regression`).
 
     Parameters
     ----------
@@ -64,23 +63,11 @@ def isotonic_nonincreasing(values: ArrayLike, weights: ArrayLike | None = None) 
     (n,) ndarray
         The non-increasing sequence minimising ``sum w_i (y_i - f_i)^2``.
     """
+    from scipy.optimize import isotonic_regression  # imported on first use: import optnav stays light
+
     y = np.asarray(values, dtype=np.float64)
-    w = np.ones_like(y) if weights is None else np.asarray(weights, dtype=np.float64)
-    means: list[float] = []
-    wsum: list[float] = []
-    counts: list[int] = []
-    for yi, wi in zip(y, w, strict=True):
-        means.append(float(yi))
-        wsum.append(float(wi))
-        counts.append(1)
-        # Non-increasing: a block may not be below its successor.
-        while len(means) > 1 and means[-2] < means[-1]:
-            w2 = wsum[-2] + wsum[-1]
-            m = (means[-2] * wsum[-2] + means[-1] * wsum[-1]) / w2
-            c = counts[-2] + counts[-1]
-            del means[-1], wsum[-1], counts[-1]
-            means[-1], wsum[-1], counts[-1] = m, w2, c
-    return np.repeat(np.asarray(means), counts)
+    w = None if weights is None else np.asarray(weights, dtype=np.float64)
+    return np.asarray(isotonic_regression(y, weights=w, increasing=False).x, dtype=np.float64)
 
 
 def _column(header: list[str], names: Sequence[str]) -> int | None:
@@ -253,6 +240,8 @@ class _TableMixin:
                 f"{role}.distance", distance, "has ranges too close together to interpolate (slopes overflow)"
             )
         try:
+            from scipy.interpolate import PchipInterpolator
+
             self._pchip = PchipInterpolator(xs, fitted, extrapolate=False)
         except ValueError as exc:  # pragma: no cover - scipy's own checks, after ours
             raise InvalidParameterError(
