@@ -45,8 +45,20 @@ class InvalidParameterError(OptnavError, ValueError):
         self.value = value
         self.reason = reason
         shown = value if not isinstance(value, float) else float(value)
-        msg = f"{parameter} {reason}, got {parameter}={shown!r}"
-        super().__init__(msg + (f", {context}" if context else ""))
+        msg = f"{_short(parameter)} {reason}, got {_short(parameter)}={_short(repr(shown))}"
+        super().__init__(msg + (f", {_short(context)}" if context else ""))
+
+
+#: Longest echo of a user value in a message (a 200 KB table must not fill a terminal).
+MAX_ECHO = 200
+
+
+def _short(text: str, limit: int = MAX_ECHO) -> str:
+    """``text`` cut to ``limit`` characters, saying how much was left out."""
+    text = str(text)
+    if len(text) <= limit:
+        return text
+    return f"{text[: limit - 40]}... [{len(text) - limit + 40} more characters]"
 
 
 def _approx(count: int | float) -> str:

@@ -119,7 +119,10 @@ class Plan:
         ndarray
             Same shape as ``t``, metres.
         """
-        tt = np.asarray(t, dtype=float)
+        try:
+            tt = np.asarray(t, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise InvalidParameterError("t", t, "must be finite times in [0, T]") from exc
         T = self.problem.T
         if not np.all(np.isfinite(tt)) or np.any(tt < -1e-9 * T) or np.any(tt > T * (1 + 1e-9)):
             raise InvalidParameterError("t", t, "must be finite times in [0, T]", context=f"T={T!r}")
