@@ -2,7 +2,7 @@
 
 Each benchmark module (``discrete``, ``continuous``, ``simulation``, ``convergence``, ...)
 exposes ``run(out: Path, quick: bool) -> list[dict] | DataFrame`` and a command line
-``python benchmarks/<name>.py [--quick] [--out DIR]``. ``python -m benchmarks`` (or
+``python -m benchmarks.<name> [--quick] [--out DIR]``. ``python -m benchmarks`` (or
 ``optnav bench``) runs them together; see :mod:`benchmarks.__main__`.
 
 This module holds the helpers the scripts share: the machine and version record every result

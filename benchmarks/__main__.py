@@ -11,7 +11,7 @@ tables), with a progress bar, writing everything into ``--out DIR``:
 
 Interface with the benchmark modules: each exposes ``run(out: Path, quick: bool)`` returning a
 list of dicts or a DataFrame. A module without ``run`` is run as a script
-(``python benchmarks/<name>.py --quick|--full --out DIR``); a module that does not exist yet is
+(``python -m benchmarks.<name> --quick|--full --out DIR``); a name without a module is
 skipped, loudly (a warning on stderr and status ``missing`` in ``harness.csv``).
 
 ``benchmarks/README.md``: with ``--full`` (or ``--update-readme``) the harness rewrites, for
@@ -33,10 +33,7 @@ import sys
 import time
 import traceback
 from pathlib import Path
-from typing import Any
-
-if __package__ in (None, ""):  # pragma: no cover - run as a file
-    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+from typing import Any, NoReturn
 
 from benchmarks import (
     BENCHMARKS,
@@ -78,7 +75,7 @@ def run_one(name: str, out: Path, quick: bool) -> dict[str, Any]:
                            "message": ""}
     path = HERE / f"{name}.py"
     if importlib.util.find_spec(f"benchmarks.{name}") is None or not path.exists():
-        row["message"] = f"benchmarks/{name}.py does not exist yet"
+        row["message"] = f"benchmarks/{name}.py does not exist"
         print(f"benchmarks: SKIPPED {name}: {row['message']}", file=sys.stderr)
         return row
     before = {p.name for p in out.glob("*.png")}
@@ -92,8 +89,9 @@ def run_one(name: str, out: Path, quick: bool) -> dict[str, Any]:
             row["_rows"] = rows
         else:
             row["how"] = "script"
-            cmd = [sys.executable, str(path), "--quick" if quick else "--full", "--out", str(out)]
-            proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+            cmd = [sys.executable, "-m", f"benchmarks.{name}", "--quick" if quick else "--full",
+                   "--out", str(out.resolve())]
+            proc = subprocess.run(cmd, capture_output=True, text=True, check=False, cwd=HERE.parent)
             if proc.returncode != 0:
                 tail = (proc.stderr or proc.stdout).strip().splitlines()[-3:]
                 raise RuntimeError(f"exit code {proc.returncode}: " + " | ".join(tail))
@@ -207,9 +205,16 @@ def _readme_only(names: tuple[str, ...], out: Path, readme: Path = README) -> in
     return 0
 
 
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line on stderr (exit code 2), as optnav's CLI."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
 def main(argv: list[str] | None = None) -> int:
     """Command line of the harness; returns 0 when every benchmark that exists succeeded."""
-    parser = argparse.ArgumentParser(prog="python -m benchmarks", description=__doc__.splitlines()[0])
+    parser = _Parser(prog="python -m benchmarks", description=(__doc__ or "").splitlines()[0])
     size = parser.add_mutually_exclusive_group()
     size.add_argument("--quick", action="store_true", help="small sizes, seconds (default)")
     size.add_argument("--full", action="store_true", help="the published tables (minutes)")

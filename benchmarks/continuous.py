@@ -9,7 +9,9 @@ Instance: the paper's window (d0 = 50 m, T = 50 s, eps = 0.95, P = 1/(1.2+d), C 
                     straight lines, risk by the trapezoid rule with ``inv_pos`` (conservative
                     for convex C), P linearised, re-solved until the value stalls;
 ``casadi-ipopt``    CasADi Opti + IPOPT on the exact N+1 reduction with the closed-form tent risk
-                    (NOTES section 6: its best formulation), a local optimum without a bound;
+                    (its best formulation: N+1 variables, smooth closed-form constraints,
+                    derivatives by CasADi's automatic differentiation), a local optimum
+                    without a bound;
 ``scipy-slsqp``     SLSQP on the same reduction (dense; small N only).
 
 Every answer is re-evaluated by optnav's independent evaluator (value, exact risk along the
@@ -25,7 +27,7 @@ holds); ``cpu_seconds`` is the process CPU time, fairer than wall time on a shar
 ``continuous_fit.json`` (fitted time exponent of optnav from 1e3 up), ``continuous.md`` and
 ``continuous_time.png`` (log-log time against N, all methods).
 
-Usage: ``python benchmarks/continuous.py [--quick | --full] [--out DIR]``.
+Usage: ``python -m benchmarks.continuous [--quick | --full] [--out DIR]``.
 """
 
 from __future__ import annotations
@@ -39,12 +41,10 @@ import time
 from pathlib import Path
 from typing import Any
 
-if __package__ in (None, ""):  # run as a script: make the benchmarks package importable
-    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-
 import numpy as np
 
 from benchmarks import json_clean, markdown_table, write_rows
+from optnav._types import FloatArray
 
 DEFAULT_OUT = Path(__file__).resolve().parent / "results" / "continuous"
 
@@ -65,7 +65,7 @@ def _peak_rss_mib() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def _evaluate(problem: Any, x: np.ndarray) -> tuple[float, bool, float]:
+def _evaluate(problem: Any, x: FloatArray) -> tuple[float, bool, float]:
     """Value, feasibility and risk of samples joined by their tents (the best path through them)."""
     from optnav.solvers.continuous.reduction import rate_limit, total_risk
 
@@ -146,20 +146,20 @@ def _slsqp(problem: Any, quick: bool) -> dict[str, Any]:
     p = problem
     N, r = p.N, p.h * p.delta
 
-    def full(y: np.ndarray) -> np.ndarray:
+    def full(y: FloatArray) -> FloatArray:
         return np.concatenate([[p.d0], y])
 
-    def f(y: np.ndarray) -> float:
+    def f(y: FloatArray) -> float:
         return -float(np.sum(p.reception(y)))
 
-    def fg(y: np.ndarray) -> np.ndarray:
+    def fg(y: FloatArray) -> FloatArray:
         return -p.reception.derivative(y)
 
-    def risk_c(y: np.ndarray) -> float:
+    def risk_c(y: FloatArray) -> float:
         x = full(y)
         return p.eps - float(np.sum(tent_risk(p, x[:-1], x[1:])))
 
-    def risk_g(y: np.ndarray) -> np.ndarray:
+    def risk_g(y: FloatArray) -> FloatArray:
         x = full(y)
         ga, gb = tent_risk_gradient(p, x[:-1], x[1:])
         g = -gb.copy()
@@ -192,7 +192,7 @@ def _worker(method: str, N: int, quick: bool, queue: Any) -> None:
         if method.startswith("optnav"):
             backend = "newton" if method == "optnav-newton" else "cvxpy"
             iters = 200 if backend == "newton" else (10 if quick else 60)
-            plan = optnav.solve_continuous(p, tol=tol, backend=backend, max_iterations=iters)
+            plan = optnav.solve(p, method="continuous", tol=tol, backend=backend, max_iterations=iters)
             seconds = time.perf_counter() - t0
             plan.verify()
             row.update(seconds=seconds, value=plan.value, upper_bound=plan.upper_bound,

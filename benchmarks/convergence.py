@@ -15,7 +15,7 @@ Writes ``convergence.csv/.json`` (every cell), ``convergence_rates.csv/.json`` (
 log-log slopes), ``convergence.md`` (Markdown tables) and per instance
 ``convergence_<instance>_loglog.png`` and ``..._heatmap.png`` into ``--out``.
 
-Usage: ``python benchmarks/convergence.py [--quick | --full] [--out DIR] [--time-limit S]``.
+Usage: ``python -m benchmarks.convergence [--quick | --full] [--out DIR] [--time-limit S]``.
 """
 
 from __future__ import annotations
@@ -25,9 +25,6 @@ import sys
 import time
 from pathlib import Path
 from typing import Any
-
-if __package__ in (None, ""):  # run as a script: make the benchmarks package importable
-    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import pandas as pd
 
@@ -59,7 +56,8 @@ def run(
     quick : bool
         Small grid (n_e in 1, 2, 4; N_e in 1, 2, 5) for CI; else the full grid.
     time_limit : float, optional
-        Seconds per cell for the exact solver (default 2 quick, 20 full).
+        Seconds per cell for the exact solver (default 20). Quick mode sets no time limit
+        (only the solver's label cap), so its cells do not depend on the machine's speed.
     progress : bool
         Progress bars over the cells.
     instances : tuple of str, optional
@@ -68,12 +66,12 @@ def run(
     Returns
     -------
     DataFrame
-        Every cell of every instance (columns of ``optnav.convergence.CELL_COLUMNS``).
+        Every cell of every instance (columns of ``optnav.studies.convergence.CELL_COLUMNS``).
     """
     from optnav.plotting.convergence import save_convergence_figures
 
     grid = QUICK_GRID if quick else FULL_GRID
-    limit = time_limit if time_limit is not None else (2.0 if quick else 20.0)
+    limit = time_limit if time_limit is not None else (None if quick else 20.0)
     names = instances or tuple(INSTANCES)
     tables: list[pd.DataFrame] = []
     continuous: dict[str, Any] = {}

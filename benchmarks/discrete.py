@@ -2,9 +2,9 @@
 
 Both methods solve the same class (rates ``j*h/n_e`` on ``N_e`` intervals, eqs. 11-14 of the
 paper) in the same process; complete search (``brute``) only where it fits (at most
-``--brute-max`` candidate profiles), the exact solver everywhere, with a time limit beyond
-which it returns a bracketed plan. Times are medians of repeats; speed-ups are ratios of
-medians measured in the same run.
+``--brute-max`` candidate profiles), the exact solver everywhere, with a time limit beyond which it
+returns a bracketed plan (``--full`` only: ``--quick`` has no time limit). Times are medians
+of repeats; speed-ups are ratios of medians measured in the same run.
 
 Instances (changes to the paper's window): ``paper`` (d0 = 50 m, eps = 0.95: the budget
 binds), ``d1_binds`` (d0 = 20 m, eps = 6: the profile runs down to D1) and ``d2_matters``
@@ -16,7 +16,7 @@ candidates, method, seconds, value, status, upper_bound, gap, labels, repeats``)
 ``discrete_ratios.csv/.json`` (brute/exact per size), ``discrete.md`` (the tables) and
 ``discrete_time.png`` (time against ``(2 n_e + 1) ** N_e``, log-log).
 
-Usage: ``python benchmarks/discrete.py [--quick | --full] [--out DIR] [--time-limit S]``.
+Usage: ``python -m benchmarks.discrete [--quick | --full] [--out DIR] [--time-limit S]``.
 """
 
 from __future__ import annotations
@@ -28,9 +28,6 @@ import sys
 import time
 from pathlib import Path
 from typing import Any
-
-if __package__ in (None, ""):  # run as a script: make the benchmarks package importable
-    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import pandas as pd
 
@@ -84,7 +81,7 @@ def _row(instance: str, n_e: int, N_e: int, method: str, seconds: float, result:
     plan: optnav.Plan = result
     plan.verify()  # every plan the benchmark reports passed the independent evaluator
     row.update(value=plan.value, status=str(plan.status), upper_bound=plan.upper_bound,
-               gap=plan.gap, labels=int(plan.info.get("labels", 0)) if method == "exact" else 0,
+               gap=plan.gap, labels=int(plan.info.get("labels", 0)),
                min_risk=math.nan)
     return row
 
@@ -113,7 +110,9 @@ def run(
     quick : bool
         A few small sizes on the paper's window (seconds, for CI), else the full grid.
     time_limit : float, optional
-        Seconds for each exact solve (default 60, quick 10): beyond it the plan is bracketed.
+        Seconds for each exact solve (default 60): beyond it the plan is bracketed. Quick mode
+        sets no time limit (only the solver's label cap), so its results do not depend on the
+        machine's speed.
     brute_max : int, optional
         Largest class searched completely (default 2e6 candidates, quick 1e4).
     instances : tuple of str, optional
@@ -126,7 +125,7 @@ def run(
     """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    limit = time_limit if time_limit is not None else (10.0 if quick else 60.0)
+    limit = time_limit if time_limit is not None else (None if quick else 60.0)
     bmax = brute_max if brute_max is not None else (10**4 if quick else 2 * 10**6)
     names = instances or (("paper",) if quick else tuple(INSTANCES))
     both = QUICK_BOTH if quick else FULL_BOTH
@@ -140,7 +139,7 @@ def run(
             count = (2 * n_e + 1) ** N_e
 
             def exact(n_e: int = n_e, N_e: int = N_e, p: optnav.DistanceProblem = problem) -> optnav.Plan:
-                return optnav.solve_discrete(p, n_e, N_e, method="exact", time_limit=limit)
+                return optnav.solve(p, method="exact", n_e=n_e, N_e=N_e, time_limit=limit)
 
             first, _ = _timed(exact, 1)  # also warms caches
             reps = _repeats(first, quick)
@@ -150,7 +149,7 @@ def run(
 
                 def brute(n_e: int = n_e, N_e: int = N_e,
                           p: optnav.DistanceProblem = problem) -> optnav.Plan:
-                    return optnav.solve_discrete(p, n_e, N_e, method="brute", max_candidates=bmax)
+                    return optnav.solve(p, method="brute", n_e=n_e, N_e=N_e, max_candidates=bmax)
 
                 first, _ = _timed(brute, 1)
                 reps = _repeats(first, quick)
@@ -195,6 +194,10 @@ def ratio_table(frame: pd.DataFrame) -> pd.DataFrame:
     return out.reset_index()
 
 
+def _seconds(limit: float | None) -> str:
+    return "none (label cap only)" if limit is None else f"{limit:g} s"
+
+
 def markdown(frame: pd.DataFrame, ratios: pd.DataFrame, meta: dict[str, Any]) -> str:
     """The benchmark's tables as Markdown (also the README block)."""
     ex = frame[frame.method == "exact"]
@@ -207,7 +210,7 @@ def markdown(frame: pd.DataFrame, ratios: pd.DataFrame, meta: dict[str, Any]) ->
     alone = alone.assign(candidates=[f"{float(c):.3g}" for c in alone.candidates],
                          seconds=[f"{x:.4g}" for x in alone.seconds])
     text = [
-        f"_`python benchmarks/discrete.py {mode}`: exact time limit {meta['time_limit']:g} s, "
+        f"_`python -m benchmarks.discrete {mode}`: exact time limit {_seconds(meta['time_limit'])}, "
         f"complete search up to {meta['brute_max']:.3g} candidates; medians of repeats in one "
         f"process._", "",
         "Complete search (brute) against the exact solver, same classes, same run:", "",

@@ -21,7 +21,7 @@ Writes ``fuzz.csv`` (one row per outcome class), ``fuzz.json`` (counts, defects 
 the environment) and ``fuzz.png`` (the counts) into ``--out`` (default
 ``benchmarks/results/fuzz``). ``--quick`` runs 200 cases (seconds), ``--full`` 10,000.
 
-Usage: ``python benchmarks/fuzz.py [--quick | --full] [--cases N] [--seed S] [--out DIR]``.
+Usage: ``python -m benchmarks.fuzz [--quick | --full] [--cases N] [--seed S] [--out DIR]``.
 """
 
 from __future__ import annotations
@@ -39,12 +39,10 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-if __package__ in (None, ""):  # run as a script: make the benchmarks package importable
-    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-
 import numpy as np
 
 import optnav
+from optnav._types import FloatArray
 from optnav.errors import InfeasibleError, OptnavError
 
 DEFAULT_OUT = Path(__file__).resolve().parent / "results" / "fuzz"
@@ -59,6 +57,8 @@ TIME_LIMIT = 20.0
 NOTABLE = ("typed_error:VerificationError", "typed_error:SolverError")
 #: Complete search refuses larger classes (ProblemTooLargeError) to keep the campaign bounded.
 BRUTE_MAX = 200_000
+#: The discrete method cross-checking the continuous ones in --quick mode (complete search).
+CROSS_CHECK = "brute"
 DEFECTS = ("untyped_error", "violation", "timeout", "disagreement", "infeasible_inconsistent")
 
 BAD_REALS: tuple[Any, ...] = (math.nan, math.inf, -math.inf, -1.0, 0.0, "1.0", None, 1e308)
@@ -71,12 +71,18 @@ class CaseTimeout(BaseException):
 
 
 @contextlib.contextmanager
-def time_limit(seconds: float) -> Iterator[None]:
-    """Raise :class:`CaseTimeout` in the main thread after ``seconds`` (SIGALRM; Unix)."""
+def time_limit(seconds: float | None) -> Iterator[None]:
+    """Raise :class:`CaseTimeout` in the main thread after ``seconds`` (SIGALRM; Unix).
+
+    ``None`` sets no alarm (the block's outcome then never depends on the machine's speed).
+    """
 
     def handler(signum: int, frame: Any) -> None:
         raise CaseTimeout(f"over {seconds:g} s")
 
+    if seconds is None:
+        yield
+        return
     if threading.current_thread() is not threading.main_thread() or not hasattr(signal, "SIGALRM"):
         yield  # signals only reach the main thread (and not on Windows): no limit there
         return
@@ -91,7 +97,7 @@ def time_limit(seconds: float) -> Iterator[None]:
 
 # -- cases ------------------------------------------------------------------------------------
 def _logistic(mid: float, width: float) -> Any:
-    def p(d: np.ndarray) -> np.ndarray:
+    def p(d: FloatArray) -> FloatArray:
         return 1.0 / (1.0 + np.exp(np.clip((np.asarray(d) - mid) / width, -700, 700)))
 
     return p
@@ -220,22 +226,47 @@ def mutate(case: dict[str, Any], rng: np.random.Generator) -> None:
 
 
 # -- running ----------------------------------------------------------------------------------
-def _methods() -> list[str]:
-    names = [m for m in ("brute", "exact") if m in optnav.DISCRETE_METHODS]
-    if getattr(optnav, "solve_continuous", None) is not None:
-        names.append("continuous")
-    return names
+def _methods(family: str | None = None) -> list[str]:
+    """Registered methods (of ``family`` if given), the discrete family first."""
+    names = [m for m, e in optnav.METHODS.items() if e.family == "discrete"]
+    names += [m for m, e in optnav.METHODS.items() if e.family != "discrete"]
+    return [m for m in names if family is None or optnav.METHODS[m].family == family]
 
 
-def _solve(problem: Any, method: str, case: dict[str, Any], limit: float) -> Any:
-    if method == "continuous":
-        return optnav.solve_continuous(problem, tol=1e-4)  # type: ignore[attr-defined]
-    options: dict[str, Any] = {}
-    if method == "exact":
+def _is_discrete(method: str) -> bool:
+    entry = optnav.METHODS.get(method)
+    return entry is not None and entry.family == "discrete"
+
+
+def solve_options(
+    method: str, case: dict[str, Any], limit: float | None, max_labels: int | None = None
+) -> dict[str, Any]:
+    """The options ``optnav.solve`` gets for ``method`` on ``case``.
+
+    Discrete methods get the case's class ``(n_e, N_e)``, a third of the per-call ``limit`` as
+    their own ``time_limit`` (so they bracket well before the hang alarm), ``max_labels`` and
+    :data:`BRUTE_MAX` as ``max_candidates`` where they accept them; continuous methods get
+    ``tol=1e-4``. An unregistered method gets none: ``optnav.solve`` refuses it by name.
+    """
+    entry = optnav.METHODS.get(method)
+    if entry is None:
+        return {}
+    if entry.family != "discrete":
+        return {"tol": 1e-4}
+    options: dict[str, Any] = {"n_e": case["n_e"], "N_e": case["N_e"]}
+    if limit is not None and "time_limit" in entry.options:
         options["time_limit"] = limit / 3.0
-    elif method == "brute":
+    if max_labels is not None and "max_labels" in entry.options:
+        options["max_labels"] = max_labels
+    if "max_candidates" in entry.options:
         options["max_candidates"] = BRUTE_MAX
-    return optnav.solve_discrete(problem, case["n_e"], case["N_e"], method=method, **options)
+    return options
+
+
+def _solve(
+    problem: Any, method: str, case: dict[str, Any], limit: float | None, max_labels: int | None
+) -> Any:
+    return optnav.solve(problem, method=method, **solve_options(method, case, limit, max_labels))
 
 
 def _brief(exc: BaseException) -> str:
@@ -244,73 +275,116 @@ def _brief(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {str(exc)[:300]}{where}"
 
 
-def run_case(
-    case: dict[str, Any],
-    *,
-    limit: float = TIME_LIMIT,
-    recheck: bool = True,
-    methods: list[str] | None = None,
-) -> list[dict[str, Any]]:
-    """Run every solver (or ``methods``) on one case; one outcome record per solver call (or
-    one for construction), plus cross-check records."""
-    out: list[dict[str, Any]] = []
+def _build(case: dict[str, Any], limit: float | None) -> tuple[Any, dict[str, Any] | None]:
+    """The case's problem through the data path, or ``(None, record)`` when building fails."""
     try:
         with time_limit(limit):
             fields = dict(case["fields"])
             fields["reception"] = build_model("reception", case["reception"])
             fields["risk"] = build_model("risk", case["risk"])
-            problem = optnav.DistanceProblem.from_dict(fields)  # the data path (TOML, JSON)
+            return optnav.DistanceProblem.from_dict(fields), None  # the data path (TOML, JSON)
     except CaseTimeout as exc:
-        return [{"stage": "build", "outcome": "timeout", "detail": str(exc)}]
+        return None, {"stage": "build", "outcome": "timeout", "detail": str(exc)}
     except OptnavError as exc:
-        return [{"stage": "build", "outcome": f"typed_error:{type(exc).__name__}", "detail": str(exc)[:200]}]
+        return None, {"stage": "build", "outcome": f"typed_error:{type(exc).__name__}",
+                      "detail": str(exc)[:200]}
     except Exception as exc:  # a defect: recorded, not raised
-        return [{"stage": "build", "outcome": f"untyped_error:{type(exc).__name__}", "detail": _brief(exc)}]
+        return None, {"stage": "build", "outcome": f"untyped_error:{type(exc).__name__}",
+                      "detail": _brief(exc)}
+
+
+def _run_method(
+    problem: Any, method: str, case: dict[str, Any], limit: float | None, max_labels: int | None,
+    recheck: bool,
+) -> tuple[dict[str, Any], Any]:
+    """One solver call classified: its outcome record and the plan (``None`` unless valid)."""
+    rec: dict[str, Any] = {"stage": method}
+    plan = None
+    t0 = time.perf_counter()
+    try:
+        with time_limit(limit):
+            plan = _solve(problem, method, case, limit, max_labels)
+            try:
+                plan.verify()
+                ev = plan.evaluate()
+                ok = ev.feasible and plan.risk <= problem.eps * (1 + 1e-9) + 1e-12
+            except OptnavError as exc:
+                ok, rec["detail"] = False, str(exc)[:300]
+        rec["outcome"] = "plan" if ok else "violation"
+        plan = plan if ok else None
+    except CaseTimeout as exc:
+        rec.update(outcome="timeout", detail=str(exc))
+    except InfeasibleError as exc:
+        rec.update(outcome="typed_error:InfeasibleError", detail=str(exc)[:200])
+        if not exc.min_risk > problem.eps * (1 - 1e-9):
+            rec["outcome"] = "infeasible_inconsistent"
+        elif recheck and _is_discrete(method) and math.isfinite(exc.min_risk):
+            rec.update(_recheck(problem, method, case, exc.min_risk, limit, max_labels))
+    except OptnavError as exc:
+        rec.update(outcome=f"typed_error:{type(exc).__name__}", detail=str(exc)[:200])
+    except Exception as exc:  # a defect
+        rec.update(outcome=f"untyped_error:{type(exc).__name__}", detail=_brief(exc))
+    rec["seconds"] = time.perf_counter() - t0
+    return rec, plan
+
+
+def run_case(
+    case: dict[str, Any],
+    *,
+    limit: float | None = TIME_LIMIT,
+    max_labels: int | None = None,
+    recheck: bool = True,
+    methods: list[str] | None = None,
+) -> list[dict[str, Any]]:
+    """Run every solver (or ``methods``) on one case.
+
+    Parameters
+    ----------
+    case : dict
+        From :func:`random_case` (or a test's strategy).
+    limit : float or None, seconds
+        Hang alarm of each call (and a third of it is the discrete solvers' own
+        ``time_limit``); ``None``: no wall-clock limit at all, so the outcome does not depend
+        on the machine's speed (what the test suite uses).
+    max_labels : int, optional
+        Label cap of the discrete solvers that accept one (a deterministic work limit).
+    recheck : bool
+        Re-solve an InfeasibleError's ``min_risk`` budget, which must then be feasible.
+    methods : list of str, optional
+        Registered method names (default every one; the case's own ``method`` wins).
+
+    Returns
+    -------
+    list of dict
+        One outcome record per solver call (or one for construction), plus cross-check records.
+    """
+    problem, failure = _build(case, limit)
+    if failure is not None:
+        return [failure]
     if case.get("method"):
         methods = [case["method"]]
     elif methods is None:
         methods = _methods()
+    out: list[dict[str, Any]] = []
     plans: dict[str, Any] = {}
     for method in methods:
-        rec: dict[str, Any] = {"stage": method}
-        t0 = time.perf_counter()
-        try:
-            with time_limit(limit):
-                plan = _solve(problem, method, case, limit)
-                try:
-                    plan.verify()
-                    ev = plan.evaluate()
-                    ok = ev.feasible and plan.risk <= problem.eps * (1 + 1e-9) + 1e-12
-                except OptnavError as exc:
-                    ok, rec["detail"] = False, str(exc)[:300]
-            rec["outcome"] = "plan" if ok else "violation"
-            if ok:
-                plans[method] = plan
-        except CaseTimeout as exc:
-            rec.update(outcome="timeout", detail=str(exc))
-        except InfeasibleError as exc:
-            rec.update(outcome="typed_error:InfeasibleError", detail=str(exc)[:200])
-            if not exc.min_risk > problem.eps * (1 - 1e-9):
-                rec["outcome"] = "infeasible_inconsistent"
-            elif recheck and method != "continuous" and math.isfinite(exc.min_risk):
-                rec.update(_recheck(problem, method, case, exc.min_risk, limit))
-        except OptnavError as exc:
-            rec.update(outcome=f"typed_error:{type(exc).__name__}", detail=str(exc)[:200])
-        except Exception as exc:  # a defect
-            rec.update(outcome=f"untyped_error:{type(exc).__name__}", detail=_brief(exc))
-        rec["seconds"] = time.perf_counter() - t0
+        rec, plan = _run_method(problem, method, case, limit, max_labels, recheck)
         out.append(rec)
+        if plan is not None:
+            plans[method] = plan
     out.extend(_cross_check(plans))
     return out
 
 
 def _recheck(
-    problem: Any, method: str, case: dict[str, Any], min_risk: float, limit: float
+    problem: Any, method: str, case: dict[str, Any], min_risk: float, limit: float | None,
+    max_labels: int | None,
 ) -> dict[str, Any]:
     """Re-solve at the budget the InfeasibleError named: it must be feasible."""
     try:
         with time_limit(limit):
-            plan = _solve(problem.replace(eps=min_risk * (1 + 1e-9) + 1e-15), method, case, limit)
+            relaxed = problem.replace(eps=min_risk * (1 + 1e-9) + 1e-15)
+            plan = _solve(relaxed, method, case, limit, max_labels)
             plan.verify()
     except CaseTimeout:
         return {}  # counted by the first call's own timing; no verdict
@@ -321,37 +395,39 @@ def _recheck(
     return {}
 
 
+def _disagreement(stage: str, detail: str) -> dict[str, Any]:
+    return {"stage": stage, "outcome": "disagreement", "detail": detail}
+
+
 def _cross_check(plans: dict[str, Any]) -> list[dict[str, Any]]:
+    """Consistency of the plans of one case.
+
+    Two discrete methods solve the same class: an ``optimal`` plan's value must equal the
+    other's, and every plan's value must lie below the other's upper bound. Every discrete class
+    is a subset of the admissible profiles, so a continuous method's rigorous upper bound must
+    be at least every discrete plan's value.
+    """
     out = []
-    brute, exact, cont = plans.get("brute"), plans.get("exact"), plans.get("continuous")
-    if brute is not None and exact is not None:
-        tol = 1e-9 * max(1.0, abs(brute.value))
-        if exact.status == "optimal" and abs(exact.value - brute.value) > tol:
-            out.append(
-                {
-                    "stage": "brute~exact",
-                    "outcome": "disagreement",
-                    "detail": f"exact {exact.value!r} vs brute {brute.value!r}",
-                }
-            )
-        elif exact.value > brute.value + tol or exact.upper_bound < brute.value - tol:
-            out.append(
-                {
-                    "stage": "brute~exact",
-                    "outcome": "disagreement",
-                    "detail": f"exact [{exact.value!r}, {exact.upper_bound!r}] vs brute {brute.value!r}",
-                }
-            )
-    ref = brute if brute is not None else exact
-    if cont is not None and ref is not None and math.isfinite(cont.upper_bound):
-        if cont.upper_bound < ref.value - 1e-6 * max(1.0, abs(ref.value)):
-            out.append(
-                {
-                    "stage": f"{ref.method}~continuous",
-                    "outcome": "disagreement",
-                    "detail": f"continuous bound {cont.upper_bound!r} < discrete optimum {ref.value!r}",
-                }
-            )
+    discrete = [(m, p) for m, p in plans.items() if _is_discrete(m)]
+    continuous = [(m, p) for m, p in plans.items() if not _is_discrete(m)]
+    for i, (m_a, a) in enumerate(discrete):
+        for m_b, b in discrete[i + 1:]:
+            tol = 1e-9 * max(1.0, abs(a.value))
+            stage = f"{m_a}~{m_b}"
+            if a.status == "optimal" and b.status == "optimal" and abs(a.value - b.value) > tol:
+                out.append(_disagreement(stage, f"{m_a} {a.value!r} vs {m_b} {b.value!r}"))
+            elif a.value > b.upper_bound + tol or b.value > a.upper_bound + tol:
+                out.append(_disagreement(
+                    stage, f"{m_a} [{a.value!r}, {a.upper_bound!r}] vs {m_b} [{b.value!r}, {b.upper_bound!r}]"
+                ))
+    for m_c, c in continuous:
+        if not math.isfinite(c.upper_bound):
+            continue
+        for m_d, d in discrete:
+            if c.upper_bound < d.value - 1e-6 * max(1.0, abs(d.value)):
+                out.append(_disagreement(
+                    f"{m_d}~{m_c}", f"{m_c} bound {c.upper_bound!r} < discrete optimum {d.value!r}"
+                ))
     return out
 
 
@@ -365,11 +441,15 @@ def campaign(
     cases: int,
     seed: int = 0,
     *,
-    limit: float = TIME_LIMIT,
+    limit: float | None = TIME_LIMIT,
+    max_labels: int | None = None,
     progress: bool = False,
     methods: list[str] | None = None,
 ) -> dict[str, Any]:
-    """Run ``cases`` random cases; counts of every outcome class and the defects found."""
+    """Run ``cases`` random cases; counts of every outcome class and the defects found.
+
+    ``limit`` and ``max_labels`` are as in :func:`run_case`.
+    """
     rng = np.random.default_rng(seed)
     counts: collections.Counter[str] = collections.Counter()
     per_stage: collections.Counter[str] = collections.Counter()
@@ -386,7 +466,7 @@ def campaign(
     for i in range(cases):
         case = random_case(rng)
         n_valid += case["mutation"] is None
-        for rec in run_case(case, limit=limit, methods=methods):
+        for rec in run_case(case, limit=limit, max_labels=max_labels, methods=methods):
             counts[rec["outcome"]] += 1
             per_stage[f"{rec['stage']}:{rec['outcome']}"] += 1
             slowest = max(slowest, float(rec.get("seconds", 0.0)))
@@ -438,6 +518,15 @@ def _plot(result: dict[str, Any], path: Path) -> None:
     plt.close(fig)
 
 
+def _merge(result: dict[str, Any], extra: dict[str, Any]) -> None:
+    """Add the counts, defects and examples of the campaign ``extra`` into ``result``."""
+    for key in ("counts", "per_stage"):
+        merged = collections.Counter(result[key]) + collections.Counter(extra[key])
+        result[key] = dict(sorted(merged.items()))
+    result["defects"] = {k: result["defects"][k] + extra["defects"][k] for k in DEFECTS}
+    result["defect_examples"] += extra["defect_examples"]
+
+
 def run(
     out: Path,
     quick: bool,
@@ -446,32 +535,30 @@ def run(
     seed: int = 0,
     progress: bool = False,
     methods: list[str] | None = None,
+    limit: float | None = TIME_LIMIT,
+    max_labels: int | None = None,
 ) -> list[dict[str, Any]]:
-    """Harness entry point: run the campaign, write fuzz.csv/.json/.png, return the rows."""
+    """Harness entry point: run the campaign, write fuzz.csv/.json/.png, return the rows.
+
+    ``limit`` and ``max_labels`` are as in :func:`run_case`.
+    """
     from benchmarks import write_rows
 
     n = cases if cases is not None else (QUICK_CASES if quick else FULL_CASES)
-    if quick and methods is None and "continuous" in _methods():
+    continuous = _methods("continuous")
+    if quick and methods is None and continuous:
         # --quick stays at seconds: the discrete solvers on every case, the continuous solver
         # (about 0.5 s a case) with complete search as its cross-check on QUICK_CONTINUOUS cases.
-        discrete = [m for m in _methods() if m != "continuous"]
-        result = campaign(n, seed, progress=progress, methods=discrete)
-        extra = campaign(
-            min(n, QUICK_CONTINUOUS), seed + 1, progress=progress, methods=["brute", "continuous"]
-        )
-        merged = collections.Counter(result["counts"]) + collections.Counter(extra["counts"])
-        result["counts"] = dict(sorted(merged.items()))
-        result["per_stage"] = dict(
-            sorted(
-                (collections.Counter(result["per_stage"]) + collections.Counter(extra["per_stage"])).items()
-            )
-        )
-        result["defects"] = {k: result["defects"][k] + extra["defects"][k] for k in DEFECTS}
-        result["defect_examples"] += extra["defect_examples"]
+        result = campaign(n, seed, limit=limit, max_labels=max_labels, progress=progress,
+                          methods=_methods("discrete"))
+        extra = campaign(min(n, QUICK_CONTINUOUS), seed + 1, limit=limit, max_labels=max_labels,
+                         progress=progress, methods=[CROSS_CHECK, *continuous])
+        _merge(result, extra)
         result["continuous_cases"] = extra["cases"]
         result["methods"] = _methods()
     else:
-        result = campaign(n, seed, progress=progress, methods=methods)
+        result = campaign(n, seed, limit=limit, max_labels=max_labels, progress=progress,
+                          methods=methods)
     rows = [
         {"outcome": k, "count": v, "defect": k.split(":")[0] in DEFECTS} for k, v in result["counts"].items()
     ]

@@ -18,7 +18,7 @@ Rows of ``simulation.csv`` (one ``study`` per block):
     saturation time (plain and with the rate bound).
 
 Writes ``simulation.csv``/``.json`` and ``simulation.png`` into ``--out``.
-Usage: ``python benchmarks/simulation.py [--quick | --full] [--out DIR]``.
+Usage: ``python -m benchmarks.simulation [--quick | --full] [--out DIR]``.
 """
 
 from __future__ import annotations
@@ -29,9 +29,6 @@ import sys
 import time
 from pathlib import Path
 from typing import Any
-
-if __package__ in (None, ""):  # run as a script: make the benchmarks package importable
-    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import optnav
 from benchmarks import DEFAULT_OUT, write_rows
@@ -118,8 +115,8 @@ def _offset(quick: bool) -> list[dict[str, Any]]:
 def _tracking(quick: bool) -> list[dict[str, Any]]:
     rows = []
     grid: list[tuple[float | None, bool]] = [(None, False)]
-    for a_max in (0.05,) if quick else (0.02, 0.05, 0.1, 0.2, 0.5):
-        grid += [(a_max, False), (a_max, True)]
+    for bound in (0.05,) if quick else (0.02, 0.05, 0.1, 0.2, 0.5):
+        grid += [(bound, False), (bound, True)]
     for a_max, limits in grid:
         tr = None if a_max is None else optnav.TrackingConfig(a_max=a_max, enforce_limits=limits)
         s = _summary(optnav.scenario(1, tracking=tr))

@@ -6,7 +6,7 @@ ratio, and checks that both gave the same rows. ``--full`` is the issue's target
 runs of Scenario III (target: at most 5 minutes on the 2-core machine). The serial baseline is
 timed on a subset (``baseline_runs``) and its per-run cost compared with the cluster's.
 
-Usage: ``python benchmarks/sweep.py [--quick | --full] [--out DIR] [--runs N]``.
+Usage: ``python -m benchmarks.sweep [--quick | --full] [--out DIR] [--runs N]``.
 """
 
 from __future__ import annotations
@@ -17,9 +17,6 @@ import sys
 import time
 from pathlib import Path
 from typing import Any
-
-if __package__ in (None, ""):  # run as a script: make the benchmarks package importable
-    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import pandas as pd
 
