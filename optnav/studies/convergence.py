@@ -23,7 +23,7 @@ it on a grid of classes, with every number certified:
   ``N_e`` and against ``log(N_e)`` at fixed ``n_e`` (:func:`fit_rates`), using only exact cells
   whose gap is resolved (well above the uncertainty of ``V*``).
 
-No plotting here; figures are in :mod:`optnav.convergence_plots`.
+No plotting here; figures are in :mod:`optnav.plotting.convergence`.
 """
 
 from __future__ import annotations
@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from optnav._validate import real
 from optnav.errors import (
     InfeasibleError,
     InvalidParameterError,
@@ -104,14 +105,13 @@ def _pick_method(method: str) -> str:
 
 
 def _solve_cell(
-    problem: DistanceProblem,
-    n_e: int,
-    N_e: int,
-    method: str,
-    time_limit: float | None,
-    max_candidates: int,
+    problem: DistanceProblem, n_e: int, N_e: int, method: str, limits: dict[str, Any]
 ) -> dict[str, Any]:
-    """One cell: the discrete optimum (or bracket) of class ``(n_e, N_e)`` as a row."""
+    """One cell: the discrete optimum (or bracket) of class ``(n_e, N_e)`` as a row.
+
+    ``limits`` are solver options (``max_candidates``, ``time_limit``, ``max_labels``); each
+    goes to the method only if it takes it.
+    """
     log10_count = N_e * math.log10(2 * n_e + 1)
     candidates = float((2 * n_e + 1) ** N_e) if log10_count < 300 else math.inf
     row: dict[str, Any] = {
@@ -119,12 +119,9 @@ def _solve_cell(
         "V": math.nan, "V_lower": math.nan, "V_upper": math.nan, "risk": math.nan,
         "seconds": math.nan, "message": "",
     }
-    options: dict[str, Any] = {"n_e": n_e, "N_e": N_e}
     accepted = METHODS[method].options
-    if "max_candidates" in accepted:
-        options["max_candidates"] = max_candidates
-    if time_limit is not None and "time_limit" in accepted:
-        options["time_limit"] = float(time_limit)
+    options: dict[str, Any] = {"n_e": n_e, "N_e": N_e}
+    options.update({k: v for k, v in limits.items() if k in accepted})
     start = time.perf_counter()
     try:
         plan = solve(problem, method=method, **options)
@@ -333,6 +330,7 @@ def convergence_study(
     max_candidates: int = 2 * 10**6,
     continuous_tol: float = 1e-6,
     progress: bool = False,
+    max_labels_per_cell: int | None = None,
 ) -> pd.DataFrame:
     """Measure Theorem 1 on a grid of discrete classes: ``V(n_e, N_e)`` against ``V*``.
 
@@ -345,16 +343,21 @@ def convergence_study(
         Interval counts; only values dividing each other nest (e.g. ``1, 2, 5, 10, 25, 50``).
     instance : str
         Label stored in the ``instance`` column.
-    method : {"auto", "exact", "brute"}
-        Discrete solver; ``"auto"`` uses ``"exact"`` when it is installed, else ``"brute"``.
+    method : str
+        ``"auto"`` (the ``"exact"`` solver) or any registered discrete method.
     time_limit_per_cell : float or None, seconds
-        Passed to the exact solver as ``time_limit``; past it the cell is a bracket.
+        Passed to the solvers that take a ``time_limit``; past it the cell is a bracket.
+        ``None`` (or ``inf``): no wall-clock limit, so the table does not depend on the
+        machine's speed.
     max_candidates : int
         Complete search refuses classes with more profiles (the cell is then ``not_run``).
     continuous_tol : float
         Relative gap target of the continuous solver.
     progress : bool
         Show a tqdm progress bar over the cells.
+    max_labels_per_cell : int, optional
+        Passed to the solvers that take a ``max_labels`` cap (a deterministic work limit);
+        past it the cell is a bracket.
 
     Returns
     -------
@@ -378,20 +381,53 @@ def convergence_study(
     Raises
     ------
     InvalidParameterError
-        For an invalid grid or method.
+        For an invalid grid, method or limit.
     """
     if not isinstance(problem, DistanceProblem):
         raise InvalidParameterError("problem", problem, "must be a DistanceProblem")
     n_e_vals = _as_class_values("n_e_values", n_e_values)
     N_e_vals = _as_class_values("N_e_values", N_e_values)
-    solver = _pick_method(method)
-    if isinstance(continuous_tol, bool) or not isinstance(continuous_tol, (int, float)) or not (
-        math.isfinite(continuous_tol) and continuous_tol > 0
-    ):
-        raise InvalidParameterError("continuous_tol", continuous_tol, "must be a finite number > 0")
-    if time_limit_per_cell is not None and not time_limit_per_cell > 0:
-        raise InvalidParameterError("time_limit_per_cell", time_limit_per_cell, "must be > 0")
     cells = [(n, m) for m in N_e_vals for n in n_e_vals]
+    solver = _pick_method(method)
+    tol = real("continuous_tol", continuous_tol, lo=0.0, lo_open=True)
+    limits = _cell_limits(time_limit_per_cell, max_labels_per_cell, max_candidates)
+    cont, rows = _run_grid(problem, cells, solver, limits, tol, instance, progress)
+    table = pd.DataFrame(rows)
+    table.insert(0, "instance", instance)
+    table = _add_gap_columns(table, cont)
+    table["monotone_n_e"] = ""
+    table["monotone_N_e"] = ""
+    table = check_nesting(table)
+    table = table[list(CELL_COLUMNS)]
+    table.attrs["continuous"] = cont
+    table.attrs["rates"] = fit_rates(table).to_dict("records")
+    return table
+
+
+def _cell_limits(
+    time_limit: float | None, max_labels: int | None, max_candidates: int
+) -> dict[str, Any]:
+    """The per-cell work limits as solver options (validated; unset ones left out)."""
+    limits: dict[str, Any] = {"max_candidates": max_candidates}
+    if time_limit is not None and time_limit != math.inf:  # inf: no limit, as None
+        limits["time_limit"] = real("time_limit_per_cell", time_limit, lo=0.0, lo_open=True)
+    if max_labels is not None:
+        if isinstance(max_labels, bool) or not isinstance(max_labels, (int, np.integer)) or max_labels < 1:
+            raise InvalidParameterError("max_labels_per_cell", max_labels, "must be a positive integer")
+        limits["max_labels"] = int(max_labels)
+    return limits
+
+
+def _run_grid(
+    problem: DistanceProblem,
+    cells: list[tuple[int, int]],
+    method: str,
+    limits: dict[str, Any],
+    tol: float,
+    instance: str,
+    progress: bool,
+) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    """The continuous bracket, then one row per cell, with an optional progress bar."""
     bar = None
     if progress:
         from tqdm.auto import tqdm
@@ -399,18 +435,21 @@ def convergence_study(
         bar = tqdm(total=len(cells) + 1, desc=f"converge {instance}", unit="cell")
     rows: list[dict[str, Any]] = []
     try:
-        cont = continuous_bracket(problem, continuous_tol)
+        cont = continuous_bracket(problem, tol)
         if bar is not None:
             bar.update(1)
         for n, m in cells:
-            rows.append(_solve_cell(problem, n, m, solver, time_limit_per_cell, max_candidates))
+            rows.append(_solve_cell(problem, n, m, method, limits))
             if bar is not None:
                 bar.update(1)
     finally:
         if bar is not None:
             bar.close()
-    table = pd.DataFrame(rows)
-    table.insert(0, "instance", instance)
+    return cont, rows
+
+
+def _add_gap_columns(table: pd.DataFrame, cont: dict[str, Any]) -> pd.DataFrame:
+    """The ``V*`` bracket, the gaps with their rigorous intervals, and ``gap_resolved``."""
     feasible_lower = table["V_lower"].max(skipna=True)
     known = [x for x in (cont["value"], feasible_lower) if not math.isnan(x)]
     s_lo = max(known) if known else math.nan
@@ -429,12 +468,6 @@ def convergence_study(
         & np.isfinite(table["gap"])
         & (table["gap"] > 10.0 * max(uncertainty, 1e-12 * abs(s_lo)))
     )
-    table["monotone_n_e"] = ""
-    table["monotone_N_e"] = ""
-    table = check_nesting(table)
-    table = table[list(CELL_COLUMNS)]
-    table.attrs["continuous"] = cont
-    table.attrs["rates"] = fit_rates(table).to_dict("records")
     return table
 
 

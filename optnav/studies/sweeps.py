@@ -32,12 +32,13 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from optnav._validate import real
 from optnav.errors import InfeasibleError, InvalidParameterError, MissingDependencyError, OptnavError
 from optnav.io import atomic_write
 from optnav.problem import DistanceProblem
 from optnav.simulation.scenarios import scenario
-from optnav.solvers.discrete import DISCRETE_METHODS
 from optnav.solvers.discrete.common import check_class
+from optnav.solvers.registry import METHODS, solve
 
 __all__ = [
     "SWEEP_KINDS",
@@ -111,12 +112,10 @@ def _grid_cell(
     problem: DistanceProblem, n_e: int, N_e: int, eps: float, method: str, options: dict[str, Any]
 ) -> list[dict[str, Any]]:
     """The discrete optimum of one ``(n_e, N_e, eps)`` cell as one row (a pure task)."""
-    from optnav.solvers.discrete import solve_discrete
-
     row: dict[str, Any] = {"n_e": n_e, "N_e": N_e, "eps": eps, "method": method}
     t0 = time.perf_counter()
     try:
-        plan = solve_discrete(problem.replace(eps=eps), n_e, N_e, method=method, **options)
+        plan = solve(problem.replace(eps=eps), method=method, n_e=n_e, N_e=N_e, **options)
     except InfeasibleError as exc:
         row.update(status="infeasible", value=math.nan, upper_bound=math.nan, risk=math.nan,
                    min_risk=exc.min_risk, message=str(exc))
@@ -173,6 +172,17 @@ def scenario_tasks(
     return tasks
 
 
+def _budgets(eps_values: Sequence[float]) -> list[float]:
+    """``eps_values`` as a non-empty list of positive finite budgets."""
+    try:
+        budgets = [real("eps_values", e, lo=0.0, lo_open=True) for e in eps_values]
+    except (InvalidParameterError, TypeError) as exc:
+        raise InvalidParameterError("eps_values", eps_values, "must be positive finite budgets") from exc
+    if not budgets:
+        raise InvalidParameterError("eps_values", eps_values, "must be positive finite budgets")
+    return budgets
+
+
 def grid_tasks(
     problem: DistanceProblem,
     n_e_values: Sequence[int] = (1, 2, 4),
@@ -185,14 +195,13 @@ def grid_tasks(
     """One task per ``(n_e, N_e, eps)`` cell (``eps_values`` default: the problem's ``eps``)."""
     if not isinstance(problem, DistanceProblem):
         raise InvalidParameterError("problem", problem, "must be a DistanceProblem")
-    eps_list = [problem.eps] if eps_values is None else [float(e) for e in eps_values]
-    if not eps_list or any(not (math.isfinite(e) and e > 0) for e in eps_list):
-        raise InvalidParameterError("eps_values", eps_values, "must be positive finite budgets")
+    eps_list = [problem.eps] if eps_values is None else _budgets(eps_values)
     for n_e in n_e_values:
         for N_e in N_e_values:
             check_class(n_e, N_e)
-    if method not in DISCRETE_METHODS:
-        raise InvalidParameterError("method", method, f"must be one of {sorted(DISCRETE_METHODS)}")
+    discrete = sorted(name for name, entry in METHODS.items() if entry.family == "discrete")
+    if method not in discrete:
+        raise InvalidParameterError("method", method, f"must be one of {discrete}")
     tasks = []
     for eps in eps_list:
         for N_e in N_e_values:
