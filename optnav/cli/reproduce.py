@@ -9,6 +9,7 @@ from optnav.cli.simulate import add_run_arguments, overrides_from_args
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg,unused-ignore]
+    """Add the ``reproduce`` sub-command to ``sub``."""
     p = sub.add_parser("reproduce", help="reproduce the paper's section 5: report.md with every figure")
     p.add_argument("--out", required=True, help="output folder (report.md, one sub-folder per run)")
     add_run_arguments(p)
@@ -22,6 +23,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg,
 
 
 def run(args: argparse.Namespace) -> int:
+    """Reproduce section 5 into ``--out`` and say where the report is."""
     from pathlib import Path
 
     from optnav.report import reproduce

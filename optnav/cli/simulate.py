@@ -7,6 +7,8 @@ import json
 import sys
 from typing import Any
 
+from optnav.solvers.registry import METHODS
+
 #: Flags overriding scenario fields (flag dest -> field, type).
 FIELD_FLAGS: dict[str, type] = {
     "dt": float,
@@ -25,7 +27,8 @@ FIELD_FLAGS: dict[str, type] = {
 def add_run_arguments(p: argparse.ArgumentParser) -> None:
     """Planner, seed and scenario-override flags shared by ``simulate`` and ``reproduce``."""
     p.add_argument("--seed", type=int, default=0, help="seed of the noise and message draws (default 0)")
-    p.add_argument("--planner", default="exact", help="exact | brute | continuous (default exact)")
+    p.add_argument("--planner", default="exact",
+                   help=f"any method: {' | '.join(METHODS)} (default exact)")
     p.add_argument("--n-e", dest="n_e", type=int, default=5, help="rate resolution n_e (default 5)")
     p.add_argument("--N-e", dest="N_e", type=int, default=5, help="number of rate intervals N_e (default 5)")
     p.add_argument("--dt", type=float, default=None, help="integrator step, s (default 0.01)")
@@ -51,6 +54,7 @@ def overrides_from_args(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg,unused-ignore]
+    """Add the ``simulate`` sub-command to ``sub``."""
     p = sub.add_parser("simulate", help="simulate one scenario of the paper (closed loop, NL1/NL2)")
     p.add_argument("--scenario", type=int, default=1, choices=(1, 2, 3), help="paper scenario (default 1)")
     p.add_argument("--out", required=True, help="output folder (timeseries.csv, summary.json, PNGs)")
@@ -98,6 +102,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg,
 
 
 def run(args: argparse.Namespace) -> int:
+    """Simulate the scenario, write its outputs and print a brief JSON summary."""
     from optnav.navigation.tracking import TrackingConfig
     from optnav.report import write_outputs
     from optnav.simulation.closed_loop import simulate

@@ -6,6 +6,7 @@ import argparse
 import sys
 
 from optnav.cli.converge import int_list
+from optnav.solvers.registry import METHODS
 
 
 def float_list(text: str) -> tuple[float, ...]:
@@ -19,7 +20,8 @@ def float_list(text: str) -> tuple[float, ...]:
     return values
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg,unused-ignore]
+    """Add the ``sweep`` sub-command to ``sub``."""
     p = sub.add_parser("sweep", help="parallel sweeps on Dask: scenario seeds or (n_e, N_e, eps) grids")
     p.add_argument("kind", choices=("scenario", "grid"), help="what to sweep")
     p.add_argument("--scenarios", type=int_list, default=(2, 3), help="scenario numbers (default 2,3)")
@@ -30,7 +32,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--n-e", dest="n_e", type=int_list, default=(1, 2, 4), help="grid: n_e values")
     p.add_argument("--N-e", dest="N_e", type=int_list, default=(1, 2, 5), help="grid: N_e values")
     p.add_argument("--eps", type=float_list, default=None, help="grid: budgets (default: the problem's)")
-    p.add_argument("--method", default="exact", help="grid: discrete method (default exact)")
+    discrete = [name for name, entry in METHODS.items() if entry.family == "discrete"]
+    p.add_argument("--method", default="exact",
+                   help=f"grid: discrete method, {' | '.join(discrete)} (default exact)")
     p.add_argument("--time-limit", type=float, default=None, help="grid: exact solver seconds per cell")
     p.add_argument("--scheduler", default=None,
                    help="tcp://host:8786 for an existing Dask scheduler, 'serial', or a local cluster")
@@ -42,6 +46,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run the sweep and print where its table went."""
     from optnav.errors import InvalidParameterError
     from optnav.io import load_problem
     from optnav.studies.sweeps import sweep
