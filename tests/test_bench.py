@@ -1,21 +1,17 @@
-"""The benchmark harness: quick run, missing sub-benchmarks reported loudly, README blocks."""
+"""The benchmark harness: quick run, unknown sub-benchmarks reported loudly, README blocks, and
+``optnav bench`` running it as ``python -m benchmarks`` in a child process."""
 
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 
 import pandas as pd
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
-
-from benchmarks import BENCHMARKS, environment  # noqa: E402
-from benchmarks import __main__ as harness  # noqa: E402
-from optnav.cli import main as cli_main  # noqa: E402
+from benchmarks import BENCHMARKS, environment
+from benchmarks import __main__ as harness
+from optnav.cli import main as cli_main
 
 
 def test_environment_records_versions() -> None:
@@ -85,7 +81,7 @@ HARNESS_TEST_SKIPS = ("fuzz",)
 
 @pytest.mark.slow
 def test_full_quick_harness(tmp_path: Path) -> None:
-    """Every sub-benchmark in --quick mode; those not written yet are reported as missing."""
+    """Every sub-benchmark in --quick mode, one harness row each."""
     names = [n for n in BENCHMARKS if n not in HARNESS_TEST_SKIPS]
     argv = ["--quick", "--out", str(tmp_path), "--no-readme"]
     for name in names:
@@ -93,8 +89,8 @@ def test_full_quick_harness(tmp_path: Path) -> None:
     code = harness.main(argv)
     summary = pd.read_csv(tmp_path / "harness.csv")
     assert list(summary["benchmark"]) == names
-    assert set(summary["status"]) <= {"ok", "missing", "failed"}
-    assert code == (0 if set(summary["status"]) <= {"ok", "missing"} else 1)
+    assert set(summary["status"]) <= {"ok", "failed"}
+    assert code == (0 if set(summary["status"]) == {"ok"} else 1)
     assert (summary.loc[summary["benchmark"] == "convergence", "status"] == "ok").all()
 
 
@@ -109,3 +105,40 @@ def test_cli_bench(tmp_path: Path, capsys) -> None:
     assert code == 0
     assert "discrete" in capsys.readouterr().out
     assert (tmp_path / "harness.csv").exists() and (tmp_path / "environment.json").exists()
+
+
+def test_cli_bench_command_line(tmp_path: Path, monkeypatch) -> None:
+    """The child runs in the checkout with this interpreter, so a relative --out is made absolute."""
+    import sys
+
+    from optnav.cli import build_parser
+    from optnav.cli.bench import benchmark_command, checkout_root
+
+    monkeypatch.chdir(tmp_path)
+    args = build_parser().parse_args(["bench", "--full", "--only", "discrete", "--out", "rel",
+                                      "--no-readme"])
+    assert benchmark_command(args) == [sys.executable, "-m", "benchmarks", "--full", "--out",
+                                       str(tmp_path / "rel"), "--only", "discrete", "--no-readme"]
+    assert (checkout_root() / "benchmarks" / "__main__.py").is_file()
+
+
+def test_cli_bench_without_a_checkout(tmp_path: Path, monkeypatch, capsys) -> None:
+    import optnav.cli.bench as bench
+
+    monkeypatch.setattr(bench, "__file__", str(tmp_path / "site" / "optnav" / "cli" / "bench.py"))
+    code = cli_main(["bench", "--quick"])
+    assert code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "needs a source checkout" in err[0]
+
+
+def test_the_package_never_imports_benchmarks() -> None:
+    """benchmarks/ is not shipped in the wheel: optnav runs it only as a child process."""
+    import re
+
+    import optnav
+
+    root = Path(optnav.__file__).resolve().parent
+    pattern = re.compile(r"^\s*(import benchmarks|from benchmarks\b)|sys\.path\.(insert|append)", re.M)
+    hits = [str(p) for p in root.rglob("*.py") if pattern.search(p.read_text(encoding="utf-8"))]
+    assert not hits, hits

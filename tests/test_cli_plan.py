@@ -67,12 +67,38 @@ def test_flags_override_fields(capsys, flags, field, expected):
     assert data["risk"] <= prob.eps * (1 + 1e-9)
 
 
-def test_time_limit_flag_brackets(capsys):
-    code, out, err = _run(capsys, PAPER, "--n-e", "6", "--N-e", "6", "--time-limit", "1e-9")
+def test_label_cap_flag_brackets(capsys):
+    """A work limit (labels), so the result is the same on a busy machine."""
+    code, out, err = _run(capsys, PAPER, "--n-e", "6", "--N-e", "6", "--max-labels", "10")
     assert code == 0, err
     data = json.loads(out)
     assert data["status"] == "bracketed"
     assert data["upper_bound"] >= data["value"]
+
+
+def test_every_registered_method_plans(capsys):
+    """``--method`` reaches every method of the registry through ``optnav.solve``."""
+    for name, entry in optnav.METHODS.items():
+        argv = [PAPER, "--method", name, "--n-e", "2", "--N-e", "2", "--N", "10"]
+        code, out, err = _run(capsys, *argv)
+        assert code == 0, (name, err)
+        data = json.loads(out)
+        assert data["method"] == name and data["feasible"]
+        if entry.family == "discrete":
+            assert data["n_e"] == 2 and data["N_e"] == 2
+
+
+def test_unknown_method_lists_every_registered_one(capsys):
+    code, out, err = _run(capsys, PAPER, "--method", "foo")
+    assert code == 2 and out == ""
+    for name in optnav.METHODS:
+        assert repr(name) in err
+
+
+def test_option_the_method_does_not_take_is_refused(capsys):
+    code, _, err = _run(capsys, PAPER, "--method", "brute", "--max-labels", "10")
+    assert code == 2
+    assert "max_labels" in err and "is not an option of method 'brute'" in err
 
 
 @pytest.mark.parametrize("argv, pattern", [
@@ -114,13 +140,13 @@ def test_installed_script_subprocess():
     cmd = [exe] if exe else [sys.executable, "-m", "optnav"]
     res = subprocess.run(
         [*cmd, "plan", PAPER, "--n-e", "5", "--N-e", "5", "--method", "exact", "--json"],
-        capture_output=True, text=True, timeout=120, check=False,
+        capture_output=True, text=True, check=False,
     )
     assert res.returncode == 0, res.stderr
     data = json.loads(res.stdout)
     assert KEYS <= set(data)
     assert abs(data["value"] - 0.9484233723) < 1e-10
     bad = subprocess.run([*cmd, "plan", PAPER, "--eps", "0.5"], capture_output=True, text=True,
-                         timeout=120, check=False)
+                         check=False)
     assert bad.returncode != 0 and bad.stdout == ""
     assert "choose eps >=" in bad.stderr and "Traceback" not in bad.stderr

@@ -25,8 +25,9 @@ GRID_M = (1, 2, 5)
 
 @pytest.fixture(scope="module")
 def paper_table() -> pd.DataFrame:
+    # no wall-clock limit: every cell is solved to optimality whatever the machine's load
     return convergence_study(optnav.paper_problem(), GRID_N, GRID_M, instance="paper",
-                             time_limit_per_cell=20.0)
+                             time_limit_per_cell=None)
 
 
 def test_cells_match_complete_search(paper_table: pd.DataFrame) -> None:
@@ -45,14 +46,10 @@ def test_brackets_are_consistent(paper_table: pd.DataFrame) -> None:
     # every discrete class is admissible: the best cell is a lower bound on the supremum
     assert (t["V_star_lower"] >= t["V_lower"].max() - 1e-12).all()
     assert (t["gap_lower"] >= 0).all()
-    cont = t.attrs["continuous"]
-    if not math.isnan(cont["upper_bound"]):  # the certified continuous solver is installed
-        assert (t["V_star_upper"] >= t["V_star_lower"] * (1 - 1e-9)).all()
-        assert (t["gap_upper"] >= t["gap_lower"] - 1e-12).all()
-        assert ((t["gap"] >= t["gap_lower"] - 1e-12) & (t["gap"] <= t["gap_upper"] + 1e-12)).all()
-    else:
-        assert t["gap"].isna().all()  # no point gap without a continuous solve
-        assert not t["gap_resolved"].any()
+    assert not math.isnan(t.attrs["continuous"]["upper_bound"])  # the certified continuous bound
+    assert (t["V_star_upper"] >= t["V_star_lower"] * (1 - 1e-9)).all()
+    assert (t["gap_upper"] >= t["gap_lower"] - 1e-12).all()
+    assert ((t["gap"] >= t["gap_lower"] - 1e-12) & (t["gap"] <= t["gap_upper"] + 1e-12)).all()
 
 
 def test_paper_grid_is_monotone_along_nested_classes(paper_table: pd.DataFrame) -> None:
@@ -129,6 +126,7 @@ def test_bracketed_cell_is_stated_as_such() -> None:
         ({"N_e_values": (2, 2)}, "must not repeat"),
         ({"method": "magic"}, "must be 'auto' or one of"),
         ({"time_limit_per_cell": -1.0}, "must be > 0"),
+        ({"max_labels_per_cell": 0}, "positive integer"),
     ],
 )
 def test_invalid_arguments(kwargs: dict, match: str) -> None:
@@ -167,3 +165,12 @@ def test_nested_lower_bounds_use_sub_class_plans() -> None:
     frame.loc[0, "V_lower"] = math.nan
     got = nested_lower_bounds(frame).tolist()
     assert math.isnan(got[0]) and got[1] == 0.4 and got[2] == 0.4 and got[3] == 0.1
+
+
+def test_label_cap_brackets_a_cell_deterministically() -> None:
+    """A label cap (not a time limit) makes the exact solver bracket: the same on any machine."""
+    table = convergence_study(optnav.paper_problem(), (4,), (5,), time_limit_per_cell=None,
+                              max_labels_per_cell=10)
+    row = table.iloc[0]
+    assert row["status"] == "bracketed"
+    assert row["V_lower"] <= row["V_upper"] and math.isnan(row["V"])

@@ -4,15 +4,10 @@ from __future__ import annotations
 
 import json
 import math
-import sys
-from pathlib import Path
 
 import pandas as pd
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-from benchmarks import discrete  # noqa: E402
+from benchmarks import discrete
 
 
 def test_quick_benchmark_writes_consistent_results(tmp_path):

@@ -1,31 +1,29 @@
 """Fuzz the solvers with Hypothesis: random valid and invalid problems, every solver present.
 
 Zero untyped exceptions, zero returned plans that violate a constraint (``plan.verify()`` and the
-evaluator), zero hangs (a per-case time limit), and consistent answers across solvers. The
-classification lives in ``benchmarks/fuzz.py`` (whose ``--full`` run does 10,000 cases); here
-Hypothesis draws the cases, a few hundred in total.
+evaluator), and consistent answers across solvers. The classification lives in
+``benchmarks/fuzz.py`` (whose ``--full`` run does 10,000 cases, with a per-call hang alarm);
+here Hypothesis draws the cases, a few hundred in total.
+
+No wall-clock limit is set here (``limit=None``): the exact solver is bounded by a label cap and
+the continuous solver by its iteration cap, so every outcome is the same on a busy machine.
 """
 
 from __future__ import annotations
 
 import math
-import sys
-from pathlib import Path
 from typing import Any
 
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
+import optnav
+from benchmarks import fuzz
 
-import optnav  # noqa: E402
-from benchmarks import fuzz  # noqa: E402
-
-LIMIT = 10.0  # seconds per discrete solver call in the normal suite (calls take milliseconds)
-CONTINUOUS_LIMIT = 60.0  # the continuous solver takes up to ~1.5 s here on an idle machine
+#: Label cap of the exact solver per call: a work limit, not a time limit. Past it the plan is
+#: bracketed (with a rigorous bound, still cross-checked), so the outcome never depends on speed.
+MAX_LABELS = 200_000
 SETTINGS = dict(derandomize=True, deadline=None, suppress_health_check=[HealthCheck.too_slow], database=None)
 
 
@@ -125,13 +123,13 @@ def cases(draw: Any, *, mutate: bool, max_class: int = 4) -> dict[str, Any]:
     return case
 
 
-DISCRETE = [m for m in ("brute", "exact") if m in optnav.DISCRETE_METHODS]
+DISCRETE = [name for name, entry in optnav.METHODS.items() if entry.family == "discrete"]
+CONTINUOUS = [name for name, entry in optnav.METHODS.items() if entry.family == "continuous"]
 
 
-def _check(
-    case: dict[str, Any], methods: list[str] | None = None, limit: float = LIMIT
-) -> list[dict[str, Any]]:
-    records = fuzz.run_case(case, limit=limit, methods=DISCRETE if methods is None else methods)
+def _check(case: dict[str, Any], methods: list[str] | None = None) -> list[dict[str, Any]]:
+    records = fuzz.run_case(case, limit=None, max_labels=MAX_LABELS,
+                            methods=DISCRETE if methods is None else methods)
     defects = [r for r in records if r["outcome"].split(":")[0] in fuzz.DEFECTS]
     assert not defects, f"{defects} for case {case}"
     return records
@@ -165,23 +163,22 @@ def test_fuzz_invalid_problems(case):
 @settings(max_examples=40, **SETTINGS)
 @given(cases(mutate=False, max_class=3))
 def test_fuzz_continuous(case):
-    if getattr(optnav, "solve_continuous", None) is None:
-        pytest.skip("optnav.solve_continuous is not in the tree yet")
     case["fields"]["N"] = min(case["fields"]["N"], 20)
-    records = _check(case, methods=["brute", "continuous"], limit=CONTINUOUS_LIMIT)
+    records = _check(case, methods=[fuzz.CROSS_CHECK, *CONTINUOUS])
     stages = {r["stage"] for r in records}
-    assert "continuous" in stages or records[0]["stage"] == "build"
+    assert set(CONTINUOUS) <= stages or records[0]["stage"] == "build"
 
 
 def test_campaign_counts_are_consistent():
     """The script's counting on a small run: every case accounted for, no defects."""
-    result = fuzz.campaign(30, seed=3, limit=LIMIT)
+    result = fuzz.campaign(30, seed=3, limit=None, max_labels=MAX_LABELS)
     assert result["cases"] == 30 and result["valid_cases"] + result["invalid_cases"] == 30
     assert sum(result["counts"].values()) >= 30
     assert all(v == 0 for v in result["defects"].values()), result["defect_examples"]
 
 
 def test_time_limit_interrupts_a_hang():
+    """The campaign's hang alarm fires inside a blocking call (a sleep, not a computation)."""
     import time
 
     with pytest.raises(fuzz.CaseTimeout):
@@ -189,16 +186,35 @@ def test_time_limit_interrupts_a_hang():
             time.sleep(5)
 
 
-def test_exact_many_intervals_is_refused_quickly():
+def test_no_time_limit_sets_no_alarm():
+    import signal
+
+    with fuzz.time_limit(None):
+        assert signal.getitimer(signal.ITIMER_REAL) == (0.0, 0.0)
+
+
+def test_exact_many_intervals_is_refused_before_any_search():
     """Formerly a multi-minute hang (n_e=3, N_e=1e6 passed the table-size guard)."""
     problem = optnav.paper_problem(d0=16.5, T=93.9, N=22, D1=12.44, D2=44.86, h=0.3787, eps=3.63)
-    with fuzz.time_limit(5.0):
-        with pytest.raises(optnav.ProblemTooLargeError, match="exceed the limit"):
-            optnav.solve_discrete(problem, 3, 10**6, method="exact", time_limit=1.0)
+    with pytest.raises(optnav.ProblemTooLargeError, match="exceed the limit"):
+        optnav.solve(problem, method="exact", n_e=3, N_e=10**6)
+
+
+def test_options_follow_the_registry():
+    """The harness picks each method's options from its family and option list, not its name."""
+    case = {"n_e": 2, "N_e": 3}
+    for name, entry in optnav.METHODS.items():
+        options = fuzz.solve_options(name, case, limit=None, max_labels=7)
+        assert set(options) <= set(entry.options), name
+        if entry.family == "discrete":
+            assert options["n_e"] == 2 and options["N_e"] == 3
+            assert "time_limit" not in options
+            assert options.get("max_labels", 7) == 7
+    assert fuzz.solve_options("magic", case, limit=None) == {}
 
 
 def test_fuzz_script_quick_writes_its_files(tmp_path):
-    rows = fuzz.run(tmp_path, quick=True, cases=15, seed=0)
+    rows = fuzz.run(tmp_path, quick=True, cases=15, seed=0, limit=None, max_labels=MAX_LABELS)
     assert {"fuzz.csv", "fuzz.json", "fuzz.png"} <= {p.name for p in tmp_path.iterdir()}
     assert sum(r["count"] for r in rows) >= 15
     assert not any(r["defect"] for r in rows)

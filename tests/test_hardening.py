@@ -1,9 +1,7 @@
 """Every public function and CLI command against bad input: a typed error naming the parameter.
 
-Each row is ``(id, call, exception type, text the message must contain)``. Functions of other
-modules that are not in the tree yet are skipped, not faked. Known defects in other engineers'
-modules are marked ``xfail(strict=True)`` with the defect described: the mark fails as soon as the
-defect is fixed, so it must then be removed.
+Each row is ``(id, call, exception type, text the message must contain)``. Every function named
+here exists: a missing one fails its rows, it is never skipped.
 """
 
 from __future__ import annotations
@@ -239,8 +237,6 @@ METHODS = ["brute", "exact"]
 
 
 def _solve(method: str, n_e: Any = 3, N_e: Any = 3, problem: Any = None, **options: Any) -> Any:
-    if method not in optnav.DISCRETE_METHODS:
-        pytest.skip(f"method {method!r} is not in the tree")
     return optnav.solve_discrete(P() if problem is None else problem, n_e, N_e, method=method, **options)
 
 
@@ -409,16 +405,9 @@ def test_directory_as_problem_file(tmp_path):
         optnav.io.load_problem(tmp_path)
 
 
-# -- other engineers' public functions (present or skipped) --------------------------------
-def _needs(name: str) -> Callable[..., Any]:
-    obj = getattr(optnav, name, None)
-    if obj is None:
-        pytest.skip(f"optnav.{name} is not in the tree yet")
-    return obj
-
-
+# -- the continuous solver, the simulation and the studies ---------------------------------
 def _continuous(**kw: Any) -> Any:
-    return _needs("solve_continuous")(kw.pop("problem", P(N=10)), **kw)
+    return optnav.solve_continuous(kw.pop("problem", P(N=10)), **kw)
 
 
 OTHER_ROWS: list[Row] = [
@@ -437,44 +426,44 @@ OTHER_ROWS: list[Row] = [
     ),
     ("continuous start wrong size", lambda: _continuous(start=[1.0, 2.0]), InvalidParameterError, "start"),
     ("continuous start nan", lambda: _continuous(start=[NAN] * 11), InvalidParameterError, "start"),
-    ("scenario 0", lambda: _needs("scenario")(0), InvalidParameterError, "scenario"),
-    ("scenario 4", lambda: _needs("scenario")(4), InvalidParameterError, "scenario"),
-    ("scenario float", lambda: _needs("scenario")(1.5), InvalidParameterError, "scenario"),
-    ("scenario unknown override", lambda: _needs("scenario")(1, colour=1), InvalidParameterError, "colour"),
-    ("scenario dt zero", lambda: _needs("scenario")(1, dt=0.0), InvalidParameterError, "dt"),
-    ("scenario dt nan", lambda: _needs("scenario")(1, dt=NAN), InvalidParameterError, "dt"),
-    ("scenario K zero", lambda: _needs("scenario")(1, K=0), InvalidParameterError, "K"),
-    ("scenario K float", lambda: _needs("scenario")(1, K=2.5), InvalidParameterError, "K"),
-    ("scenario N zero", lambda: _needs("scenario")(1, N=0), InvalidParameterError, "N"),
-    ("scenario D1 >= D2", lambda: _needs("scenario")(1, D1=200.0), InvalidParameterError, "D1"),
-    ("simulate not a config", lambda: _needs("simulate")({"k": 1}), InvalidParameterError, "config"),
+    ("scenario 0", lambda: optnav.scenario(0), InvalidParameterError, "scenario"),
+    ("scenario 4", lambda: optnav.scenario(4), InvalidParameterError, "scenario"),
+    ("scenario float", lambda: optnav.scenario(1.5), InvalidParameterError, "scenario"),
+    ("scenario unknown override", lambda: optnav.scenario(1, colour=1), InvalidParameterError, "colour"),
+    ("scenario dt zero", lambda: optnav.scenario(1, dt=0.0), InvalidParameterError, "dt"),
+    ("scenario dt nan", lambda: optnav.scenario(1, dt=NAN), InvalidParameterError, "dt"),
+    ("scenario K zero", lambda: optnav.scenario(1, K=0), InvalidParameterError, "K"),
+    ("scenario K float", lambda: optnav.scenario(1, K=2.5), InvalidParameterError, "K"),
+    ("scenario N zero", lambda: optnav.scenario(1, N=0), InvalidParameterError, "N"),
+    ("scenario D1 >= D2", lambda: optnav.scenario(1, D1=200.0), InvalidParameterError, "D1"),
+    ("simulate not a config", lambda: optnav.simulate({"k": 1}), InvalidParameterError, "config"),
     (
         "simulate seed negative",
-        lambda: _needs("simulate")(_needs("scenario")(1), seed=-1),
+        lambda: optnav.simulate(optnav.scenario(1), seed=-1),
         InvalidParameterError,
         "seed",
     ),
     (
         "simulate seed float",
-        lambda: _needs("simulate")(_needs("scenario")(1), seed=1.5),
+        lambda: optnav.simulate(optnav.scenario(1), seed=1.5),
         InvalidParameterError,
         "seed",
     ),
     (
         "simulate planner unknown",
-        lambda: _needs("simulate")(_needs("scenario")(1, K=1), planner="magic"),
+        lambda: optnav.simulate(optnav.scenario(1, K=1), planner="magic"),
         InvalidParameterError,
         "planner",
     ),
-    ("FixedEps nan", lambda: _needs("FixedEps")(NAN), InvalidParameterError, "eps"),
-    ("FixedEps zero", lambda: _needs("FixedEps")(0.0), InvalidParameterError, "eps"),
-    ("FractionEps > 1", lambda: _needs("FractionEps")(1.5), InvalidParameterError, "fraction"),
-    ("MissionBudget negative", lambda: _needs("MissionBudget")(-1.0), InvalidParameterError, "total"),
-    ("AUV V_max nan", lambda: _needs("AUV")(V_max=NAN), InvalidParameterError, "V_max"),
-    ("USV W_max negative", lambda: _needs("USV")(W_max=-1.0), InvalidParameterError, "W_max"),
+    ("FixedEps nan", lambda: optnav.FixedEps(NAN), InvalidParameterError, "eps"),
+    ("FixedEps zero", lambda: optnav.FixedEps(0.0), InvalidParameterError, "eps"),
+    ("FractionEps > 1", lambda: optnav.FractionEps(1.5), InvalidParameterError, "fraction"),
+    ("MissionBudget negative", lambda: optnav.MissionBudget(-1.0), InvalidParameterError, "total"),
+    ("AUV V_max nan", lambda: optnav.AUV(V_max=NAN), InvalidParameterError, "V_max"),
+    ("USV W_max negative", lambda: optnav.USV(W_max=-1.0), InvalidParameterError, "W_max"),
     (
         "SpeedRateBound rho nan",
-        lambda: _needs("SpeedRateBound")(V_max=2.74, v=1.7, rho=NAN),
+        lambda: optnav.SpeedRateBound(V_max=2.74, v=1.7, rho=NAN),
         InvalidParameterError,
         "rho",
     ),
@@ -482,15 +471,13 @@ OTHER_ROWS: list[Row] = [
 
 
 def _convergence(**kw: Any) -> Any:
-    mod = pytest.importorskip("optnav.studies.convergence")
-    args = dict(n_e_values=(1,), N_e_values=(1,), time_limit_per_cell=5.0)
+    args = dict(n_e_values=(1,), N_e_values=(1,), time_limit_per_cell=None)
     args.update(kw)
-    return mod.convergence_study(P(), **args)
+    return optnav.convergence_study(P(), **args)
 
 
 def _sweep(**kw: Any) -> Any:
-    mod = pytest.importorskip("optnav.studies.sweeps")
-    return mod.sweep(progress=False, scheduler="serial", **kw)
+    return optnav.sweep(progress=False, scheduler="serial", **kw)
 
 
 OTHER_ROWS += [
@@ -516,15 +503,11 @@ OTHER_ROWS += [
     ("sweep n_e zero", lambda: _sweep(kind="grid", n_e_values=(0,)), InvalidParameterError, "n_e"),
 ]
 
-#: Defects found in other engineers' modules (see the report); strict, so a fix is noticed.
-KNOWN_DEFECTS: dict[str, str] = {
-}
-
 OTHER_ROWS += [
     ("converge tol negative", lambda: _convergence(continuous_tol=-1.0), InvalidParameterError, "tol"),
     (
         "scenario absurd steps",
-        lambda: _needs("simulate")(_needs("scenario")(1, dt=1e-12), seed=0),
+        lambda: optnav.simulate(optnav.scenario(1, dt=1e-12), seed=0),
         ProblemTooLargeError,
         "",
     ),
@@ -533,14 +516,7 @@ OTHER_ROWS += [
 ALL_ROWS = PROBLEM_ROWS + MODEL_ROWS + DISCRETE_ROWS + EVAL_ROWS + OTHER_ROWS
 
 
-def _param(row: Row) -> Any:
-    marks = []
-    if row[0] in KNOWN_DEFECTS:
-        marks.append(pytest.mark.xfail(strict=True, reason=KNOWN_DEFECTS[row[0]]))
-    return pytest.param(*row[1:], id=row[0], marks=marks)
-
-
-@pytest.mark.parametrize("call, exc, match", [_param(r) for r in ALL_ROWS])
+@pytest.mark.parametrize("call, exc, match", [pytest.param(*r[1:], id=r[0]) for r in ALL_ROWS])
 def test_bad_values_raise_typed_errors(call, exc, match):
     try:
         call()
@@ -550,8 +526,6 @@ def test_bad_values_raise_typed_errors(call, exc, match):
         if isinstance(err, InvalidParameterError):
             assert err.parameter, "the error must name the parameter"
         return
-    except (pytest.skip.Exception, pytest.xfail.Exception):
-        raise
     except BaseException as err:  # any other exception type is a failure of this test
         pytest.fail(f"raised untyped {type(err).__name__}: {err}")
     pytest.fail("no error raised")
@@ -571,7 +545,7 @@ def test_infeasible_error_names_a_feasible_budget(method):
 
 
 def test_continuous_infeasible_names_a_feasible_budget():
-    solve = _needs("solve_continuous")
+    solve = optnav.solve_continuous
     problem = P(N=10, eps=0.5)
     with pytest.raises(InfeasibleError) as info:
         solve(problem)
@@ -660,15 +634,12 @@ def test_writers_leave_nothing_behind_when_interrupted(tmp_path, monkeypatch):
     import pandas as pd
 
     frame = pd.DataFrame({"a": [1.0, 2.0]})
+    from optnav.studies.sweeps import write_table
+
     writers: list[tuple[str, Callable[[Path], Any]]] = [
         ("write_json", lambda p: optnav.io.write_json(p / "x.json", {"a": 1})),
+        ("sweep.write_table", lambda p: write_table(frame, p / "t.csv")),
     ]
-    try:
-        from optnav.studies.sweeps import write_table
-    except ImportError:
-        pass
-    else:
-        writers.append(("sweep.write_table", lambda p: write_table(frame, p / "t.csv")))
     _fail_rename(monkeypatch)
     for name, write in writers:
         folder = tmp_path / name
@@ -679,8 +650,7 @@ def test_writers_leave_nothing_behind_when_interrupted(tmp_path, monkeypatch):
 
 
 def test_simulation_csv_is_atomic(tmp_path, monkeypatch):
-    simulate, scenario = _needs("simulate"), _needs("scenario")
-    result = simulate(scenario(1, K=1), seed=0)
+    result = optnav.simulate(optnav.scenario(1, K=1), seed=0)
     _fail_rename(monkeypatch)
     with pytest.raises(OSError, match="simulated crash"):
         result.to_csv(tmp_path / "timeseries.csv")
@@ -800,30 +770,13 @@ CLI_CASES: list[tuple[str, list[str], str]] = [
     ),
 ]
 
-CLI_DEFECTS = {
-}
-
-
-@pytest.mark.parametrize(
-    "argv, match",
-    [
-        pytest.param(
-            argv,
-            match,
-            id=name,
-            marks=[pytest.mark.xfail(strict=True, reason=CLI_DEFECTS[name])] if name in CLI_DEFECTS else [],
-        )
-        for name, argv, match in CLI_CASES
-    ],
-)
+@pytest.mark.parametrize("argv, match", [pytest.param(a, m, id=n) for n, a, m in CLI_CASES])
 def test_cli_bad_input_exits_nonzero_with_one_line(tmp_path, capsys, argv, match):
     from optnav.cli import main
 
     _toml(tmp_path, "d0 = [\n", "bad.toml")
     _toml(tmp_path, GOOD + "colour = 1\n", "unknown.toml")
     argv = [a.format(tmp=tmp_path, ex=EXAMPLE) for a in argv]
-    if not argv[0].startswith("tele") and not _command_available(argv[0]):
-        pytest.skip(f"command {argv[0]!r} is not in the tree yet")
     try:
         code = main(argv)
     except SystemExit as exc:  # argparse errors
@@ -839,23 +792,12 @@ def test_cli_bad_input_exits_nonzero_with_one_line(tmp_path, capsys, argv, match
     assert not written, f"bad input still wrote {written}"
 
 
-def _command_available(name: str) -> bool:
-    import importlib
-
-    try:
-        importlib.import_module(f"optnav.cli.{name}")
-    except ModuleNotFoundError:
-        return False
-    return True
-
-
 def test_cli_real_process_exit_code_and_stderr(tmp_path):
     """The installed entry point: exit status 2 and exactly one stderr line, no traceback."""
     proc = subprocess.run(
         [sys.executable, "-m", "optnav", "plan", str(EXAMPLE), "--eps", "-1"],
         capture_output=True,
         text=True,
-        timeout=120,
         check=False,
     )
     assert proc.returncode == 2
