@@ -36,6 +36,7 @@ __all__ = [
     "path_knots",
     "rate_limit",
     "reachable_range",
+    "repair",
     "retreat_profile",
     "risk_rate_derivative",
     "tent_risk",
@@ -43,7 +44,6 @@ __all__ = [
     "tent_risk_hessian",
     "total_risk",
 ]
-
 
 
 def rate_limit(problem: DistanceProblem) -> float:
@@ -54,8 +54,8 @@ def rate_limit(problem: DistanceProblem) -> float:
 def antiderivative(problem: DistanceProblem, x: ArrayLike) -> FloatArray:
     """``G(x) = integral_{D1}^{min(x, D2)} C(d) dd``, the antiderivative of the cut-off risk rate.
 
-    Closed form ``s*log(min(x, D2)/D1)`` for :class:`~optnav.models.ReciprocalRisk`, the
-    model's own integral otherwise.
+    Closed form ``s*log(min(x, D2)/D1)`` for a risk model with a ``reciprocal_scale`` ``s``
+    (``C(d) = s/d``), the model's own integral otherwise.
 
     Parameters
     ----------
@@ -86,8 +86,8 @@ def apex(problem: DistanceProblem, a: ArrayLike, b: ArrayLike) -> FloatArray:
 def tent_risk(problem: DistanceProblem, a: ArrayLike, b: ArrayLike) -> FloatArray:
     """Exact risk integral of the tent between consecutive samples ``a`` and ``b``.
 
-    ``c(a, b) = (2 G(m) - G(a) - G(b)) / h``. For :class:`~optnav.models.ReciprocalRisk`
-    the three logarithms are combined into ``log1p`` terms, so the value keeps its relative
+    ``c(a, b) = (2 G(m) - G(a) - G(b)) / h``. For a risk model with a ``reciprocal_scale``
+    (``C(d) = s/d``) the three logarithms are combined into ``log1p`` terms, so the value keeps its relative
     accuracy when ``h*delta`` is tiny (``N = 1e6``).
 
     Parameters
@@ -233,3 +233,40 @@ def retreat_profile(problem: DistanceProblem) -> FloatArray:
     any budget below it is infeasible.
     """
     return problem.d0 + np.arange(problem.N + 1, dtype=float) * rate_limit(problem)
+
+
+def repair(problem: DistanceProblem, x: FloatArray) -> FloatArray:
+    """Make samples admissible: clip rates, clamp at ``D1``, then blend toward the retreat
+    profile (bisection) until the exact tent risk meets the budget.
+
+    Parameters
+    ----------
+    problem : DistanceProblem
+    x : (N+1,) ndarray
+        Samples, metres (``x[0]`` is replaced by ``d0``).
+
+    Returns
+    -------
+    (N+1,) ndarray
+        Admissible samples, metres, with ``total_risk <= eps`` (provided the retreat profile
+        meets the budget).
+    """
+    r = rate_limit(problem)
+    y = np.empty_like(x)
+    y[0] = problem.d0
+    steps = np.clip(np.diff(x), -r, r)
+    y[1:] = problem.d0 + np.cumsum(steps)
+    if float(np.min(y)) < problem.D1:
+        for k in range(1, y.size):
+            y[k] = max(problem.D1, y[k - 1] + steps[k - 1])
+    if total_risk(problem, y) <= problem.eps:
+        return y
+    ret = retreat_profile(problem)
+    lo, hi = 0.0, 1.0
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        if total_risk(problem, (1 - mid) * y + mid * ret) <= problem.eps:
+            hi = mid
+        else:
+            lo = mid
+    return (1 - hi) * y + hi * ret

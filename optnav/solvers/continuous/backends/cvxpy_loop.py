@@ -18,7 +18,6 @@ at ``D2`` is handled exactly.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
 
@@ -27,40 +26,15 @@ import numpy as np
 from optnav._types import FloatArray
 from optnav.errors import InvalidParameterError, SolverError
 from optnav.problem import DistanceProblem
-from optnav.solvers.continuous.reduction import apex, rate_limit, tent_risk
+from optnav.solvers.continuous.backends.ascent import Ascent
+from optnav.solvers.continuous.backends.result import LocalResult
+from optnav.solvers.continuous.reduction import apex, rate_limit
 
-__all__ = ["CCPResult", "ccp"]
-
-
-
-@dataclasses.dataclass
-class CCPResult:
-    """Outcome of the convex-concave loop.
-
-    Attributes
-    ----------
-    x : (N+1,) ndarray
-        Samples of the last (feasible) iterate, metres.
-    lam : float
-        Dual multiplier of the risk constraint in the last subproblem.
-    values : list of float
-        ``sum P`` after each iteration (non-decreasing).
-    iterations : int
-    statuses : list of str
-        Solver status of each subproblem.
-    converged : bool
-        The last relative improvement was below the tolerance.
-    """
-
-    x: FloatArray
-    lam: float
-    values: list[float]
-    iterations: int
-    statuses: list[str]
-    converged: bool
+__all__ = ["ccp"]
 
 
 def _solve(prob: object, solver: str) -> str:
+    """Solve one cvxpy subproblem; its status, or a :class:`SolverError` when not solved."""
     import cvxpy as cp
 
     assert isinstance(prob, cp.Problem)
@@ -82,14 +56,15 @@ def ccp(
     max_iterations: int = 100,
     solver: str = "CLARABEL",
     deadline: float = math.inf,
-) -> CCPResult:
+) -> LocalResult:
     """Run the convex-concave loop from a feasible profile.
 
     Parameters
     ----------
     problem : DistanceProblem
-        With :class:`~optnav.models.ReciprocalRisk` (other risk models: use the Newton
-        backend).
+        Its risk model must expose a ``reciprocal_scale`` ``s`` (``C(d) = s/d`` below
+        ``D2``), which makes ``-G`` expressible in cvxpy; other risk models: use the Newton
+        backend.
     x0 : (N+1,) ndarray
         Samples of a feasible profile (e.g. the best discrete plan), metres.
     tol : float
@@ -102,7 +77,10 @@ def ccp(
 
     Returns
     -------
-    CCPResult
+    LocalResult
+        The last accepted (admissible) iterate, its value and the last subproblem's
+        multiplier; ``values`` and ``statuses`` per iteration; ``message`` headed
+        ``"cvxpy-<solver>:"``.
 
     Raises
     ------
@@ -143,54 +121,6 @@ def ccp(
         lam_new = float(np.asarray(dual).item()) if dual is not None else math.nan
         if ascent.offer(x_new, lam_new, tol) or time.perf_counter() > deadline:
             break
-    return ascent.result(its, statuses)
+    return ascent.result(f"cvxpy-{solver.lower()}", its, statuses)
 
 
-
-class Ascent:
-    """Bookkeeping shared by the convex-concave loops (cvxpy and direct Clarabel).
-
-    A step is accepted only if it raises the value and keeps the exact tent risk within the
-    budget, so the accepted values ascend monotonically and every iterate is admissible.
-    """
-
-    def __init__(self, problem: DistanceProblem, x0: FloatArray) -> None:
-        self.problem = problem
-        self.x = np.asarray(x0, dtype=float).copy()
-        self.value = math.fsum(problem.reception(self.x))
-        self.values = [self.value]
-        self.lam = math.nan
-        self.converged = False
-
-    def offer(self, x_new: FloatArray, lam_new: float, tol: float) -> bool:
-        """Consider the subproblem's solution; return True when the loop should stop."""
-        p = self.problem
-        x_new = _clean(p, x_new)
-        v_new = math.fsum(p.reception(x_new))
-        if v_new <= self.value or math.fsum(tent_risk(p, x_new[:-1], x_new[1:])) > p.eps:
-            if math.isnan(self.lam):
-                self.lam = lam_new  # the multiplier at the (unchanged) current point
-            self.converged = True
-            return True
-        improvement = (v_new - self.value) / abs(self.value)
-        self.x, self.value, self.lam = x_new, v_new, lam_new
-        self.values.append(v_new)
-        if improvement < tol:
-            self.converged = True
-            return True
-        return False
-
-    def result(self, iterations: int, statuses: list[str]) -> CCPResult:
-        """The loop's outcome."""
-        return CCPResult(x=self.x, lam=self.lam, values=self.values, iterations=iterations,
-                         statuses=statuses, converged=self.converged)
-
-def _clean(p: DistanceProblem, x: FloatArray) -> FloatArray:
-    """Project a solver's samples onto the rate/D1 polytope (tiny solver-tolerance violations)."""
-    r = rate_limit(p)
-    steps = np.clip(np.diff(x), -r, r)
-    out = p.d0 + np.concatenate([[0.0], np.cumsum(steps)])
-    if float(np.min(out)) < p.D1:  # clamp at D1 (then each step stays within the rate bound)
-        for k in range(1, x.size):
-            out[k] = max(p.D1, out[k - 1] + steps[k - 1])
-    return out

@@ -10,14 +10,13 @@ banded Cholesky solve (``scipy.linalg.solveh_banded``), O(N) time and memory; no
 layer, no matrix of size N^2, nothing rebuilt per step. The outer loop moves ``lam`` by a
 safeguarded secant (Illinois) search until the risk of the maximiser meets the budget.
 
-When ``L_lam`` is concave (checked and used by :mod:`optnav.continuous.certificate`) the
+When ``L_lam`` is concave (checked and used by :mod:`optnav.solvers.continuous.certificate`) the
 maximiser with ``risk = eps`` is the global optimum; otherwise the result is a stationary
 point and the certificate says how far from optimal it may be.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
 
@@ -27,39 +26,10 @@ import scipy.linalg
 from optnav._types import FloatArray
 from optnav.errors import SolverError
 from optnav.problem import DistanceProblem
+from optnav.solvers.continuous.backends.result import LocalResult
 from optnav.solvers.continuous.reduction import rate_limit, tent_risk, tent_risk_gradient, tent_risk_hessian
 
-__all__ = ["LagrangianResult", "maximise_lagrangian", "solve_budget"]
-
-
-
-@dataclasses.dataclass
-class LagrangianResult:
-    """Outcome of the multiplier search.
-
-    Attributes
-    ----------
-    x : (N+1,) ndarray
-        Samples of the best budget-feasible maximiser found, metres.
-    lam : float
-        Its multiplier.
-    risk, value : float
-        ``sum c`` and ``sum P`` of ``x``.
-    iterations : int
-        Newton steps in total.
-    lam_steps : int
-        Maximiser evaluations (multiplier values tried).
-    converged : bool
-        The complementary-slackness gap ``lam*(eps - risk)`` met the tolerance.
-    """
-
-    x: FloatArray
-    lam: float
-    risk: float
-    value: float
-    iterations: int
-    lam_steps: int
-    converged: bool
+__all__ = ["solve_budget"]
 
 
 class _Lagrangian:
@@ -172,56 +142,6 @@ def _max_step(obj: _Lagrangian, y: FloatArray, dy: FloatArray) -> float:
     return alpha
 
 
-def maximise_lagrangian(
-    problem: DistanceProblem,
-    lam: float,
-    y0: FloatArray,
-    *,
-    mu_start: float,
-    mu_end: float,
-    deadline: float = math.inf,
-) -> tuple[FloatArray, int]:
-    """Barrier path-following maximisation of ``L_lam`` from a strictly interior ``y0``.
-
-    Parameters
-    ----------
-    problem : DistanceProblem
-    lam : float
-        Multiplier of the risk budget.
-    y0 : (N,) ndarray
-        Strictly feasible start ``x_1..x_N``, metres.
-    mu_start, mu_end : float
-        Barrier weights; divided by 100 from the first to the last.
-    deadline : float
-        ``time.perf_counter()`` value after which the current iterate is returned.
-
-    Returns
-    -------
-    y : (N,) ndarray
-        Strictly feasible approximate maximiser.
-    iterations : int
-        Newton steps taken.
-    """
-    obj = _Lagrangian(problem)
-    y = y0.copy()
-    its = 0
-    mu = mu_start
-    floor = 1e-14 * max(1.0, float(np.sum(np.abs(problem.reception(y)))))
-    while True:
-        F = obj.value(y, lam, mu)
-        for _ in range(80):
-            its += 1
-            step = _newton_step(obj, y, F, lam, mu, floor)
-            if step is None:
-                break  # centred (decrement below the floor, or no ascent at this precision)
-            y, F = step
-            if time.perf_counter() > deadline:
-                return y, its
-        if mu <= mu_end:
-            return y, its
-        mu = max(mu_end, mu / 100.0)
-
-
 def _center(
     obj: _Lagrangian, y: FloatArray, lam: float, mu: float, floor: float, deadline: float,
     max_steps: int = 200,
@@ -288,6 +208,152 @@ def _polish(p: DistanceProblem, x_in: FloatArray, x_out: FloatArray) -> tuple[Fl
     return x, risk(x), V
 
 
+#: A maximiser at one multiplier: ``x_1..x_N`` (N,) metres, its exact risk and ``sum P``.
+_Point = tuple[FloatArray, float, float]
+#: One end of a multiplier bracket: ``(lam, risk - eps)`` of its maximiser.
+_End = tuple[float, float]
+
+
+class _Search:
+    """What every Lagrangian maximisation of one :func:`solve_budget` call shares.
+
+    Attributes
+    ----------
+    iterations : int
+        Newton steps so far (those of the coarse solve included).
+    steps : int
+        Maximisations so far (multiplier values tried, all stages together).
+    """
+
+    def __init__(self, problem: DistanceProblem, floor: float, deadline: float,
+                 max_lam_steps: int, iterations: int) -> None:
+        self.p = problem
+        self.obj = _Lagrangian(problem)
+        self.floor = floor
+        self.deadline = deadline
+        self.max_lam_steps = max_lam_steps
+        self.iterations = iterations
+        self.steps = 0
+
+
+class _Stage:
+    """The multiplier search at one barrier weight ``mu``: the maximisers found so far."""
+
+    def __init__(self, search: _Search, mu: float, y_first: FloatArray) -> None:
+        self.search = search
+        self.mu = mu
+        self.y_first = y_first
+        self.pts: dict[float, _Point] = {}
+        self.moved: list[bool] = []  # per maximisation: did Newton take more than one step
+
+    def at(self, lam: float) -> float:
+        """Maximise ``L_lam`` (warm started at the nearest multiplier tried); ``risk - eps``."""
+        s, p = self.search, self.search.p
+        ref = min(self.pts, key=lambda q: abs(q - lam)) if self.pts else None
+        y0 = self.y_first if ref is None else self.pts[ref][0]
+        ys, its = _center(s.obj, y0, lam, self.mu, s.floor, s.deadline)
+        s.iterations += its
+        s.steps += 1
+        x = np.concatenate([[p.d0], ys])
+        R = math.fsum(tent_risk(p, x[:-1], x[1:]))
+        V = math.fsum(p.reception(x))
+        self.pts[lam] = (ys, R, V)
+        self.moved.append(its > 1)
+        return R - p.eps
+
+
+def _coarse_solution(p: DistanceProblem, tol: float, deadline: float,
+                     coarse: int) -> tuple[FloatArray, float, int]:
+    """Solve the window with ``N/10`` samples: interpolated start (N+1,), scaled multiplier
+    (the risk per sample scales with the sample spacing) and its Newton steps."""
+    sub = solve_budget(p.replace(N=max(coarse // 2, p.N // 10)), tol=max(tol, 1e-9),
+                       deadline=deadline, coarse=coarse)
+    start = np.interp(p.times, np.linspace(0.0, p.T, sub.x.size), sub.x)
+    return start, sub.lam * p.N / (sub.x.size - 1), sub.nit
+
+
+def _schedule(p: DistanceProblem, start: FloatArray | None, lam0: float | None,
+              warm_levels: int | None) -> tuple[FloatArray, list[float], float, float]:
+    """Set-up: strictly interior start ``x_1..x_N`` (N,), the barrier weights (divided by 100
+    per stage, the last ``warm_levels`` only after a coarse solve), the first multiplier and
+    the centring floor (units of ``P``)."""
+    N = p.N
+    r = rate_limit(p)
+    k = np.arange(1, N + 1, dtype=float)
+    interior = p.d0 + 0.5 * r * k
+    y = interior if start is None else 0.9 * np.asarray(start, float)[1:] + 0.1 * interior
+    slope = float(abs(p.reception.derivative(np.array([p.d0]))[0])) + 1e-300
+    value_scale = float(np.sum(p.reception(interior))) + 1e-300
+    floor = 1e-14 * value_scale
+    mus = [1e-2 * slope * r]
+    mu_end = 1e-13 * value_scale / (3 * N)
+    while mus[-1] > mu_end:
+        mus.append(max(mu_end, mus[-1] / 100.0))
+    if warm_levels is not None:
+        mus = mus[-warm_levels:]
+    if lam0 is None or not lam0 > 0:
+        dC = abs(float(p.risk.derivative(np.array([p.d0]))[0])) + 1e-300
+        lam0 = slope / (p.delta * dC)
+    return y, mus, lam0, floor
+
+
+def _bracket(stage: _Stage, lam: float, warm: bool) -> tuple[_End | None, _End | None, float]:
+    """Multipliers ``lo`` (risk above ``eps``) and ``hi`` (within it) around ``lam``.
+
+    Steps grow geometrically from a factor 2 (cold start) or ``1 + 1e-4`` (warm: the
+    previous stage's multiplier is close); ``None`` for an end not found within the step
+    budget. Also returns the last multiplier tried.
+    """
+    s = stage.search
+    f = stage.at(lam)
+    lo: _End | None = (lam, f) if f > 0 else None
+    hi: _End | None = (lam, f) if f <= 0 else None
+    factor = 1.0 + 1e-4 if warm else 2.0
+    grow = 4.0 if warm else 1.0
+    expansions = 0
+    while (lo is None or hi is None) and s.steps < s.max_lam_steps and expansions < 40:
+        expansions += 1
+        lam = lam * factor if hi is None else lam / factor
+        factor = min(factor * grow, 64.0)
+        f = stage.at(lam)
+        if f > 0:
+            lo = (lam, f)
+        else:
+            hi = (lam, f)
+    return lo, hi, lam
+
+
+def _illinois(stage: _Stage, lo: _End, hi: _End, rtol: float) -> tuple[_End, _End]:
+    """Shrink the bracket by the Illinois method until ``lam*(eps - risk) <= rtol*value`` at
+    ``hi`` (complementary slackness), the maximiser stops moving, or a limit is hit."""
+    s = stage.search
+    side = 0
+    while s.steps < s.max_lam_steps and time.perf_counter() < s.deadline:
+        lam_h, f_h = hi
+        Vh = stage.pts[lam_h][2]
+        if lam_h * (-f_h) <= rtol * Vh:
+            break
+        (l1, f1), (l2, f2) = lo, hi
+        new = l1 - f1 * (l2 - l1) / (f2 - f1)
+        if not (min(l1, l2) < new < max(l1, l2)):
+            new = 0.5 * (l1 + l2)
+        moved = stage.moved
+        if abs(l2 - l1) <= 1e-13 * max(l1, l2) or (len(moved) >= 3 and not any(moved[-3:])):
+            break  # the maximiser no longer moves at this precision
+        f = stage.at(new)
+        if f > 0:
+            lo = (new, f)
+            if side == 1:  # Illinois: halve the retained end's residual
+                hi = (hi[0], 0.5 * hi[1])
+            side = 1
+        else:
+            hi = (new, f)
+            if side == -1:
+                lo = (lo[0], 0.5 * lo[1])
+            side = -1
+    return lo, hi
+
+
 def solve_budget(
     problem: DistanceProblem,
     *,
@@ -297,7 +363,7 @@ def solve_budget(
     max_lam_steps: int = 200,
     deadline: float = math.inf,
     coarse: int = 2000,
-) -> LagrangianResult:
+) -> LocalResult:
     """Find the multiplier whose Lagrangian maximiser meets ``risk <= eps`` with equality.
 
     The barrier weight is lowered in stages; at each stage the multiplier is re-bracketed
@@ -308,10 +374,11 @@ def solve_budget(
     ----------
     problem : DistanceProblem
         The budget must be binding (the nearest profile is infeasible) and feasible (the
-        retreat profile meets it); :func:`optnav.continuous.solve_continuous` checks both.
+        retreat profile meets it); :func:`~optnav.solvers.continuous.solve_continuous`
+        checks both.
     start : (N+1,) ndarray, optional
-        A feasible profile to start from (e.g. the best discrete plan); blended with an
-        interior point so that the barrier is finite.
+        A feasible profile to start from, metres (e.g. the best discrete plan); blended with
+        an interior point so that the barrier is finite.
     lam0 : float, optional
         Initial multiplier guess.
     tol : float
@@ -327,8 +394,10 @@ def solve_budget(
 
     Returns
     -------
-    LagrangianResult
-        The best budget-feasible maximiser found at the final barrier weight.
+    LocalResult
+        The best budget-feasible maximiser found at the final barrier weight, moved toward
+        the last over-budget maximiser as far as the budget allows; ``risk`` its exact tent
+        risk, ``lam_steps`` the maximisations, ``success`` the complementary-slackness test.
 
     Raises
     ------
@@ -336,119 +405,30 @@ def solve_budget(
         If no budget-feasible maximiser was found.
     """
     p = problem
-    N = p.N
-    r = rate_limit(p)
-    obj = _Lagrangian(p)
-    k = np.arange(1, N + 1, dtype=float)
-    interior = p.d0 + 0.5 * r * k
-    warm_levels = None
-    coarse_its = 0
-    if N > coarse and start is None:
-        sub = solve_budget(p.replace(N=max(coarse // 2, N // 10)), tol=max(tol, 1e-9),
-                           deadline=deadline, coarse=coarse)
-        start = np.interp(p.times, np.linspace(0.0, p.T, sub.x.size), sub.x)
-        lam0 = sub.lam * N / (sub.x.size - 1)
+    warm_levels, coarse_its = None, 0
+    if p.N > coarse and start is None:
+        start, lam0, coarse_its = _coarse_solution(p, tol, deadline, coarse)
         warm_levels = 4
-        coarse_its = sub.iterations
-    y = interior if start is None else 0.9 * np.asarray(start, float)[1:] + 0.1 * interior
-    slope = float(abs(p.reception.derivative(np.array([p.d0]))[0])) + 1e-300
-    value_scale = float(np.sum(p.reception(interior))) + 1e-300
-    floor = 1e-14 * value_scale
-    mus = [1e-2 * slope * r]
-    mu_end = 1e-13 * value_scale / (3 * N)
-    while mus[-1] > mu_end:
-        mus.append(max(mu_end, mus[-1] / 100.0))
-    if warm_levels is not None:
-        mus = mus[-warm_levels:]
-    if lam0 is None or not lam0 > 0:
-        dC = abs(float(p.risk.derivative(np.array([p.d0]))[0])) + 1e-300
-        lam0 = slope / (p.delta * dC)
-
-    total_its = coarse_its
-    steps = 0
-    lam = lam0
-    best: tuple[float, FloatArray, float, float] | None = None
-    for stage, mu in enumerate(mus):
-        final = stage == len(mus) - 1
-        pts: dict[float, tuple[FloatArray, float, float]] = {}
-        moved: list[bool] = []
-
-        def at(
-            lam_: float,
-            mu_: float = mu,
-            pts: dict[float, tuple[FloatArray, float, float]] = pts,
-            moved: list[bool] = moved,
-            y_first: FloatArray = y,
-        ) -> tuple[float, float]:
-            nonlocal total_its, steps
-            ref = min(pts, key=lambda q: abs(q - lam_)) if pts else None
-            y0 = y_first if ref is None else pts[ref][0]
-            ys, its = _center(obj, y0, lam_, mu_, floor, deadline)
-            total_its += its
-            steps += 1
-            x = np.concatenate([[p.d0], ys])
-            R = math.fsum(tent_risk(p, x[:-1], x[1:]))
-            V = math.fsum(p.reception(x))
-            pts[lam_] = (ys, R, V)
-            moved.append(its > 1)
-            return R - p.eps, V
-
-        f, V = at(lam)
-        lo: tuple[float, float] | None = (lam, f) if f > 0 else None
-        hi: tuple[float, float] | None = (lam, f) if f <= 0 else None
-        factor = 1.0 + 1e-4 if (stage or warm_levels) else 2.0
-        grow = 4.0 if (stage or warm_levels) else 1.0
-        expansions = 0
-        while (lo is None or hi is None) and steps < max_lam_steps and expansions < 40:
-            expansions += 1
-            lam = lam * factor if hi is None else lam / factor
-            factor = min(factor * grow, 64.0)
-            f, V = at(lam)
-            if f > 0:
-                lo = (lam, f)
-            else:
-                hi = (lam, f)
-        if lo is None or hi is None:
-            break
-        rtol = tol if final else 1e-6
-        side = 0
-        while steps < max_lam_steps and time.perf_counter() < deadline:
-            lam_h, f_h = hi
-            Vh = pts[lam_h][2]
-            if lam_h * (-f_h) <= rtol * Vh:
-                break
-            (l1, f1), (l2, f2) = lo, hi
-            new = l1 - f1 * (l2 - l1) / (f2 - f1)
-            if not (min(l1, l2) < new < max(l1, l2)):
-                new = 0.5 * (l1 + l2)
-            if abs(l2 - l1) <= 1e-13 * max(l1, l2) or (len(moved) >= 3 and not any(moved[-3:])):
-                break  # the maximiser no longer moves at this precision
-            f, V = at(new)
-            if f > 0:
-                lo = (new, f)
-                if side == 1:  # Illinois: halve the retained end's residual
-                    hi = (hi[0], 0.5 * hi[1])
-                side = 1
-            else:
-                hi = (new, f)
-                if side == -1:
-                    lo = (lo[0], 0.5 * lo[1])
-                side = -1
+    y, mus, lam, floor = _schedule(p, start, lam0, warm_levels)
+    search = _Search(p, floor, deadline, max_lam_steps, coarse_its)
+    for i, mu in enumerate(mus):
+        stage = _Stage(search, mu, y)
+        lo_, hi_, lam = _bracket(stage, lam, warm=bool(i) or warm_levels is not None)
+        if lo_ is None or hi_ is None:
+            raise SolverError(
+                "newton", "budget-not-met",
+                f"the multiplier search did not bracket the budget (last multiplier {lam:.6g})",
+            )
+        lo, hi = _illinois(stage, lo_, hi_, tol if i == len(mus) - 1 else 1e-6)
         lam = hi[0]
-        y = pts[lam][0]
-        if final:
-            ys, R, V = pts[lam]
-            xb = np.concatenate([[p.d0], ys])
-            xo = np.concatenate([[p.d0], pts[lo[0]][0]])
-            xb, R, V = _polish(p, xb, xo)
-            best = (lam, xb, R, V)
-    if best is None:
-        raise SolverError(
-            "newton", "budget-not-met",
-            f"the multiplier search did not bracket the budget (last multiplier {lam:.6g})",
-        )
-    lam_b, xb, Rb, Vb = best
-    return LagrangianResult(
-        x=xb, lam=lam_b, risk=Rb, value=Vb, iterations=total_its, lam_steps=steps,
-        converged=lam_b * (p.eps - Rb) <= tol * Vb,
+        y = stage.pts[lam][0]
+    # the final stage's feasible maximiser, pushed toward its over-budget neighbour
+    xb, R, V = _polish(p, np.concatenate([[p.d0], y]),
+                       np.concatenate([[p.d0], stage.pts[lo[0]][0]]))
+    converged = lam * (p.eps - R) <= tol * V
+    status = "converged" if converged else "stopped"
+    return LocalResult(
+        x=xb, fun=V, lam=lam, nit=search.iterations, success=converged, status=status,
+        message=f"newton:{status} ({search.steps} multipliers)", risk=R,
+        lam_steps=search.steps,
     )

@@ -28,7 +28,7 @@ from collections.abc import Callable
 import numpy as np
 from numpy.typing import NDArray
 
-from optnav._types import FloatArray, IntArray
+from optnav._types import BoolArray, FloatArray, IntArray
 from optnav.problem import DistanceProblem
 from optnav.solvers.continuous.reduction import rate_limit, tent_risk
 
@@ -135,6 +135,179 @@ def _layout(p: DistanceProblem, K: int, extra: int) -> tuple[int, int, IntArray,
     return j0, M, lo.astype(np.int64), hi.astype(np.int64)
 
 
+def _point_links(p: DistanceProblem, z: FloatArray, valid: BoolArray, offs: IntArray, B: int,
+                 beta: float) -> IntArray:
+    """Risk units (rounded up) of every lattice-point pair ``(i, i + offs[o])``; -1 unlinked.
+
+    Parameters
+    ----------
+    z : (M,) ndarray
+        Lattice points, metres; ``valid`` marks those ``>= D1``.
+    offs : (n_off,) int ndarray
+        Point offsets one stage can move.
+    B, beta : int, float
+        Risk units and their size (``eps/B``).
+
+    Returns
+    -------
+    (n_off, M) int ndarray
+    """
+    M = z.size
+    U = np.full((offs.size, M), -1, dtype=np.int64)
+    for n, o in enumerate(offs):
+        it = np.arange(M)
+        jt = it + o
+        ok = (jt >= 0) & (jt < M)
+        ok[ok] &= valid[it[ok]] & valid[jt[ok]]
+        c = tent_risk(p, z[it[ok]], z[jt[ok]])
+        u = np.ceil(c * (1.0 + 1e-9) / beta)
+        u = np.where(u <= B, u, -1).astype(np.int64)
+        U[n, it[ok]] = u
+    return U
+
+
+def _primal_path(p: DistanceProblem, K: int, B: int,
+                 kernel: Callable[..., FloatArray]) -> tuple[float, FloatArray | None]:
+    """Best admissible lattice path: its counted value and samples (N+1,), metres."""
+    N, r = p.N, rate_limit(p)
+    beta = p.eps / B
+    w = r / K * (1.0 - 1e-12)   # strictly inside the rate bound after rounding
+    j0, M, lo, hi = _layout(p, K, 0)
+    z = np.asarray(p.d0 + (np.arange(M) + j0) * w, dtype=np.float64)
+    valid = z >= p.D1
+    Pc = np.where(valid, p.reception(np.maximum(z, p.D1)), -np.inf)
+    offs = np.arange(-K, K + 1, dtype=np.int64)
+    U = _point_links(p, z, valid, offs, B, beta)
+    F = np.full((M, B + 1), -np.inf)
+    F[-j0, 0] = float(p.reception(np.array([p.d0]))[0])
+    parents = np.zeros((N, M, B + 1), dtype=np.int8)
+    W = np.zeros(U.shape)
+    F = kernel(F, U, W, offs, Pc.astype(float), lo, hi, parents, True,
+               np.zeros((N + 1, M)), 0.0, -math.inf)
+    flat = int(np.argmax(F))
+    jj_, bb_ = divmod(flat, B + 1)
+    j, b = int(jj_), int(bb_)
+    val = float(F[j, b])
+    if not math.isfinite(val):
+        return -math.inf, None
+    idx = np.empty(N + 1, dtype=np.int64)
+    idx[N] = j
+    for t in range(N - 1, -1, -1):  # backtrack through the stored offsets
+        oi = int(parents[t, j, b])
+        src = j - int(offs[oi])
+        b -= int(U[oi, src])
+        j = src
+        idx[t] = j
+    x = np.asarray(z[idx], dtype=np.float64)
+    x[0] = p.d0
+    return val, x
+
+
+def _cell_links(p: DistanceProblem, lower: FloatArray, upper: FloatArray, valid: BoolArray,
+                offs: IntArray, B: int, beta: float, lam: float) -> tuple[IntArray, FloatArray]:
+    """Counted units ``U`` (rounded down, -1 unlinked) and value ``W = -lam*c_lb`` of every cell
+    pair ``(i, i + offs[o])``, both (n_off, M); cells ``[lower, upper]`` in metres."""
+    r = rate_limit(p)
+    M = lower.size
+    U = np.full((offs.size, M), -1, dtype=np.int64)
+    W = np.zeros((offs.size, M))
+    for n, o in enumerate(offs):
+        ia = np.arange(M)
+        ja = ia + o
+        ok = (ja >= 0) & (ja < M)
+        ok[ok] &= valid[ia[ok]] & valid[ja[ok]]
+        ii, jv = ia[ok], ja[ok]
+        gap = np.maximum(lower[jv] - upper[ii], lower[ii] - upper[jv])
+        link = gap <= r * (1.0 + 1e-12)
+        ii, jv = ii[link], jv[link]
+        a_s = np.minimum(upper[ii], upper[jv] + r)
+        b_s = np.minimum(upper[jv], upper[ii] + r)
+        c_lb = tent_risk(p, a_s, b_s) * (1.0 - 1e-12)
+        u = np.floor(c_lb / beta)
+        U[n, ii] = np.where(u <= B, u, -1).astype(np.int64)
+        W[n, ii] = -lam * c_lb
+    return U, W
+
+
+def _first_stage(p: DistanceProblem, cells: IntArray, lower: FloatArray, upper: FloatArray,
+                 valid: BoolArray, Pc: FloatArray, B: int, beta: float,
+                 lam: float) -> tuple[FloatArray, float]:
+    """DP table (M, B+1) after the first piece from the point ``x_0 = d0``, and ``P(d0)``.
+
+    ``cells`` are the indices active at stage 1.
+    """
+    r = rate_limit(p)
+    F = np.full((lower.size, B + 1), -np.inf)
+    a1 = cells[valid[cells]]
+    dist = np.maximum(lower[a1] - p.d0, p.d0 - upper[a1])
+    a1 = a1[dist <= r * (1.0 + 1e-12)]
+    c0 = tent_risk(p, np.minimum(p.d0, upper[a1] + r), np.minimum(upper[a1], p.d0 + r))
+    c0 = c0 * (1.0 - 1e-12)
+    u0 = np.floor(c0 / beta)
+    keep = u0 <= B
+    P0 = float(p.reception(np.array([p.d0]))[0])
+    F[a1[keep], u0[keep].astype(np.int64)] = P0 + Pc[a1[keep]] - lam * c0[keep]
+    return F, P0
+
+
+def _completion_bound(U: IntArray, W: FloatArray, Pc: FloatArray, offs: IntArray,
+                      lo: IntArray, hi: IntArray, mu_beta: float) -> FloatArray:
+    """Backward Lagrangian DP for pruning, shape (N+1, M).
+
+    ``V[k, i]`` is at least the best sum over stages ``k+1..N`` of ``W - mu*beta*U + Pc`` from
+    cell ``i`` at stage ``k`` over linked cells (``mu_beta = mu*beta``); row 0 and row N are 0.
+    """
+    N, M = lo.size - 1, Pc.size
+    V = np.zeros((N + 1, M))
+    Wm = np.where(U >= 0, W - mu_beta * U, -np.inf)
+    for k in range(N - 1, 0, -1):
+        nxt = np.full(M, -np.inf)
+        nxt[lo[k + 1]: hi[k + 1] + 1] = (Pc + V[k + 1])[lo[k + 1]: hi[k + 1] + 1]
+        best_k = np.full(M, -np.inf)
+        for n, o in enumerate(offs):
+            ia = np.arange(M)
+            ja = ia + o
+            ok = (ja >= 0) & (ja < M)
+            cand = np.full(M, -np.inf)
+            cand[ok] = Wm[n, ok] + nxt[ja[ok]]
+            np.maximum(best_k, cand, out=best_k)
+        V[k] = best_k
+    return V
+
+
+def _cell_bound(p: DistanceProblem, K: int, B: int, lam: float, incumbent: float, mu: float,
+                kernel: Callable[..., FloatArray]) -> float:
+    """The rigorous bound over cells (see :func:`lattice_budget`), units of ``sum P``."""
+    N, r = p.N, rate_limit(p)
+    beta = p.eps / B
+    j0, M, lo, hi = _layout(p, K, 1)
+    edges = np.asarray(p.d0 + (np.arange(M + 1) + j0) * (r / K), dtype=np.float64)
+    lower = np.maximum(edges[:-1], p.D1)
+    upper = edges[1:]
+    valid = upper > p.D1
+    Pc = np.where(valid, p.reception(lower), -np.inf)
+    offs = np.arange(-K - 1, K + 2, dtype=np.int64)
+    U, W = _cell_links(p, lower, upper, valid, offs, B, beta, lam)
+    F, P0 = _first_stage(p, np.arange(lo[1], hi[1] + 1), lower, upper, valid, Pc, B, beta, lam)
+    parents = np.zeros((1, 1, 1), dtype=np.int8)
+    scale = float(np.max(np.abs(Pc[np.isfinite(Pc)]))) * (N + 1) + 2.0 * lam * p.eps + abs(P0)
+    mu = float(mu) if math.isfinite(mu) and mu > 0 else 0.0
+    V = np.zeros((N + 1, M))
+    thresh = -math.inf
+    if math.isfinite(incumbent):
+        V = _completion_bound(U, W, Pc, offs, lo, hi, mu * beta)
+        # prune when completion + lam*eps <= incumbent, with a rounding allowance
+        thresh = incumbent - lam * p.eps - 1e-9 * scale
+        V = V + 1e-9 * scale * np.isfinite(V)
+    F = kernel(F, U, W, offs, Pc.astype(float), lo[1:], hi[1:], parents, False,
+               V[1:], mu * beta, thresh)
+    best = float(np.max(F))
+    val = max(best + lam * p.eps, incumbent) if math.isfinite(incumbent) else best + lam * p.eps
+    if not math.isfinite(val):
+        return math.inf   # no cell sequence within the budget: claim nothing here
+    return val + 1e-12 * (N + 1) * (scale + abs(val)) + 1e-300
+
+
 def lattice_budget(problem: DistanceProblem, K: int, B: int, *, lam: float = 0.0,
                    primal: bool = False, incumbent: float = -math.inf, mu: float = 0.0
                    ) -> tuple[float, FloatArray | None]:
@@ -172,123 +345,13 @@ def lattice_budget(problem: DistanceProblem, K: int, B: int, *, lam: float = 0.0
     x : (N+1,) ndarray or None
         The path's samples (metres) when ``primal``.
     """
-    _kernel = _kernel_fn()
-    if _kernel is None:
+    kernel = _kernel_fn()
+    if kernel is None:
         return (math.inf if not primal else -math.inf), None
-    p = problem
-    N, r = p.N, rate_limit(p)
     K, B = int(K), int(B)
-    beta = p.eps / B
     if primal:
-        w = r / K * (1.0 - 1e-12)   # strictly inside the rate bound after rounding
-        j0, M, lo, hi = _layout(p, K, 0)
-        z = p.d0 + (np.arange(M) + j0) * w
-        valid = z >= p.D1
-        Pc = np.where(valid, p.reception(np.maximum(z, p.D1)), -np.inf)
-        offs = np.arange(-K, K + 1, dtype=np.int64)
-        U = np.full((offs.size, M), -1, dtype=np.int64)
-        for n, o in enumerate(offs):
-            it = np.arange(M)
-            jt = it + o
-            ok = (jt >= 0) & (jt < M)
-            ok[ok] &= valid[it[ok]] & valid[jt[ok]]
-            c = tent_risk(p, z[it[ok]], z[jt[ok]])
-            u = np.ceil(c * (1.0 + 1e-9) / beta)
-            u = np.where(u <= B, u, -1).astype(np.int64)
-            U[n, it[ok]] = u
-        F = np.full((M, B + 1), -np.inf)
-        F[-j0, 0] = float(p.reception(np.array([p.d0]))[0])
-        parents = np.zeros((N, M, B + 1), dtype=np.int8)
-        W = np.zeros(U.shape)
-        F = _kernel(F, U, W, offs, Pc.astype(float), lo, hi, parents, True,
-                    np.zeros((N + 1, M)), 0.0, -math.inf)
-        flat = int(np.argmax(F))
-        jj_, bb_ = divmod(flat, B + 1)
-        j, b = int(jj_), int(bb_)
-        val = float(F[j, b])
-        if not math.isfinite(val):
-            return -math.inf, None
-        idx = np.empty(N + 1, dtype=np.int64)
-        idx[N] = j
-        for t in range(N - 1, -1, -1):
-            oi = int(parents[t, j, b])
-            src = j - int(offs[oi])
-            b -= int(U[oi, src])
-            j = src
-            idx[t] = j
-        x = np.asarray(z[idx], dtype=np.float64)
-        x[0] = p.d0
-        return val, x
-    extra = 1
-    w = r / K
-    j0, M, lo, hi = _layout(p, K, extra)
-    jj = np.arange(M + 1) + j0
-    edges = p.d0 + jj * w
-    lower = np.maximum(edges[:-1], p.D1)
-    upper = edges[1:]
-    valid = upper > p.D1
-    Pc = np.where(valid, p.reception(lower), -np.inf)
-    offs = np.arange(-K - 1, K + 2, dtype=np.int64)
-    U = np.full((offs.size, M), -1, dtype=np.int64)
-    W = np.zeros((offs.size, M))
+        return _primal_path(problem, K, B, kernel)
     lam = float(lam)
     if not (lam >= 0.0 and math.isfinite(lam)):
         return math.inf, None
-    for n, o in enumerate(offs):
-        ia = np.arange(M)
-        ja = ia + o
-        ok = (ja >= 0) & (ja < M)
-        ok[ok] &= valid[ia[ok]] & valid[ja[ok]]
-        ii, jv = ia[ok], ja[ok]
-        gap = np.maximum(lower[jv] - upper[ii], lower[ii] - upper[jv])
-        link = gap <= r * (1.0 + 1e-12)
-        ii, jv = ii[link], jv[link]
-        a_s = np.minimum(upper[ii], upper[jv] + r)
-        b_s = np.minimum(upper[jv], upper[ii] + r)
-        c_lb = tent_risk(p, a_s, b_s) * (1.0 - 1e-12)
-        u = np.floor(c_lb / beta)
-        U[n, ii] = np.where(u <= B, u, -1).astype(np.int64)
-        W[n, ii] = -lam * c_lb
-    # stage 1 from the point x_0 = d0
-    F = np.full((M, B + 1), -np.inf)
-    a1 = np.arange(lo[1], hi[1] + 1)
-    a1 = a1[valid[a1]]
-    dist = np.maximum(lower[a1] - p.d0, p.d0 - upper[a1])
-    a1 = a1[dist <= r * (1.0 + 1e-12)]
-    c0 = tent_risk(p, np.minimum(p.d0, upper[a1] + r), np.minimum(upper[a1], p.d0 + r))
-    c0 = c0 * (1.0 - 1e-12)
-    u0 = np.floor(c0 / beta)
-    keep = u0 <= B
-    P0 = float(p.reception(np.array([p.d0]))[0])
-    F[a1[keep], u0[keep].astype(np.int64)] = P0 + Pc[a1[keep]] - lam * c0[keep]
-    parents = np.zeros((1, 1, 1), dtype=np.int8)
-    scale = float(np.max(np.abs(Pc[np.isfinite(Pc)]))) * (N + 1) + 2.0 * lam * p.eps + abs(P0)
-    mu = float(mu) if math.isfinite(mu) and mu > 0 else 0.0
-    V = np.zeros((N + 1, M))
-    thresh = -math.inf
-    if math.isfinite(incumbent):
-        # backward Lagrangian DP: V[k, i] >= best sum over stages k+1..N of
-        # (W - mu*beta*U + Pc) from cell i at stage k, over linked cells
-        Wm = np.where(U >= 0, W - mu * beta * U, -np.inf)
-        for k in range(N - 1, 0, -1):
-            nxt = np.full(M, -np.inf)
-            nxt[lo[k + 1]: hi[k + 1] + 1] = (Pc + V[k + 1])[lo[k + 1]: hi[k + 1] + 1]
-            best_k = np.full(M, -np.inf)
-            for n, o in enumerate(offs):
-                ia = np.arange(M)
-                ja = ia + o
-                ok = (ja >= 0) & (ja < M)
-                cand = np.full(M, -np.inf)
-                cand[ok] = Wm[n, ok] + nxt[ja[ok]]
-                np.maximum(best_k, cand, out=best_k)
-            V[k] = best_k
-        # prune when completion + lam*eps <= incumbent, with a rounding allowance
-        thresh = incumbent - lam * p.eps - 1e-9 * scale
-        V = V + 1e-9 * scale * np.isfinite(V)
-    F = _kernel(F, U, W, offs, Pc.astype(float), lo[1:], hi[1:], parents, False,
-                V[1:], mu * beta, thresh)
-    best = float(np.max(F))
-    val = max(best + lam * p.eps, incumbent) if math.isfinite(incumbent) else best + lam * p.eps
-    if not math.isfinite(val):
-        return math.inf, None   # no cell sequence within the budget: claim nothing here
-    return val + 1e-12 * (N + 1) * (scale + abs(val)) + 1e-300, None
+    return _cell_bound(problem, K, B, lam, incumbent, mu, kernel), None

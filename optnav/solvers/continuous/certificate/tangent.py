@@ -1,79 +1,49 @@
-"""Rigorous upper bounds on the optimum of the continuous problem.
+"""The split-tent tangent bound: a rigorous upper bound on the continuous optimum at any N.
 
-Both bounds start from weak duality: for any ``lam >= 0`` and any admissible profile with
-samples ``x`` (risk ``R(x) <= eps``),
+It starts from weak duality: for any ``lam >= 0`` and any admissible profile with samples
+``x`` (risk ``R(x) <= eps``),
 
     sum_k P(x_k) <= sum_k P(x_k) - lam*(R(x) - eps) =: L_lam(x) + lam*eps,
 
 so ``OPT <= lam*eps + max_{x in X} L_lam(x)`` over the rate/D1 polytope ``X`` (the budget
-dropped). Each bound over-estimates that maximum rigorously.
+dropped), and over-estimates that maximum rigorously.
 
-``split_tangent_bound`` (any N, built-in smooth models, profiles below ``D2``)
-    Split every tent at a time ``s_k`` in its interval: the tent is ``<= a + h*t`` before
-    and ``<= b + h*(delta - t)`` after, so ``c(a, b) >= A(a, s_k) + A(b, delta - s_k)``
-    with ``A(x, tau) = (G(x + h*tau) - G(x))/h`` for *every* ``s_k`` (equality at the
-    apex time). This makes ``L_lam <= sum_k phi_k(x_k)``, separable. Each ``phi_k`` is
-    checked concave on the whole reachable interval of ``x_k`` (cell bounds from the
-    monotone curvature of the models); a concave function lies below its tangent, and the
-    maximum of the resulting linear function over ``X`` is a chain LP solved exactly in
-    closed form (D1 handled by weak LP duality with any multipliers ``nu >= 0``). The split
-    times are the apex times of the solver's profile, lowered where needed for concavity.
-    No solver's reported objective enters the bound.
+Split every tent at a time ``s_k`` in its interval: the tent is ``<= a + h*t`` before and
+``<= b + h*(delta - t)`` after, so ``c(a, b) >= A(a, s_k) + A(b, delta - s_k)`` with
+``A(x, tau) = (G(x + h*tau) - G(x))/h`` for *every* ``s_k`` (equality at the apex time).
+This makes ``L_lam <= sum_k phi_k(x_k)``, separable. Each ``phi_k`` is checked concave on the
+whole reachable interval of ``x_k`` (cell bounds from the monotone curvature of the models);
+a concave function lies below its tangent, and the maximum of the resulting linear function
+over ``X`` is a chain LP solved exactly in closed form (D1 handled by weak LP duality with
+any multipliers ``nu >= 0``). The split times are the apex times of the solver's profile,
+lowered where needed for concavity; stages no split time can make concave get a concave
+envelope instead. No solver's reported objective enters the bound.
 
-``budget_grid_bound`` (small N, any non-increasing P and C)
-    The same cells with the accumulated risk as a second state (rounded down per piece):
-    no multiplier, hence no duality gap, for non-concave Lagrangians (S-shaped P, D2).
-
-``grid_bound`` (small N, any non-increasing P and C, jumps allowed)
-    Dynamic programme over a grid of distance cells: for a pair of cells the largest
-    ``P`` is at the lower cell edge and the smallest tent risk at the dominating compatible
-    pair (``P`` and ``c`` are non-increasing in each argument), and two cells are linked
-    when they contain a rate-compatible pair. Every admissible profile maps to a linked
-    cell sequence whose cell bounds dominate it, so the DP value is a rigorous bound.
+It applies to risk models with a ``reciprocal_scale`` (``C(d) = s/d``) on profiles that stay
+below ``D2``, and to reception models that are concave or have a monotone curvature. The grid
+bounds (:mod:`.grid`, :mod:`.lattice`) cover the rest at small N.
 
 Floating-point error is covered by an explicit margin on every returned bound.
 """
 
 from __future__ import annotations
 
-import dataclasses
-import itertools
 import math
 
 import numpy as np
-from numpy.typing import NDArray
+import scipy.sparse as sp
+from scipy.optimize import linprog
 
-from optnav._types import FloatArray
+from optnav._types import BoolArray, FloatArray
 from optnav.problem import DistanceProblem
-from optnav.solvers.continuous.reduction import rate_limit, reachable_range, tent_risk
+from optnav.solvers.continuous.certificate.bound import Bound
+from optnav.solvers.continuous.reduction import rate_limit, reachable_range
 
-__all__ = ["Bound", "budget_grid_bound", "chain_lp_bound", "grid_bound", "split_tangent_bound"]
+__all__ = ["ROUNDING_MARGIN", "chain_lp_bound", "split_tangent_bound"]
 
 
 #: Relative margin added to every bound for rounding (the sums themselves use math.fsum).
 ROUNDING_MARGIN = 1e-11
-
-
-@dataclasses.dataclass(frozen=True)
-class Bound:
-    """A rigorous upper bound and how it was obtained.
-
-    Attributes
-    ----------
-    value : float
-        The bound (``inf`` when the method does not apply).
-    method : str
-        ``"split-tangent"`` or ``"grid"``.
-    lam : float
-        Multiplier used.
-    detail : str
-        Why the method did not apply, or its parameters.
-    """
-
-    value: float
-    method: str
-    lam: float
-    detail: str = ""
 
 
 def chain_lp_bound(
@@ -121,12 +91,10 @@ def _chain_lp_argmax(problem: DistanceProblem, g: FloatArray) -> FloatArray:
 
 
 def _d1_multipliers(problem: DistanceProblem, g: FloatArray) -> FloatArray | None:
-    """Multipliers of ``x >= D1`` from an LP solve (HiGHS); only their sign-feasibility matters."""
-    try:
-        import scipy.sparse as sp
-        from scipy.optimize import linprog
-    except ImportError:  # pragma: no cover
-        return None
+    """Multipliers of ``x >= D1`` from an LP solve (HiGHS); only their sign-feasibility matters.
+
+    ``None`` when HiGHS does not report an optimum.
+    """
     N = g.size
     r = rate_limit(problem)
     D = sp.diags([np.ones(N), -np.ones(N - 1)], [0, -1], shape=(N, N), format="csr")
@@ -227,59 +195,53 @@ def _envelope_at(
     return float(hf[i] + slope * (x_hat - hx[i]) + margin), float(slope)
 
 
-def split_tangent_bound(
-    problem: DistanceProblem, x_hat: FloatArray, lam: float, *, cells: int = 4096
-) -> Bound:
-    """Split-tent tangent bound (see the module docstring).
+def _declined(problem: DistanceProblem, lam: float) -> str:
+    """Why the bound does not apply to this problem and multiplier ("" when it does)."""
+    if problem.risk.reciprocal_scale is None:
+        return "needs a risk model of the form s/d"
+    if not (problem.reception.concave is True or problem.reception.monotone_curvature):
+        return "needs a reception model with known curvature"
+    if not lam >= 0 or not math.isfinite(lam):
+        return "invalid multiplier"
+    return ""
 
-    Parameters
-    ----------
-    problem : DistanceProblem
-    x_hat : (N+1,) ndarray
-        Samples of an admissible profile (the solver's answer), metres.
-    lam : float
-        Multiplier ``>= 0`` of the budget (the solver's).
-    cells : int
-        Distance cells used for the concavity check.
+
+def _required_opening(p: DistanceProblem, lam: float, lo: FloatArray, hi: FloatArray,
+                      cells: int) -> FloatArray:
+    """Per stage ``k`` (N+1,), the opening time ``tau`` (seconds) that makes ``phi_k`` concave
+    on the whole range ``[lo_k, hi_k]`` (metres): the maximum of :func:`_tau_required` over
+    the distance cells the range covers (prefix maxima from the cell of ``d0``)."""
+    if p.reception.concave is True:
+        return np.zeros(p.N + 1)
+    edges = np.linspace(float(np.min(lo)), float(np.max(hi)), cells + 1)
+    tau_cell = _tau_required(p, lam, edges)
+    j0 = int(np.clip(np.searchsorted(edges, p.d0, side="right") - 1, 0, cells - 1))
+    left = np.maximum.accumulate(tau_cell[: j0 + 1][::-1])[::-1]   # max over j..j0
+    right = np.maximum.accumulate(tau_cell[j0:])                    # max over j0..j
+    jl = np.clip(np.searchsorted(edges, lo, side="right") - 1, 0, j0)
+    jh = np.clip(np.searchsorted(edges, hi, side="left") - 1, j0, cells - 1)
+    return np.asarray(np.maximum(left[jl], right[jh - j0]), dtype=float)
+
+
+def _split_times(p: DistanceProblem, x: FloatArray,
+                 tau_req: FloatArray) -> tuple[FloatArray, FloatArray, BoolArray]:
+    """Split times: the apex times of ``x`` (N+1,), lowered by one backward pass for concavity.
 
     Returns
     -------
-    Bound
-        ``value = inf`` with the reason in ``detail`` when the method does not apply.
+    s_star : (N,) ndarray
+        Apex time of each tent of ``x``, seconds into its interval.
+    s : (N,) ndarray
+        The split times used.
+    env : (N+1,) bool ndarray
+        Stages (samples) that no split time makes concave on their range: they get a concave
+        envelope instead.
     """
-    p = problem
-    name = "split-tangent"
-    if p.risk.reciprocal_scale is None:
-        return Bound(math.inf, name, lam, "needs a risk model of the form s/d")
-    concave_P = p.reception.concave is True
-    if not (concave_P or p.reception.monotone_curvature):
-        return Bound(math.inf, name, lam, "needs a reception model with known curvature")
-    if not lam >= 0 or not math.isfinite(lam):
-        return Bound(math.inf, name, lam, "invalid multiplier")
     N, h, dt = p.N, p.h, p.delta
-    r = rate_limit(p)
-    lo, hi = reachable_range(p)
-    x = np.asarray(x_hat, dtype=float)
-    lo = np.minimum(lo, x)
-    hi = np.maximum(hi, x)
-    if float(np.max(hi)) + r >= p.D2:
-        return Bound(math.inf, name, lam, "profiles can reach D2, where the risk jumps")
-    # -- split times: apex times of x_hat, lowered (backward pass) for concavity ----------
     s_star = np.clip(0.5 * (dt + np.diff(x) / h), 0.0, dt)
-    if concave_P:
-        tau_req = np.zeros(N + 1)
-    else:
-        edges = np.linspace(float(np.min(lo)), float(np.max(hi)), cells + 1)
-        tau_cell = _tau_required(p, lam, edges)
-        j0 = int(np.clip(np.searchsorted(edges, p.d0, side="right") - 1, 0, cells - 1))
-        left = np.maximum.accumulate(tau_cell[: j0 + 1][::-1])[::-1]   # max over j..j0
-        right = np.maximum.accumulate(tau_cell[j0:])                    # max over j0..j
-        jl = np.clip(np.searchsorted(edges, lo, side="right") - 1, 0, j0)
-        jh = np.clip(np.searchsorted(edges, hi, side="left") - 1, j0, cells - 1)
-        tau_req = np.maximum(left[jl], right[jh - j0])
     s = s_star.copy()
     # Stages that no split can make concave on their whole range (tau_req > delta) get a
-    # concave envelope instead (below); the others are made concave by lowering split times.
+    # concave envelope instead; the others are made concave by lowering split times.
     env = np.zeros(N + 1, dtype=bool)
     env[1:] = tau_req[1:] > dt
     req = np.where(env, 0.0, tau_req)
@@ -288,14 +250,41 @@ def split_tangent_bound(
     for k in range(N - 1, 0, -1):
         s[k - 1] = min(s[k - 1], s[k] + dt - req[k])
     s = np.clip(s, 0.0, dt)
-    tau1 = np.concatenate([s[1:], [0.0]])   # stages 1..N: opening after the sample
-    tau2 = dt - s                            # stages 1..N: closing into the sample
+    tau1, tau2 = _openings(p, s)
     env[1:] |= tau1 + tau2 < req[1:]
-    env_idx = np.flatnonzero(env[1:])
-    if env_idx.size > 2000:
-        return Bound(math.inf, name, lam,
-                     f"the Lagrangian is not concave at {env_idx.size} stages at this multiplier")
-    xs = x[1:]
+    return s_star, s, env
+
+
+def _openings(p: DistanceProblem, s: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """For stages 1..N: opening time after the sample and closing time into it (N,), seconds."""
+    return np.concatenate([s[1:], [0.0]]), p.delta - s
+
+
+def _separable_tangent(
+    p: DistanceProblem, xs: FloatArray, lam: float, s: FloatArray, lo: FloatArray,
+    hi: FloatArray,
+) -> tuple[FloatArray, FloatArray, FloatArray, float]:
+    """Values ``phi_k(x_k)``, slopes ``g_k`` and opening risks of the separable majorant.
+
+    Parameters
+    ----------
+    xs : (N,) ndarray
+        Samples ``x_1..x_N``, metres.
+    s : (N,) ndarray
+        Split times, seconds.
+    lo, hi : (N+1,) ndarray
+        Reachable range of each sample, metres.
+
+    Returns
+    -------
+    phi, g : (N,) ndarray
+        ``P - lam*(A1 + A2)`` and a supergradient of it at ``xs`` (per metre).
+    A : (N,) ndarray
+        ``A1 + A2``, the split risk of each stage.
+    slack : float
+        Allowance for numerical derivatives of a user's concave ``P`` (0 for built-in models).
+    """
+    tau1, tau2 = _openings(p, s)
     P = p.reception
     A1, A2 = _A(p, xs, tau1), _A(p, xs, tau2)
     phi = P(xs) - lam * (A1 + A2)
@@ -315,201 +304,69 @@ def split_tangent_bound(
         reach = np.maximum(xs - lo[1:], hi[1:] - xs)
         slack = math.fsum(half * reach) * (1 + 1e-9)
     g = dP - lam * (_A_prime(p, xs, tau1) + _A_prime(p, xs, tau2))
+    return phi, g, A1 + A2, slack
+
+
+def split_tangent_bound(
+    problem: DistanceProblem, x_hat: FloatArray, lam: float, *, cells: int = 4096
+) -> Bound:
+    """Split-tent tangent bound (see the module docstring).
+
+    Parameters
+    ----------
+    problem : DistanceProblem
+    x_hat : (N+1,) ndarray
+        Samples of an admissible profile (the solver's answer), metres.
+    lam : float
+        Multiplier ``>= 0`` of the budget (the solver's), units of ``P`` per unit of risk.
+    cells : int
+        Distance cells used for the concavity check.
+
+    Returns
+    -------
+    Bound
+        ``value = inf`` with the reason in ``detail`` when the method does not apply.
+    """
+    p = problem
+    name = "split-tangent"
+    reason = _declined(p, lam)
+    if reason:
+        return Bound(math.inf, name, lam, reason)
+    lo, hi = reachable_range(p)
+    x = np.asarray(x_hat, dtype=float)
+    lo = np.minimum(lo, x)
+    hi = np.maximum(hi, x)
+    if float(np.max(hi)) + rate_limit(p) >= p.D2:
+        return Bound(math.inf, name, lam, "profiles can reach D2, where the risk jumps")
+    s_star, s, env = _split_times(p, x, _required_opening(p, lam, lo, hi, cells))
+    env_idx = np.flatnonzero(env[1:])
+    if env_idx.size > 2000:
+        return Bound(math.inf, name, lam,
+                     f"the Lagrangian is not concave at {env_idx.size} stages at this multiplier")
+    xs = x[1:]
+    P = p.reception
+    phi, g, A, slack = _separable_tangent(p, xs, lam, s, lo, hi)
     if env_idx.size:
         if not P.monotone_curvature:
             return Bound(math.inf, name, lam, "non-concave stages need a built-in reception model")
         phi = phi.copy()
         g = g.copy()
+        tau1, tau2 = _openings(p, s)
         for i in env_idx:
             phi[i], g[i] = _envelope_at(p, lam, float(lo[i + 1]), float(hi[i + 1]),
                                         float(tau1[i]), float(tau2[i]), float(xs[i]))
     const = float(P(np.array([p.d0]))[0]) - lam * float(_A(p, np.array([p.d0]), np.array([s[0]]))[0])
     # -- exact chain LP of the tangent --------------------------------------------------
-    x_lp = _chain_lp_argmax(p, g)
     nu = None
-    if float(np.min(x_lp)) < p.D1:
+    if float(np.min(_chain_lp_argmax(p, g))) < p.D1:
         nu = _d1_multipliers(p, g)
         if nu is None:
             return Bound(math.inf, name, lam, "LP multipliers for D1 unavailable")
     lp = chain_lp_bound(p, g, nu)
     gx = math.fsum(g * xs)
     total = math.fsum([lam * p.eps, const, math.fsum(phi), lp, -gx, slack])
-    scale = (lam * p.eps + abs(const) + float(np.sum(np.abs(P(xs)))) + lam * float(np.sum(A1 + A2))
+    scale = (lam * p.eps + abs(const) + float(np.sum(np.abs(P(xs)))) + lam * float(np.sum(A))
              + abs(lp) + float(np.sum(np.abs(g * xs))))
     return Bound(total + ROUNDING_MARGIN * scale, name, lam,
-                 f"{int(np.sum(s < s_star - 1e-15 * dt))} split times lowered, "
+                 f"{int(np.sum(s < s_star - 1e-15 * p.delta))} split times lowered, "
                  f"{env_idx.size} stages by concave envelope")
-
-
-def grid_bound(problem: DistanceProblem, lam: float, *, cells: int | None = None,
-               work: float = 4e7) -> Bound:
-    """Lagrangian dynamic programme over distance cells (see the module docstring).
-
-    Parameters
-    ----------
-    problem : DistanceProblem
-    lam : float
-        Multiplier ``>= 0``.
-    cells : int, optional
-        Number of distance cells; by default as many as ``work`` element operations allow.
-    work : float
-        Budget of element operations when ``cells`` is not given.
-
-    Returns
-    -------
-    Bound
-    """
-    p = problem
-    name = "grid"
-    if not lam >= 0 or not math.isfinite(lam):
-        return Bound(math.inf, name, lam, "invalid multiplier")
-    N = p.N
-    r = rate_limit(p)
-    lo_all, hi_all = p.D1, p.d_max
-    span = hi_all - lo_all
-    if cells is None:
-        # N * M * (2K + 1) ~ work with K ~ r*M/span
-        M = 64
-        while True:
-            M2 = M * 2
-            K2 = math.ceil(r * M2 / span) + 1
-            if N * M2 * (2 * K2 + 1) > work or M2 > 200000:
-                break
-            M = M2
-    else:
-        M = int(cells)
-    edges = np.linspace(lo_all, hi_all, M + 1)
-    width = span / M
-    K = math.ceil(r / width) + 1
-    lower, upper = edges[:-1], edges[1:]
-    Pbest = p.reception(lower)
-    d0_cell = int(np.clip(np.searchsorted(edges, p.d0, side="right") - 1, 0, M - 1))
-    # risk lower bounds for linked cell pairs (i, i+o), independent of the stage
-    offs = np.arange(-K, K + 1)
-    cmin = np.full((offs.size, M), np.inf)
-    idx = np.arange(M)
-    for n, o in enumerate(offs):
-        j = idx + o
-        valid = (j >= 0) & (j < M)
-        i_v, j_v = idx[valid], j[valid]
-        gapd = np.maximum(lower[j_v] - upper[i_v], lower[i_v] - upper[j_v])
-        linked = gapd <= r
-        a_hi, b_hi = upper[i_v], upper[j_v]
-        a_s = np.minimum(a_hi, b_hi + r)
-        b_s = np.minimum(b_hi, a_hi + r)
-        c = tent_risk(p, a_s, b_s)
-        row = np.full(M, np.inf)
-        row[i_v[linked]] = c[linked]
-        cmin[n] = row
-    # backward DP: V[i] bound on sum_{k' >= k} P - lam * risk from stage k in cell i
-    V = Pbest.copy()
-    for _ in range(N - 1):
-        best = np.full(M, -np.inf)
-        for n, o in enumerate(offs):
-            j = idx + o
-            valid = (j >= 0) & (j < M)
-            cand = np.full(M, -np.inf)
-            cand[valid] = V[j[valid]] - lam * cmin[n][valid]
-            np.maximum(best, cand, out=best)
-        V = Pbest + best
-    # stage 0: x_0 = d0 exactly
-    j = np.arange(M)
-    dist = np.maximum(lower - p.d0, p.d0 - upper)
-    link = (dist <= r) & (j >= 0)
-    a_s = np.minimum(p.d0, upper + r)
-    b_s = np.minimum(upper, p.d0 + r)
-    c0 = tent_risk(p, a_s, b_s)
-    first = np.where(link, V - lam * c0, -np.inf)
-    P0 = float(p.reception(np.array([p.d0]))[0])
-    val = P0 + float(np.max(first)) + lam * p.eps
-    scale = float(np.sum(np.abs(Pbest[:1]))) * (N + 1) + lam * (p.eps + float(np.max(c0[link])) * N)
-    _ = d0_cell
-    return Bound(val + 1e-10 * abs(scale) + 1e-12 * abs(val) * N, name, lam,
-                 f"{M} cells of {width:.3g} m")
-
-
-def budget_grid_bound(problem: DistanceProblem, *, cells: int = 400, buckets: int = 2000,
-                      max_N: int = 200) -> Bound:
-    """Dynamic programme over distance cells *and* accumulated risk: no multiplier, no duality gap.
-
-    The state is (cell of ``x_k``, accumulated risk lower bound in units of
-    ``beta = eps/buckets``). Each piece adds its cell-pair risk lower bound (as in
-    :func:`grid_bound`) *rounded down* to a whole number of units, so the accumulated count
-    never exceeds the true risk of any profile mapped to the cell sequence; states above
-    ``eps`` are dropped. Every admissible profile therefore survives with a value dominated by
-    its cells' ``P`` upper bounds: the best surviving value is a rigorous bound, valid for
-    any non-increasing ``P`` and ``C`` (S-shaped, jumps at ``D2``). Its looseness comes from the
-    cells (first order in their width) and at most ``N*beta`` of under-counted risk.
-
-    Parameters
-    ----------
-    problem : DistanceProblem
-    cells, buckets : int
-        Grid sizes.
-    max_N : int
-        Larger problems are declined (work grows like ``N * cells * buckets``).
-
-    Returns
-    -------
-    Bound
-    """
-    p = problem
-    name = "budget-grid"
-    N = p.N
-    if N > max_N:
-        return Bound(math.inf, name, math.nan, f"N > {max_N}")
-    r = rate_limit(p)
-    M, B = int(cells), int(buckets)
-    edges = np.linspace(p.D1, p.d_max, M + 1)
-    lower, upper = edges[:-1], edges[1:]
-    beta = p.eps / B
-    Pbest = p.reception(lower)
-    width = (p.d_max - p.D1) / M
-    K = math.ceil(r / width) + 1
-    if N * M * (2 * K + 1) > 5e7:
-        return Bound(math.inf, name, math.nan, "grid too large for the rate window")
-    idx = np.arange(M)
-    groups: list[tuple[int, list[tuple[int, NDArray[np.int64]]]]] = []
-    for o in range(-K, K + 1):
-        j = idx + o
-        valid = (j >= 0) & (j < M)
-        i_v, j_v = idx[valid], j[valid]
-        gapd = np.maximum(lower[j_v] - upper[i_v], lower[i_v] - upper[j_v])
-        link = gapd <= r
-        i_v, j_v = i_v[link], j_v[link]
-        if i_v.size == 0:
-            continue
-        a_s = np.minimum(upper[i_v], upper[j_v] + r)
-        b_s = np.minimum(upper[j_v], upper[i_v] + r)
-        units = np.floor(tent_risk(p, a_s, b_s) * (1 - 1e-12) / beta).astype(np.int64)
-        keep = units <= B
-        i_v, units = i_v[keep], units[keep]
-        order = np.argsort(units, kind="stable")
-        i_v, units = i_v[order], units[order]
-        starts = np.flatnonzero(np.diff(np.concatenate([[-1], units])))
-        bounds_ = np.concatenate([starts, [units.size]])
-        groups.append((o, [(int(units[s0]), i_v[s0:s1]) for s0, s1 in itertools.pairwise(bounds_)]))
-    # stage 1 from x_0 = d0
-    F = np.full((M, B + 1), -np.inf)
-    dist = np.maximum(lower - p.d0, p.d0 - upper)
-    link0 = np.flatnonzero(dist <= r)
-    a0 = np.minimum(p.d0, upper[link0] + r)
-    b0 = np.minimum(upper[link0], p.d0 + r)
-    u0 = np.floor(tent_risk(p, a0, b0) * (1 - 1e-12) / beta).astype(np.int64)
-    P0 = float(p.reception(np.array([p.d0]))[0])
-    ok = u0 <= B
-    F[link0[ok], u0[ok]] = P0 + Pbest[link0[ok]]
-    for _ in range(N - 1):
-        new = np.full((M, B + 1), -np.inf)
-        for o, grp in groups:
-            for s, rows in grp:
-                cols_src = F[rows, : B + 1 - s]
-                tgt = rows + o
-                new[tgt, s:] = np.maximum(new[tgt, s:], cols_src)
-        new += Pbest[:, None]
-        F = new
-    val = float(np.max(F))
-    if not math.isfinite(val):
-        return Bound(math.inf, name, math.nan, "no cell sequence within the budget")
-    return Bound(val * (1 + 1e-12) + 1e-12 * (N + 1), name, math.nan,
-                 f"{M} cells of {width:.3g} m, {B} risk units of {beta:.3g}")

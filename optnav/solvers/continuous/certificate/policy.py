@@ -1,0 +1,218 @@
+"""The certificate policy: which upper bounds are tried, in which order, and when.
+
+Every bound is rigorous on its own (:mod:`.tangent`, :mod:`.grid`, :mod:`.lattice`); the
+policy only decides which are worth their cost. In order, each only while the relative gap
+``(bound - value)/value`` still exceeds ``tol``:
+
+1. the split-tent tangent bound at the local solver's multiplier (any N, cheap);
+2. the Lagrangian grid bound, minimised over the multiplier (N <= 2000);
+3. with numba and N <= 200: the best admissible lattice path (it replaces the local answer
+   when better), then the budget-lattice bound minimised over the multiplier;
+4. without the lattice (N <= 200): the coarser budget grid.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+
+from optnav._types import FloatArray
+from optnav.problem import DistanceProblem
+from optnav.solvers.continuous.certificate.bound import Bound
+from optnav.solvers.continuous.certificate.grid import budget_grid_bound, grid_bound
+from optnav.solvers.continuous.certificate.lattice import HAVE_NUMBA, lattice_budget
+from optnav.solvers.continuous.certificate.tangent import split_tangent_bound
+from optnav.solvers.continuous.reduction import rate_limit, repair
+
+__all__ = ["Certificate", "certify"]
+
+
+@dataclasses.dataclass(frozen=True)
+class Certificate:
+    """The bounds tried on one admissible profile, and the profile they certify.
+
+    Attributes
+    ----------
+    bounds : tuple of Bound
+        Every bound computed, in the order tried (``inf`` values: the method declined).
+    x : (N+1,) ndarray
+        Samples certified, metres: the given profile, or a better admissible lattice path.
+    value : float
+        ``sum P`` of ``x``.
+    primal : str
+        How ``x`` was improved (``""`` when it is the given profile).
+    """
+
+    bounds: tuple[Bound, ...]
+    x: FloatArray
+    value: float
+    primal: str = ""
+
+    @property
+    def upper_bound(self) -> float:
+        """The smallest finite bound, never below ``value``; ``nan`` when none applied."""
+        finite = [b.value for b in self.bounds if math.isfinite(b.value)]
+        return max(min(finite), self.value) if finite else math.nan
+
+
+def _gap(bound: float, value: float) -> float:
+    """Relative gap of ``bound`` above ``value``."""
+    return (bound - value) / max(abs(value), 1e-300)
+
+
+def certify(problem: DistanceProblem, x: FloatArray, lam: float, *, tol: float,
+            deadline: float = math.inf) -> Certificate:
+    """Bound the continuous optimum above, trying the bounds in the policy's order.
+
+    Parameters
+    ----------
+    problem : DistanceProblem
+    x : (N+1,) ndarray
+        Samples of an admissible profile (repaired), metres.
+    lam : float
+        The local solver's multiplier of the budget (``>= 0``), units of ``P`` per unit of
+        risk; ``nan`` when it has none (then only the multiplier-free steps run).
+    tol : float
+        Target relative gap: no further bound is tried once it is met.
+    deadline : float
+        ``time.perf_counter()`` value after which the multiplier searches stop early (every
+        value they have evaluated is still a valid bound).
+
+    Returns
+    -------
+    Certificate
+    """
+    p = problem
+    N = p.N
+    bounds: list[Bound] = []
+    value = math.fsum(p.reception(x))
+    primal = ""
+    if math.isfinite(lam):
+        bounds.append(split_tangent_bound(p, x, lam))
+        best = min(b.value for b in bounds)
+        if _gap(best, value) > tol and N <= 2000:
+            bounds.append(_grid_search(p, lam, deadline))
+    best = min((b.value for b in bounds), default=math.inf)
+    if _gap(best, value) > tol and N <= 200 and HAVE_NUMBA:
+        xl, vl = _lattice_primal(p)
+        if xl is not None and vl > value:
+            x, value = xl, vl
+            primal = f"budget-lattice path {vl:.10g}"
+        lams = [b.lam for b in bounds if math.isfinite(b.lam) and math.isfinite(b.value)]
+        bounds.append(_lattice_search(p, lam, value, deadline, lam_max=max(lams, default=0.0)))
+        best = min(b.value for b in bounds)
+    lattice_ran = any(b.method == "budget-lattice" and math.isfinite(b.value) for b in bounds)
+    if _gap(best, value) > tol and N <= 200 and not lattice_ran:
+        side = min(400, int(math.sqrt(2e7 / N / 5.0)))  # cells * buckets * N ~ 2e7 at most
+        bounds.append(budget_grid_bound(p, cells=max(50, side), buckets=max(250, 5 * side)))
+    return Certificate(bounds=tuple(bounds), x=x, value=value, primal=primal)
+
+
+def _lattice_primal(p: DistanceProblem) -> tuple[FloatArray | None, float]:
+    """The best admissible lattice path, repaired, and its ``sum P`` (``None, -inf``: none)."""
+    N = p.N
+    Kp = max(2, min(8, int(400 / N)))
+    Bp = int(min(2000, 3e7 / (N * (2 * N * Kp + 3))))  # parent table <= 30 MB
+    _, xl = lattice_budget(p, Kp, max(Bp, 50), primal=True)
+    if xl is None:
+        return None, -math.inf
+    xl = repair(p, xl)
+    return xl, math.fsum(p.reception(xl))
+
+
+def _grid_search(p: DistanceProblem, lam: float, deadline: float) -> Bound:
+    """Grid bound at the best multiplier: a coarse golden-section search on log(lam) around the
+    solver's multiplier, then one fine DP there (every DP value is a rigorous bound)."""
+    def coarse(log_lam: float) -> float:
+        return grid_bound(p, math.exp(log_lam), work=2e6).value
+
+    deadline = min(deadline, time.perf_counter() + 3.0)  # a bounded search: any value is valid
+    lo, hi = math.log(lam) - math.log(100.0), math.log(lam) + math.log(100.0)
+    phi = (math.sqrt(5.0) - 1.0) / 2.0
+    a, b = hi - phi * (hi - lo), lo + phi * (hi - lo)
+    fa, fb = coarse(a), coarse(b)
+    best_l, best_v = (a, fa) if fa < fb else (b, fb)
+    f0 = coarse(math.log(lam))
+    if f0 <= best_v:
+        best_l, best_v = math.log(lam), f0
+    for _ in range(14):
+        if time.perf_counter() > deadline:
+            break
+        if fa < fb:
+            hi, b, fb = b, a, fa
+            a = hi - phi * (hi - lo)
+            fa = coarse(a)
+        else:
+            lo, a, fa = a, b, fb
+            b = lo + phi * (hi - lo)
+            fb = coarse(b)
+        for ll, ff in ((a, fa), (b, fb)):
+            if ff < best_v:
+                best_l, best_v = ll, ff
+    fine = grid_bound(p, math.exp(best_l))
+    return fine if fine.value <= best_v else grid_bound(p, math.exp(best_l), work=2e6)
+
+
+def _lattice_search(p: DistanceProblem, lam: float, value: float, deadline: float,
+                    work: float = 1.2e9, lam_max: float = 0.0) -> Bound:
+    """Budget-lattice bound minimised over the multiplier.
+
+    The bound is a maximum of affine functions of ``lam`` (one per cell sequence), hence
+    convex: a golden-section search on a coarser lattice over ``[0, 2*lam]`` (``lam`` the
+    solver's multiplier) picks the multiplier, then one fine lattice is run there. Every
+    evaluation is a rigorous bound (states that cannot beat the admissible ``value`` are
+    pruned), so the search needs no accuracy.
+    """
+    N = p.N
+    B = 1000
+    K = int(max(2, min(40, math.sqrt(work / (2.0 * N * N * B)))))
+    Kc, Bc = max(2, K // 2), 500
+    hi = 2.0 * max(lam if math.isfinite(lam) else 0.0, lam_max)
+    hi = hi if hi > 0 else 1.0
+    lam_hat = lam if math.isfinite(lam) and lam > 0 else 0.0
+
+    def run(x: float, k: int, b: int) -> float:
+        return lattice_budget(p, k, b, lam=x, incumbent=value, mu=max(lam_hat - x, 0.0))[0]
+
+    g = (math.sqrt(5.0) - 1.0) / 2.0
+    lo_, hi_ = 0.0, hi
+    a, b = hi_ - g * (hi_ - lo_), lo_ + g * (hi_ - lo_)
+    fa, fb = run(a, Kc, Bc), run(b, Kc, Bc)
+    cands = [(run(0.0, Kc, Bc), 0.0), (fa, a), (fb, b)]
+    for _ in range(8):
+        if time.perf_counter() > deadline:
+            break
+        if fa < fb:
+            hi_, b, fb = b, a, fa
+            a = hi_ - g * (hi_ - lo_)
+            fa = run(a, Kc, Bc)
+            cands.append((fa, a))
+        else:
+            lo_, a, fa = a, b, fb
+            b = lo_ + g * (hi_ - lo_)
+            fb = run(b, Kc, Bc)
+            cands.append((fb, b))
+    best_v, best_l = min(cands)
+    # the coarse lattice's minimiser sits near, not at, the fine one (the dual function has
+    # steep kinks): try a few multipliers just below it on the fine lattice
+    fine, fine_l = math.inf, best_l
+    for f in (1.0, 0.9, 0.8):
+        if f < 1.0 and time.perf_counter() > deadline:
+            break
+        v = run(f * best_l, K, B)
+        if v < fine:
+            fine, fine_l = v, f * best_l
+    r = rate_limit(p)
+    # the same work spent on risk resolution instead (it limits S-shaped P at large lam)
+    K2, B2 = max(2, int(K / 1.7)), 3 * B
+    if time.perf_counter() <= deadline:
+        v2 = run(fine_l, K2, B2)
+        if v2 < min(fine, best_v):
+            return Bound(v2, "budget-lattice", fine_l,
+                         f"{K2} cells per rate step ({r / K2:.3g} m), {B2} risk units")
+    if fine <= best_v:
+        return Bound(fine, "budget-lattice", fine_l,
+                     f"{K} cells per rate step ({r / K:.3g} m), {B} risk units")
+    return Bound(best_v, "budget-lattice", best_l,
+                 f"{Kc} cells per rate step ({r / Kc:.3g} m), {Bc} risk units")
