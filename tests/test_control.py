@@ -1,4 +1,9 @@
-"""Controllers, NL2 geometry, the speed rate bound, eps policies and the tracking QP."""
+"""Controllers, NL2 geometry, the speed rate bound, eps policies and the tracking QP.
+
+The control-law tests call exactly the functions :func:`optnav.simulate` runs at every step
+(:func:`heading_rate`, :func:`separation`, :func:`distance_feedback`,
+:func:`nl2_speed_geometric`, :func:`horizon_reference`, :meth:`SpeedTracker.command`).
+"""
 
 from __future__ import annotations
 
@@ -11,17 +16,19 @@ from hypothesis import strategies as st
 
 import optnav
 from optnav.navigation.control import (
+    ABEAM,
     cos_alpha,
+    distance_feedback,
     heading_rate,
-    nl1_inputs,
     nl2_speed,
     nl2_speed_geometric,
+    separation,
     track_geometry,
     wrap_angle,
 )
 from optnav.navigation.kinematics import AUV, USV
 from optnav.navigation.ratebound import SpeedRateBound, rate_bound_from_dict
-from optnav.navigation.tracking import SpeedTracker, TrackingConfig
+from optnav.navigation.tracking import SpeedTracker, TrackingConfig, horizon_reference
 from optnav.simulation.budget import FixedEps, FractionEps, MissionBudget, policy_from_spec, risk_range
 
 
@@ -31,7 +38,7 @@ def _integrate_heading(theta_deg: float, w_max: float, dt: float, t_end: float, 
     th = math.radians(theta_deg)
     out = []
     for _ in range(round(t_end / dt)):
-        th += float(heading_rate(th, theta0, w_max, phi)) * dt
+        th += heading_rate(th, theta0, w_max, phi) * dt
         out.append(th)
     return np.degrees(np.array(out))
 
@@ -62,13 +69,17 @@ def test_heading_turns_the_short_way_and_sign_cases():
     assert heading_rate(math.radians(350.0), theta0, 0.12) == pytest.approx(0.12)
     assert heading_rate(math.radians(30.0), theta0, 0.12) == pytest.approx(-0.12)
     assert heading_rate(theta0, theta0, 0.12) == 0.0
+    assert isinstance(heading_rate(0.3, theta0, 0.12), float)
     assert wrap_angle(3 * math.pi) == pytest.approx(-math.pi)
-    v, om, u = nl1_inputs(math.radians(25.0), math.radians(60.0), 1.7, 0.12)
-    assert (v, u) == (1.7, 0.0) and om == pytest.approx(0.12)
-    with pytest.raises(optnav.InvalidParameterError):
-        nl1_inputs(0.0, 0.0, 0.0, 0.12)
-    with pytest.raises(optnav.InvalidParameterError):
-        heading_rate(0.0, 0.0, 0.12, boundary_layer=-1.0)
+    # NL1's turn from the AUV's 25 deg start towards theta0 = 60 deg
+    assert heading_rate(math.radians(25.0), math.radians(60.0), 0.12) == 0.12
+    # boundary layer: proportional inside phi, saturated outside, the short way round
+    assert heading_rate(theta0 + 0.01, theta0, 0.12, 0.05) == pytest.approx(-0.12 * 0.2)
+    assert heading_rate(theta0 - 1.0, theta0, 0.12, 0.05) == 0.12
+    assert heading_rate(theta0 + 2 * math.pi - 0.01, theta0, 0.12, 0.05) == pytest.approx(0.12 * 0.2)
+    for bad in (-1.0, math.inf, math.nan):
+        with pytest.raises(optnav.InvalidParameterError, match="boundary_layer"):
+            heading_rate(0.0, 0.0, 0.12, boundary_layer=bad)
 
 
 # -- NL2, eq. (15), on a hand-computed geometry ----------------------------------------------------
@@ -82,6 +93,10 @@ def test_nl2_matches_eq15_on_hand_geometry():
     assert nl2_speed(p_auv, p_usv, theta0, 1.7, 0.3) == pytest.approx(2.05)
     assert nl2_speed(p_auv, p_usv, theta0, 1.7, -0.3) == pytest.approx(1.35)
     assert nl2_speed_geometric(6.0, 7.0, 1.7, 0.3) == pytest.approx(2.05)
+    # the scalar measurement the simulation uses gives the same geometry
+    s, cross, d = separation(2.0, 6.0, 3.0, math.cos(theta0), math.sin(theta0))
+    assert (s, math.hypot(cross, 3.0) ** 2, d) == pytest.approx((6.0, 13.0, 7.0))
+    assert d == math.sqrt(4.0 + 36.0 + 9.0)
     # alpha measured in the horizontal plane only would give a different speed
     assert 1.7 + 0.3 * math.sqrt(40.0) / 6.0 != pytest.approx(2.05)
     # and the command really makes dd/dt = e (both vehicles moving along u)
@@ -96,8 +111,23 @@ def test_nl2_matches_eq15_on_hand_geometry():
 def test_nl2_behind_and_abeam():
     # USV behind (s = -6): opening needs v_s < v
     assert nl2_speed([0.0, 6.0, -3.0], [2.0, 0.0, 0.0], math.pi / 2, 1.7, 0.3) == pytest.approx(1.35)
-    assert math.isinf(float(nl2_speed_geometric(0.0, 5.0, 1.7, 0.3)))
+    assert nl2_speed_geometric(-6.0, 7.0, 1.7, 0.3, -1.0) == pytest.approx(1.35)
+    # abeam (|s| <= ABEAM): infinite command, signed by the side the window started on
+    assert nl2_speed_geometric(0.0, 5.0, 1.7, 0.3) == math.inf
+    assert nl2_speed_geometric(ABEAM / 2, 5.0, 1.7, 0.3, -1.0) == -math.inf
+    assert nl2_speed_geometric(0.0, 5.0, 1.7, -0.3, -1.0) == math.inf
     assert nl2_speed_geometric(0.0, 5.0, 1.7, 0.0) == 1.7
+    assert nl2_speed_geometric(2 * ABEAM, 5.0, 1.7, 0.0) == 1.7
+    # vectorised form: same law element by element
+    p_usv = np.array([[2.0, 6.0, 0.0], [2.0, -6.0, 0.0]])
+    out = nl2_speed([0.0, 0.0, -3.0], p_usv, math.pi / 2, 1.7, [0.3, 0.3])
+    assert out.shape == (2,) and out == pytest.approx([2.05, 1.35])
+
+
+def test_distance_feedback():
+    assert distance_feedback(0.3, 50.0, 49.0, 0.0) == 0.3  # the paper's open-loop NL2
+    assert distance_feedback(0.3, 50.0, 49.0, 0.2) == pytest.approx(0.5)
+    assert distance_feedback(-0.1, 20.0, 21.0, 0.5) == pytest.approx(-0.6)
 
 
 # -- vehicles --------------------------------------------------------------------------------------
@@ -244,8 +274,22 @@ def test_tracking_qp_respects_acceleration_and_matches_cvxpy():
     for _ in range(5):
         u0 = tr.command(u0, 1.7, 40.0, s_ref, v_cmd)
     assert tr.stats()["solves"] == 6
-    with pytest.raises(optnav.InvalidParameterError):
+    with pytest.raises(optnav.InvalidParameterError, match="a_max"):
         TrackingConfig(a_max=0.0)
+    with pytest.raises(optnav.InvalidParameterError, match="d1_margin"):
+        TrackingConfig(d1_margin=-0.1)
+
+
+def test_horizon_reference_is_nl2_along_the_plan():
+    D = np.array([30.0, 20.0, 8.0, 10.0])
+    e = np.array([0.3, -0.3, 0.3, 0.0])
+    s_ref, v_cmd, cap = horizon_reference(D, e, 8.0, -1.0, 1.7, 0.3)
+    abs_ref = np.sqrt(np.maximum(D * D - 64.0, 0.0))
+    np.testing.assert_array_equal(s_ref, -abs_ref)
+    for k in range(4):
+        assert v_cmd[k] == nl2_speed_geometric(s_ref[k], D[k], 1.7, e[k], -1.0)
+    assert v_cmd[2] == -math.inf and v_cmd[3] == 1.7  # abeam of the plan; e = 0
+    assert cap[0] == pytest.approx(0.3 * 30.0 / abs_ref[0]) and cap[2] == 1e6
 
 
 @settings(derandomize=True, max_examples=100, deadline=None)

@@ -1,9 +1,13 @@
-"""The paper's controllers: sliding-mode headings (eqs. 8-10), NL1 for the AUV and NL2 (eq. 15) for the USV.
+"""The paper's controllers: sliding-mode headings (eqs. 8-10) and NL2 (eq. 15) for the USV.
 
-Geometry of NL2 (NOTES.md section 7). With both vehicles on heading ``theta0`` (horizontal
-unit vector ``u``), split the separation ``r = p_usv - p_auv`` (3-D) into the along-track part
-``s = r . u`` and the cross-track part ``rho = |r - s u|`` (horizontal offset across the track
-and the depth together), so ``d**2 = s**2 + rho**2`` and, as both move along ``u``,
+These are the functions :func:`optnav.simulate` calls at every integrator step, so they are
+plain scalar Python (a NumPy call per step would dominate the Euler loop). NL1 of the AUV is
+its constant speed ``v`` together with the heading law :func:`heading_rate`.
+
+Geometry of NL2. With both vehicles on heading ``theta0`` (horizontal unit vector ``u``),
+split the separation ``r = p_usv - p_auv`` (3-D) into the along-track part ``s = r . u`` and
+the cross-track part ``rho = |r - s u|`` (horizontal offset across the track and the depth
+together), so ``d**2 = s**2 + rho**2`` and, as both move along ``u``,
 
     dd/dt = (v_s - v) * s / d.
 
@@ -26,34 +30,49 @@ from optnav._types import FloatArray
 from optnav.errors import InvalidParameterError
 
 __all__ = [
+    "ABEAM",
     "Geometry",
     "cos_alpha",
+    "distance_feedback",
     "heading_rate",
-    "nl1_inputs",
     "nl2_speed",
     "nl2_speed_geometric",
+    "separation",
     "track_geometry",
     "wrap_angle",
 ]
 
 
-#: Along-track separations below this (metres) count as "abeam": NL2 is singular there.
+#: Along-track separations within this of zero (metres) count as "abeam": NL2 is singular there.
 ABEAM = 1e-9
+
+_TWO_PI = 2.0 * math.pi
 
 
 def wrap_angle(angle: ArrayLike) -> FloatArray:
-    """Wrap angles to ``[-pi, pi)``, radians (same shape)."""
+    """Wrap angles to ``[-pi, pi)``.
+
+    Parameters
+    ----------
+    angle : array_like
+        Angles, radians, any shape.
+
+    Returns
+    -------
+    ndarray
+        Same shape, radians.
+    """
     a = np.asarray(angle, dtype=float)
     return (a + np.pi) % (2.0 * np.pi) - np.pi
 
 
-def heading_rate(theta: ArrayLike, theta0: float, w_max: float, boundary_layer: float = 0.0) -> FloatArray:
+def heading_rate(theta: float, theta0: float, w_max: float, boundary_layer: float = 0.0) -> float:
     """Sliding-mode heading controller, eqs. (8) and (10): ``omega = -W_max * sgn(theta - theta0)``.
 
     Parameters
     ----------
-    theta : array_like
-        Current heading(s), radians.
+    theta : float
+        Current heading, radians.
     theta0 : float
         Commanded heading, radians.
     w_max : float
@@ -65,48 +84,94 @@ def heading_rate(theta: ArrayLike, theta0: float, w_max: float, boundary_layer: 
 
     Returns
     -------
-    ndarray
-        Turn rate(s), rad/s, same shape as ``theta``. The heading error is wrapped to
-        ``[-pi, pi)`` so the vehicle turns the short way.
+    float
+        Turn rate, rad/s. The heading error is wrapped to ``[-pi, pi)`` so the vehicle turns
+        the short way.
+
+    Raises
+    ------
+    InvalidParameterError
+        If ``boundary_layer`` is negative or not finite.
     """
-    if boundary_layer < 0 or not math.isfinite(boundary_layer):
-        raise InvalidParameterError("boundary_layer", boundary_layer, "must be finite and >= 0")
-    err = wrap_angle(np.asarray(theta, dtype=float) - theta0)
-    if boundary_layer > 0:
-        return -w_max * np.clip(err / boundary_layer, -1.0, 1.0)
-    return -w_max * np.sign(err)
+    err = (theta - theta0 + math.pi) % _TWO_PI - math.pi
+    if boundary_layer == 0.0:
+        return -w_max if err > 0 else (w_max if err < 0 else 0.0)
+    if 0.0 < boundary_layer < math.inf:
+        return -w_max * max(-1.0, min(1.0, err / boundary_layer))
+    raise InvalidParameterError("boundary_layer", boundary_layer, "must be finite and >= 0")
 
 
-def nl1_inputs(
-    theta: ArrayLike, theta0: float, speed: float, w_max: float, boundary_layer: float = 0.0
-) -> tuple[float, FloatArray, float]:
-    """Navigation law NL1 of the AUV: constant speed, heading law (10), no vertical motion.
+def separation(rx: float, ry: float, rz: float, cos0: float, sin0: float) -> tuple[float, float, float]:
+    """Split the separation ``r = p_usv - p_auv`` along and across the heading ``theta0``.
 
     Parameters
     ----------
-    theta : array_like
-        AUV heading, radians.
-    theta0 : float
-        Commanded heading, radians.
-    speed : float
-        The constant speed ``0 < v <= V_hat``, m/s.
-    w_max : float
-        ``W_max``, rad/s.
-    boundary_layer : float, default 0
-        See :func:`heading_rate`.
+    rx, ry, rz : float
+        Components of ``r``, metres (``z`` up).
+    cos0, sin0 : float
+        ``cos(theta0)``, ``sin(theta0)``.
 
     Returns
     -------
-    v, omega, u
-        Speed (m/s), turn rate (rad/s, shape of ``theta``) and vertical speed ``u = 0``.
+    s, cross, d : float
+        Along-track separation ``r . u`` (positive: USV ahead), horizontal cross-track offset
+        and 3-D distance ``|r|``, metres; ``rho = hypot(cross, rz)``.
     """
-    if not speed > 0:
-        raise InvalidParameterError("speed", speed, "must be > 0 (NL1: 0 < v <= V_hat)")
-    return float(speed), heading_rate(theta, theta0, w_max, boundary_layer), 0.0
+    return rx * cos0 + ry * sin0, -rx * sin0 + ry * cos0, math.sqrt(rx * rx + ry * ry + rz * rz)
+
+
+def distance_feedback(e: float, D: float, d: float, gain: float) -> float:
+    """The rate NL2 is asked for: the plan's ``e`` plus an optional correction ``gain * (D - d)``.
+
+    Parameters
+    ----------
+    e : float
+        Planned rate ``dD/dt``, m/s.
+    D, d : float
+        Planned and measured distance, metres.
+    gain : float
+        ``k >= 0``, 1/s; ``0`` is the paper's open-loop NL2 within a window.
+
+    Returns
+    -------
+    float
+        Rate command, m/s.
+    """
+    return e + gain * (D - d) if gain > 0 else e
+
+
+def nl2_speed_geometric(s: float, d: float, v: float, e: float, side: float = 1.0) -> float:
+    """NL2 (eq. 15) in the along-track form ``v_s = v + e * d / s`` (see the module docstring).
+
+    Parameters
+    ----------
+    s : float
+        Along-track separation, metres.
+    d : float
+        Distance, metres.
+    v : float
+        AUV speed, m/s.
+    e : float
+        Rate to realise, ``dd/dt``, m/s.
+    side : float, default 1
+        ``+1`` (USV ahead) or ``-1`` (behind): the sign of the infinite command when the USV is
+        abeam (``|s| <= ABEAM``) and ``e != 0``.
+
+    Returns
+    -------
+    float
+        Commanded (unsaturated) USV speed, m/s: ``v`` when ``e = 0``, ``+-inf`` abeam (the
+        singularity the speed-feasible planner avoids).
+    """
+    if e == 0.0:
+        return v
+    if abs(s) > ABEAM:
+        return v + e * d / s
+    return math.copysign(math.inf, e * side)
 
 
 class Geometry:
-    """Along-track / cross-track decomposition of the separation (NOTES.md section 7).
+    """Along-track / cross-track decomposition of the separation (see the module docstring).
 
     Attributes
     ----------
@@ -128,7 +193,7 @@ class Geometry:
 
 
 def track_geometry(p_auv: ArrayLike, p_usv: ArrayLike, theta0: float) -> Geometry:
-    """Decompose ``p_usv - p_auv`` along and across the heading ``theta0``.
+    """Decompose ``p_usv - p_auv`` along and across the heading ``theta0`` (vectorised :func:`separation`).
 
     Parameters
     ----------
@@ -140,7 +205,7 @@ def track_geometry(p_auv: ArrayLike, p_usv: ArrayLike, theta0: float) -> Geometr
     Returns
     -------
     Geometry
-        With arrays of shape ``(...)``.
+        With arrays of shape ``(...)``, metres.
     """
     r = np.asarray(p_usv, dtype=float) - np.asarray(p_auv, dtype=float)
     if r.shape[-1] != 3:
@@ -148,22 +213,26 @@ def track_geometry(p_auv: ArrayLike, p_usv: ArrayLike, theta0: float) -> Geometr
     c, sn = math.cos(theta0), math.sin(theta0)
     s = r[..., 0] * c + r[..., 1] * sn
     cross = -r[..., 0] * sn + r[..., 1] * c
-    rho = np.hypot(cross, r[..., 2])
-    return Geometry(s, rho, np.hypot(s, rho))
+    d = np.sqrt(r[..., 0] * r[..., 0] + r[..., 1] * r[..., 1] + r[..., 2] * r[..., 2])
+    return Geometry(s, np.hypot(cross, r[..., 2]), d)
 
 
 def cos_alpha(p_auv: ArrayLike, p_usv: ArrayLike, theta0: float) -> FloatArray:
     """``cos(alpha)`` of eq. (15): the 3-D angle between heading ``theta0`` and the line USV -> AUV.
 
-    Equals ``-s / d`` (see the module docstring for the orientation).
+    Equals ``-s / d`` (see the module docstring for the orientation); shape ``(...)`` of the
+    positions ``(..., 3)``, dimensionless.
     """
     g = track_geometry(p_auv, p_usv, theta0)
     with np.errstate(invalid="ignore", divide="ignore"):
         return -g.s / g.d
 
 
-def nl2_speed(p_auv: ArrayLike, p_usv: ArrayLike, theta0: float, v: ArrayLike, e: ArrayLike) -> FloatArray:
-    """NL2, eq. (15): ``v_s = v - e / cos(alpha)`` with ``alpha`` measured in 3-D.
+def nl2_speed(p_auv: ArrayLike, p_usv: ArrayLike, theta0: float, v: float, e: ArrayLike) -> FloatArray:
+    """NL2, eq. (15), from positions: ``v_s = v - e / cos(alpha)`` with ``alpha`` measured in 3-D.
+
+    Evaluates :func:`nl2_speed_geometric` (the function the simulation runs) on the geometry
+    of :func:`track_geometry`.
 
     Parameters
     ----------
@@ -171,31 +240,20 @@ def nl2_speed(p_auv: ArrayLike, p_usv: ArrayLike, theta0: float, v: ArrayLike, e
         Positions, metres.
     theta0 : float
         Common heading, radians.
-    v : array_like
+    v : float
         AUV speed, m/s.
     e : array_like
-        Planned rate ``dD/dt``, m/s.
+        Planned rate ``dD/dt``, m/s, broadcast against ``(...)``.
 
     Returns
     -------
     ndarray
-        Commanded (unsaturated) USV speed, m/s; ``+-inf`` when the USV is exactly abeam and
-        ``e != 0`` (the singularity the speed-feasible planner avoids).
+        Commanded (unsaturated) USV speed, m/s, shape ``(...)`` broadcast with ``e``.
     """
-    ca = cos_alpha(p_auv, p_usv, theta0)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        out = np.asarray(v, dtype=float) - np.asarray(e, dtype=float) / ca
-    return np.where(np.asarray(e) == 0, np.broadcast_to(np.asarray(v, dtype=float), out.shape), out)
-
-
-def nl2_speed_geometric(s: ArrayLike, d: ArrayLike, v: ArrayLike, e: ArrayLike) -> FloatArray:
-    """NL2 in the along-track form of NOTES.md section 7: ``v_s = v + e * d / s``.
-
-    Identical to :func:`nl2_speed` (``cos(alpha) = -s/d``); cheaper when ``s`` and ``d`` are
-    at hand. ``s`` within ``ABEAM`` of zero gives ``+-inf`` (or ``v`` when ``e = 0``).
-    """
-    s_ = np.asarray(s, dtype=float)
-    e_ = np.asarray(e, dtype=float)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        out = np.asarray(v, dtype=float) + e_ * np.asarray(d, dtype=float) / s_
-    return np.where(e_ == 0, np.broadcast_to(np.asarray(v, dtype=float), out.shape), out)
+    g = track_geometry(p_auv, p_usv, theta0)
+    s, d, e_ = np.broadcast_arrays(g.s, g.d, np.asarray(e, dtype=float))
+    out = [
+        nl2_speed_geometric(si, di, float(v), ei, 1.0 if si >= 0 else -1.0)
+        for si, di, ei in zip(s.ravel().tolist(), d.ravel().tolist(), e_.ravel().tolist(), strict=True)
+    ]
+    return np.asarray(out, dtype=float).reshape(s.shape)

@@ -16,17 +16,16 @@ under which the sliding-mode controller chatters as the paper's Figures 1-2 show
 from __future__ import annotations
 
 import dataclasses
-import math
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from optnav._types import FloatArray
+from optnav._validate import real
 from optnav.errors import InvalidParameterError
 
 __all__ = ["AUV", "USV", "saturate"]
-
 
 
 def saturate(value: ArrayLike, limit: float, lower: float | None = None) -> FloatArray:
@@ -51,12 +50,7 @@ def saturate(value: ArrayLike, limit: float, lower: float | None = None) -> Floa
 
 
 def _positive(name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise InvalidParameterError(name, value, "must be a real number")
-    v = float(value)
-    if not math.isfinite(v) or v <= 0:
-        raise InvalidParameterError(name, value, "must be finite and > 0")
-    return v
+    return real(name, value, lo=0.0, lo_open=True)
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -146,7 +140,7 @@ class USV:
         Smallest speed, m/s; ``-V_max`` by default as in eq. (3) (the USV may back up).
     A_max : float, optional
         Largest ``|dv_s/dt|``, m/s^2; ``None`` (the default, the paper's model) lets the speed
-        jump. Used by the acceleration-limited tracking layer (:mod:`optnav.tracking`).
+        jump. Used by the acceleration-limited tracking layer (:mod:`optnav.navigation.tracking`).
     """
 
     V_max: float = 2.74
@@ -160,14 +154,12 @@ class USV:
         if self.V_min is None:
             object.__setattr__(self, "V_min", -self.V_max)
         else:
-            vmin = self.V_min
-            if isinstance(vmin, bool) or not isinstance(vmin, (int, float)) or not math.isfinite(vmin):
-                raise InvalidParameterError("V_min", vmin, "must be a finite real number")
-            if not -self.V_max <= float(vmin) < self.V_max:
+            vmin = real("V_min", self.V_min)
+            if not -self.V_max <= vmin < self.V_max:
                 raise InvalidParameterError(
                     "V_min", vmin, "must lie in [-V_max, V_max)", context=f"V_max={self.V_max!r}"
                 )
-            object.__setattr__(self, "V_min", float(vmin))
+            object.__setattr__(self, "V_min", vmin)
         if self.A_max is not None:
             object.__setattr__(self, "A_max", _positive("A_max", self.A_max))
 

@@ -2,7 +2,7 @@
 
 With both vehicles on the common heading, ``dd/dt = (v_s - v) * s / d`` where
 ``s = +-sqrt(d**2 - rho**2)`` is the along-track separation and ``rho`` the cross-track offset
-(:mod:`optnav.control`). A USV limited to ``V_min <= v_s <= V_max`` can therefore realise
+(:mod:`optnav.navigation.control`). A USV limited to ``V_min <= v_s <= V_max`` can therefore realise
 the rate ``e`` at distance ``d`` only if
 
     |e| <= c(side, direction) * g(d),      g(d) = sqrt(d**2 - rho**2) / d  (0 for d <= rho),
@@ -18,7 +18,6 @@ piece, not only at its ends. Assumption 2 (eq. 18) of the paper is a conservativ
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Mapping
 from typing import Any
 
@@ -26,6 +25,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from optnav._types import FloatArray
+from optnav._validate import real
 from optnav.errors import InvalidParameterError
 
 __all__ = ["SpeedRateBound", "rate_bound_from_dict"]
@@ -33,15 +33,6 @@ __all__ = ["SpeedRateBound", "rate_bound_from_dict"]
 
 #: Relative slack on ``|e| <= bound`` (absorbs rounding of the planners' level arithmetic).
 RATE_RTOL = 1e-9
-
-
-def _real(name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise InvalidParameterError(name, value, "must be a real number")
-    v = float(value)
-    if not math.isfinite(v):
-        raise InvalidParameterError(name, value, "must be finite")
-    return v
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -77,8 +68,8 @@ class SpeedRateBound:
     def __post_init__(self) -> None:
         set_ = object.__setattr__
         for name in ("V_max", "v", "rho", "margin"):
-            set_(self, name, _real(name, getattr(self, name)))
-        set_(self, "V_min", -self.V_max if self.V_min is None else _real("V_min", self.V_min))
+            set_(self, name, real(name, getattr(self, name)))
+        set_(self, "V_min", -self.V_max if self.V_min is None else real("V_min", self.V_min))
         if self.V_max <= 0:
             raise InvalidParameterError("V_max", self.V_max, "must be > 0")
         if self.rho < 0:

@@ -39,11 +39,17 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import ArrayLike
 
-from optnav._types import FloatArray
+from optnav._types import BoolArray, FloatArray
+from optnav._validate import real
 from optnav.errors import InvalidParameterError, SolverError
+from optnav.navigation.control import nl2_speed_geometric
 
-__all__ = ["SpeedTracker", "TrackingConfig"]
+__all__ = ["SpeedTracker", "TrackingConfig", "horizon_reference"]
 
+#: Below this reference separation (metres) the rate cap is replaced by ``BIG_CAP``.
+ABEAM_REF = 1e-6
+#: Rate cap (m/s) used abeam of the plan's geometry (no cap: the speed range binds first).
+BIG_CAP = 1e6
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -83,22 +89,57 @@ class TrackingConfig:
 
     def __post_init__(self) -> None:
         for name in ("a_max", "tau", "q", "r", "slack_weight"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
-                raise InvalidParameterError(name, v, "must be finite and > 0")
+            object.__setattr__(self, name, real(name, getattr(self, name), lo=0.0, lo_open=True))
         if isinstance(self.horizon, bool) or not isinstance(self.horizon, int) or self.horizon < 2:
             raise InvalidParameterError("horizon", self.horizon, "must be an integer >= 2")
-        if (
-            isinstance(self.d1_margin, bool)
-            or not isinstance(self.d1_margin, (int, float))
-            or not (math.isfinite(self.d1_margin) and self.d1_margin >= 0)
-        ):
-            raise InvalidParameterError("d1_margin", self.d1_margin, "must be finite and >= 0")
+        object.__setattr__(self, "d1_margin", real("d1_margin", self.d1_margin, lo=0.0))
         if not isinstance(self.enforce_limits, bool):
             raise InvalidParameterError("enforce_limits", self.enforce_limits, "must be True or False")
 
     def to_dict(self) -> dict[str, Any]:
+        """Plain data (the fields)."""
         return dataclasses.asdict(self)
+
+
+def horizon_reference(
+    D: FloatArray, e: FloatArray, rho: float, side: float, v: float, h: float
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The QP's references along the plan: separation, NL2's speed command and the rate cap.
+
+    Parameters
+    ----------
+    D : (H,) ndarray
+        Planned distance at the end of each QP step, metres.
+    e : (H,) ndarray
+        Planned rate ``dD/dt`` on each step, m/s.
+    rho : float
+        Cross-track offset, metres.
+    side : float
+        ``+1`` (USV ahead) or ``-1`` (behind).
+    v : float
+        AUV speed, m/s.
+    h : float
+        Rate bound of eq. (6), m/s.
+
+    Returns
+    -------
+    s_ref, v_cmd, rate_cap : (H,) ndarray
+        ``side * sqrt(D**2 - rho**2)`` (metres, 0 where ``D <= rho``); NL2's command
+        :func:`~optnav.navigation.control.nl2_speed_geometric` on that geometry (m/s, ``+-inf``
+        abeam; the tracker clips it to the speed range); ``h * D / |s_ref|`` (m/s), the opening
+        speed that keeps ``|dd/dt| <= h``, ``BIG_CAP`` abeam.
+    """
+    abs_ref = np.sqrt(np.maximum(D * D - rho * rho, 0.0))
+    s_ref = side * abs_ref
+    v_cmd = np.array(
+        [
+            nl2_speed_geometric(s, d, v, rate, side)
+            for s, d, rate in zip(s_ref.tolist(), D.tolist(), e.tolist(), strict=True)
+        ]
+    )
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cap = np.where(abs_ref > ABEAM_REF, h * D / abs_ref, BIG_CAP)
+    return s_ref, v_cmd, cap
 
 
 class SpeedTracker:
@@ -201,6 +242,11 @@ class SpeedTracker:
         rate_cap : (H,) array_like, optional
             Largest ``|w_j|`` keeping ``|dd/dt| <= h``, m/s (used when ``enforce_limits``).
 
+        Returns
+        -------
+        float
+            ``u_0`` within ``a_max * tau`` of ``v_now`` and inside ``[v_min, v_max]``, m/s.
+
         Raises
         ------
         SolverError
@@ -208,36 +254,83 @@ class SpeedTracker:
         """
         start = time.perf_counter()
         cfg = self.config
-        H, L = self._H, self._L
         side = 1.0 if s0 >= 0 else -1.0
         abs_s0 = abs(s0)
         c = np.abs(np.asarray(s_ref, dtype=float)) - abs_s0
         wc = side * (np.clip(np.asarray(v_cmd, dtype=float), self.v_min, self.v_max) - v_auv)
         step = cfg.a_max * cfg.tau
         w_now = side * (v_now - v_auv)
-        # speed range in opening-speed terms
-        a, b = side * (self.v_min - v_auv), side * (self.v_max - v_auv)
-        lo, hi = np.full(H, min(a, b)), np.full(H, max(a, b))
-        if cfg.enforce_limits and rate_cap is not None:
-            cap = np.asarray(rate_cap, dtype=float)
-            lo, hi = np.maximum(lo, -cap), np.minimum(hi, cap)
-        # widen the box to what the acceleration limit can reach from w_now (always feasible)
-        reach = step * np.arange(1, H + 1)
-        lo = np.minimum(lo, w_now + reach)
-        hi = np.maximum(hi, w_now - reach)
-        lo_d = np.concatenate([np.full(H, -step), lo])
-        hi_d = np.concatenate([np.full(H, step), hi])
-        lo_d[0], hi_d[0] = w_now - step, w_now + step
-        qw = -2.0 * (cfg.q * (L.T @ c) + cfg.r * wc)
-        binding = np.zeros(H, dtype=bool)
+        lo, hi = self._box(side, v_auv, w_now, step, rate_cap)
+        qw = -2.0 * (cfg.q * (self._L.T @ c) + cfg.r * wc)
+        binding = np.zeros(self._H, dtype=bool)
         if cfg.enforce_limits:
             # a D1 row can bind only if closing as fast as the box allows brings |s| below s_min
             worst = abs_s0 + cfg.tau * np.cumsum(np.minimum(lo, 0.0))
             binding = worst < s_min
+        x = self._solve(qw, lo, hi, w_now, step, binding, s_min - abs_s0)
+        self._side = side
+        self._v_auv = v_auv
+        self.seconds += time.perf_counter() - start
+        w0 = min(max(float(x[0]), w_now - step), w_now + step)
+        return min(max(v_auv + side * w0, self.v_min), self.v_max)
+
+    def _box(
+        self, side: float, v_auv: float, w_now: float, step: float, rate_cap: ArrayLike | None
+    ) -> tuple[FloatArray, FloatArray]:
+        """Bounds ``lo, hi`` (each (H,), m/s) on the opening speeds ``w_j``.
+
+        The speed range (and the rate cap, with ``enforce_limits``), widened to what the
+        acceleration limit can reach from ``w_now`` so that the QP is always feasible.
+        """
+        H = self._H
+        a, b = side * (self.v_min - v_auv), side * (self.v_max - v_auv)
+        lo, hi = np.full(H, min(a, b)), np.full(H, max(a, b))
+        if self.config.enforce_limits and rate_cap is not None:
+            cap = np.asarray(rate_cap, dtype=float)
+            lo, hi = np.maximum(lo, -cap), np.minimum(hi, cap)
+        reach = step * np.arange(1, H + 1)
+        return np.minimum(lo, w_now + reach), np.maximum(hi, w_now - reach)
+
+    def _solve(
+        self,
+        qw: FloatArray,
+        lo: FloatArray,
+        hi: FloatArray,
+        w_now: float,
+        step: float,
+        binding: BoolArray,
+        s_low: float,
+    ) -> FloatArray:
+        """Update, warm-start and solve the plain or the soft-``D1`` OSQP instance.
+
+        Parameters
+        ----------
+        qw : (H,) ndarray
+            Linear term of the objective in ``w``, s/m.
+        lo, hi : (H,) ndarray
+            Box on ``w`` from :meth:`_box`, m/s.
+        w_now : float
+            Current opening speed, m/s.
+        step : float
+            ``a_max * tau``, m/s.
+        binding : (H,) ndarray of bool
+            Steps whose ``D1`` row can bind (the soft instance is used if any can).
+        s_low : float
+            ``s_min - |s_0|``, metres: the lower bound of the ``D1`` rows.
+
+        Returns
+        -------
+        (H,) ndarray
+            The opening speeds ``w_0..w_{H-1}``, m/s.
+        """
+        H, cfg = self._H, self.config
+        lo_d = np.concatenate([np.full(H, -step), lo])
+        hi_d = np.concatenate([np.full(H, step), hi])
+        lo_d[0], hi_d[0] = w_now - step, w_now + step
         if binding.any():
             solver = self._soft
             self.soft_solves += 1
-            l_s = np.concatenate([lo_d, np.where(binding, s_min - abs_s0, -1e30), np.zeros(H)])
+            l_s = np.concatenate([lo_d, np.where(binding, s_low, -1e30), np.zeros(H)])
             u_s = np.concatenate([hi_d, np.full(H, 1e30), np.where(binding, 1e30, 0.0)])
             solver.update(q=np.concatenate([qw, np.full(H, cfg.slack_weight)]), l=l_s, u=u_s)
             prev = self._x_soft
@@ -249,7 +342,24 @@ class SpeedTracker:
             prev = self._x_plain
             if prev is not None:
                 solver.warm_start(x=np.concatenate([prev[1:], prev[-1:]]))
-        res = solver.solve(raise_error=False)  # status checked below
+        x = self._accept(solver.solve(raise_error=False))  # status checked in _accept
+        if solver is self._soft:
+            self._x_soft = x
+            self._sigma = x[H:].copy()
+        else:
+            self._x_plain = x
+            self._sigma = np.zeros(H)
+        self._x = x[:H]
+        return self._x
+
+    def _accept(self, res: Any) -> FloatArray:
+        """The solution vector of an OSQP result, counted in the statistics.
+
+        Raises
+        ------
+        SolverError
+            If OSQP returns no finite solution or neither converged nor hit its iteration limit.
+        """
         status = str(res.info.status).lower()
         if (
             res.x is None
@@ -259,24 +369,12 @@ class SpeedTracker:
             raise SolverError("osqp", status, "speed-tracking QP")
         if status != "solved":
             # an iterate that is not fully converged is still a usable command: the
-            # acceleration and speed limits are re-imposed on it below
+            # acceleration and speed limits are re-imposed on it in command()
             self.inaccurate += 1
-        x = np.asarray(res.x, dtype=float)
-        if solver is self._soft:
-            self._x_soft = x
-            self._sigma = x[H:].copy()
-        else:
-            self._x_plain = x
-            self._sigma = np.zeros(H)
-        self._x = x[:H]
-        self._side = side
-        self._v_auv = v_auv
         self.solves += 1
         self.iterations += int(res.info.iter)
         self.solver_seconds += float(res.info.solve_time)
-        self.seconds += time.perf_counter() - start
-        w0 = min(max(float(self._x[0]), w_now - step), w_now + step)
-        return min(max(v_auv + side * w0, self.v_min), self.v_max)
+        return np.asarray(res.x, dtype=float)
 
     @property
     def last_solution(self) -> FloatArray | None:
