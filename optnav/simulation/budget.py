@@ -28,10 +28,10 @@ a fixed ``eps`` when there is no noise. With the fraction rule ``eps`` rises as 
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any, Protocol, runtime_checkable
 
+from optnav._validate import real
 from optnav.errors import InvalidParameterError
 from optnav.evaluate import piece_risk
 from optnav.problem import DistanceProblem
@@ -104,8 +104,7 @@ class FixedEps:
     eps: float = 0.95
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.eps, (int, float)) and math.isfinite(self.eps) and self.eps > 0):
-            raise InvalidParameterError("eps", self.eps, "must be finite and > 0")
+        object.__setattr__(self, "eps", real("eps", self.eps, lo=0.0, lo_open=True))
 
     def choose(self, k: int, n_windows: int, r_min: float, r_max: float, spent: Sequence[float]) -> float:
         return _floor(float(self.eps), r_min)
@@ -127,9 +126,7 @@ class FractionEps:
     fraction: float = 0.5
 
     def __post_init__(self) -> None:
-        f = self.fraction
-        if not (isinstance(f, (int, float)) and math.isfinite(f) and 0.0 <= f <= 1.0):
-            raise InvalidParameterError("fraction", f, "must lie in [0, 1]")
+        object.__setattr__(self, "fraction", real("fraction", self.fraction, lo=0.0, hi=1.0))
 
     def choose(self, k: int, n_windows: int, r_min: float, r_max: float, spent: Sequence[float]) -> float:
         return _floor(r_min + float(self.fraction) * (r_max - r_min), r_min)
@@ -156,8 +153,7 @@ class MissionBudget:
     total: float = 9.5
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.total, (int, float)) and math.isfinite(self.total) and self.total > 0):
-            raise InvalidParameterError("total", self.total, "must be finite and > 0")
+        object.__setattr__(self, "total", real("total", self.total, lo=0.0, lo_open=True))
 
     def choose(self, k: int, n_windows: int, r_min: float, r_max: float, spent: Sequence[float]) -> float:
         remaining = float(self.total) - float(sum(spent))

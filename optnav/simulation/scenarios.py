@@ -1,6 +1,6 @@
 """The paper's three simulation scenarios (section 5) as frozen, fully overridable configurations.
 
-Parameter reading (NOTES.md section 2; the paper's list is ambiguous): AUV ``V_max = 2.24``,
+Parameter reading (docs/simulation.md section 4; the paper's list is ambiguous): AUV ``V_max = 2.24``,
 ``W_max = 0.12``, ``U_max = 2``, depth band ``[2, 150]`` m; USV ``V_s^max = 2.74``,
 ``W_s^max = 0.12``; AUV speed ``v = 1.7`` m/s (the paper's "v_s = 1.7" is the AUV's speed).
 Noise vectors follow the state order of eq. (1), ``[x, y, theta, z]`` for the AUV; for the USV,
@@ -11,9 +11,9 @@ whose model (3) has no fourth state, the fourth component is applied to its spee
 from __future__ import annotations
 
 import dataclasses
-import math
 from typing import Any
 
+from optnav._validate import real, real_vector
 from optnav.errors import InvalidParameterError, ProblemTooLargeError
 from optnav.models import ReceptionModel, ReciprocalReception, ReciprocalRisk, RiskModel
 from optnav.navigation.kinematics import AUV, USV
@@ -27,29 +27,6 @@ __all__ = ["ScenarioConfig", "scenario"]
 
 Vec3 = tuple[float, float, float]
 Vec4 = tuple[float, float, float, float]
-
-
-def _num(name: str, value: Any, *, positive: bool = False, nonneg: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise InvalidParameterError(name, value, "must be a real number")
-    v = float(value)
-    if not math.isfinite(v):
-        raise InvalidParameterError(name, value, "must be finite")
-    if positive and v <= 0:
-        raise InvalidParameterError(name, value, "must be > 0")
-    if nonneg and v < 0:
-        raise InvalidParameterError(name, value, "must be >= 0")
-    return v
-
-
-def _vec(name: str, value: Any, n: int, *, nonneg: bool = False) -> tuple[float, ...]:
-    try:
-        items = tuple(value)
-    except TypeError as exc:
-        raise InvalidParameterError(name, value, f"must be a sequence of {n} numbers") from exc
-    if len(items) != n:
-        raise InvalidParameterError(name, value, f"must have {n} components")
-    return tuple(_num(f"{name}[{i}]", x, nonneg=nonneg) for i, x in enumerate(items))
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -104,9 +81,9 @@ class ScenarioConfig:
     boundary_layer : float
         Boundary layer of the sign controllers, radians (0 = the paper's pure sign law).
     eps_policy : EpsPolicy
-        Per-window budget (default ``FractionEps(0.5)``, see :mod:`optnav.budget`).
+        Per-window budget (default ``FractionEps(0.5)``, see :mod:`optnav.simulation.budget`).
     speed_feasible : bool
-        Give the planner the distance-dependent rate bound of :mod:`optnav.ratebound`.
+        Give the planner the distance-dependent rate bound of :mod:`optnav.navigation.ratebound`.
     rate_margin : float
         Speed reserve of that bound, m/s.
     tracking : TrackingConfig or None
@@ -155,9 +132,9 @@ class ScenarioConfig:
     def __post_init__(self) -> None:
         set_ = object.__setattr__
         for name in ("theta0_deg", "auv_heading_deg", "usv_heading_deg", "wave_phase", "wave_frequency"):
-            set_(self, name, _num(name, getattr(self, name)))
+            set_(self, name, real(name, getattr(self, name)))
         for name in ("T", "D1", "D2", "h", "p", "auv_speed", "noise_period", "dt", "record_dt"):
-            set_(self, name, _num(name, getattr(self, name), positive=True))
+            set_(self, name, real(name, getattr(self, name), lo=0.0, lo_open=True))
         for name in (
             "t0",
             "usv_speed_noise_var",
@@ -166,9 +143,9 @@ class ScenarioConfig:
             "rate_margin",
             "distance_feedback",
         ):
-            set_(self, name, _num(name, getattr(self, name), nonneg=True))
+            set_(self, name, real(name, getattr(self, name), lo=0.0))
         if self.usv_speed is not None:
-            set_(self, "usv_speed", _num("usv_speed", self.usv_speed))
+            set_(self, "usv_speed", real("usv_speed", self.usv_speed))
         for name in ("K", "N"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
@@ -177,14 +154,14 @@ class ScenarioConfig:
             raise InvalidParameterError("p", self.p, "must be a probability in (0, 1]")
         if not self.D1 < self.D2:
             raise InvalidParameterError("D1", self.D1, "must be < D2", context=f"D2={self.D2!r}")
-        set_(self, "auv_position", _vec("auv_position", self.auv_position, 3))
-        set_(self, "usv_position", _vec("usv_position", self.usv_position, 3))
-        set_(self, "auv_noise_var", _vec("auv_noise_var", self.auv_noise_var, 4, nonneg=True))
-        set_(self, "usv_noise_var", _vec("usv_noise_var", self.usv_noise_var, 4, nonneg=True))
+        set_(self, "auv_position", real_vector("auv_position", self.auv_position, 3))
+        set_(self, "usv_position", real_vector("usv_position", self.usv_position, 3))
+        set_(self, "auv_noise_var", real_vector("auv_noise_var", self.auv_noise_var, 4, lo=0.0))
+        set_(self, "usv_noise_var", real_vector("usv_noise_var", self.usv_noise_var, 4, lo=0.0))
         if not isinstance(self.auv, AUV):
-            raise InvalidParameterError("auv", self.auv, "must be an optnav.vehicles.AUV")
+            raise InvalidParameterError("auv", self.auv, "must be an optnav.AUV")
         if not isinstance(self.usv, USV):
-            raise InvalidParameterError("usv", self.usv, "must be an optnav.vehicles.USV")
+            raise InvalidParameterError("usv", self.usv, "must be an optnav.USV")
         if self.auv_speed > self.auv.V_max:
             raise InvalidParameterError(
                 "auv_speed", self.auv_speed, "must be <= auv.V_max (NL1)", context=f"V_max={self.auv.V_max!r}"
