@@ -13,6 +13,7 @@ import optnav
 from optnav.cli import main
 from optnav.report import offset_position
 from optnav.simulation.closed_loop import COLUMNS
+from optnav.solvers import Method
 
 REQUIRED = [
     "t",
@@ -262,23 +263,39 @@ def test_window_starting_below_D1_retreats():
     assert res.windows[1]["status"] == "optimal"
 
 
-def test_continuous_dispatch_with_a_stand_in(monkeypatch):
-    # the dispatch path, independent of whether engineer B's solver is installed: a stand-in
-    # returning a plan with extra knots (as a continuous plan has) must be followed exactly
-    import optnav.solvers.continuous as cont
-
+def test_planning_goes_through_the_registry(monkeypatch):
+    # a method the simulation has never heard of, registered like any other: the simulation
+    # plans every window with optnav.solve and follows a plan with extra knots (as a
+    # continuous plan has) exactly
     calls = []
 
     def stand_in(problem, tol=1e-6):
         calls.append(tol)
-        return optnav.solve_discrete(problem, 2, 10, method="exact")
+        return optnav.solve(problem, method="exact", n_e=2, N_e=10)
 
-    monkeypatch.setattr(cont, "solve_continuous", stand_in, raising=False)
-    res = optnav.simulate(
-        optnav.scenario(1, K=2, dt=0.05), planner="continuous", planner_options={"tol": 1e-4}
-    )
-    assert res.planner == "continuous" and calls == [1e-4, 1e-4]
+    entry = Method(name="stand_in", family="continuous", solver=stand_in, options=("tol",), summary="")
+    monkeypatch.setitem(optnav.METHODS, "stand_in", entry)
+    res = optnav.simulate(optnav.scenario(1, K=2, dt=0.05), planner="stand_in", planner_options={"tol": 1e-4})
+    assert res.planner == "stand_in" and calls == [1e-4, 1e-4]
     assert res.summary()["tracking_error_max"] < 0.1
+    # a discrete-family method gets the class (n_e, N_e)
+    seen = []
+
+    def discrete(problem, n_e=5, N_e=5):
+        seen.append((n_e, N_e))
+        return optnav.solve(problem, method="exact", n_e=n_e, N_e=N_e)
+
+    entry = Method(name="d_stand_in", family="discrete", solver=discrete, options=("n_e", "N_e"), summary="")
+    monkeypatch.setitem(optnav.METHODS, "d_stand_in", entry)
+    optnav.simulate(optnav.scenario(1, K=1, dt=0.05), planner="d_stand_in", n_e=3, N_e=4)
+    assert seen == [(3, 4)]
+
+
+def test_unknown_planner_lists_the_registered_methods():
+    with pytest.raises(optnav.InvalidParameterError, match="planner") as info:
+        optnav.simulate(optnav.scenario(1, K=1), planner="magic")
+    for name in optnav.METHODS:
+        assert repr(name) in str(info.value)
 
 
 def test_noise_realisation_does_not_depend_on_dt():

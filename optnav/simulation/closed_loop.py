@@ -3,19 +3,25 @@
 Timeline (as in the paper): from ``t = 0`` both vehicles steer to the common heading ``theta0``
 with the sliding-mode laws (8) and (10) while cruising at the AUV's speed; at ``t0`` and then
 every ``T`` seconds (``K`` windows) the USV measures the distance ``d``, chooses the window's
-risk budget ``eps`` (:mod:`optnav.budget`), plans ``D(t)`` with the chosen planner and applies
-NL2 (eq. 15) so that ``dd/dt = dD/dt``. Messages: at every sample instant
-``t0 + k*delta`` (``k = 0..K*N``, each instant counted once even where two windows meet) the
-AUV transmits with probability ``p`` and the USV receives with probability ``P(d)``.
+risk budget ``eps`` (:mod:`optnav.simulation.budget`), plans ``D(t)`` with the chosen planner
+(any method of :data:`optnav.METHODS`, through :func:`optnav.solve`) and applies NL2 (eq. 15)
+so that ``dd/dt = dD/dt``. Messages: at every sample instant ``t0 + k*delta``
+(``k = 0..K*N``, each instant counted once even where two windows meet) the AUV transmits with
+probability ``p`` and the USV receives with probability ``P(d)``.
 
 The NL1-only baseline of Figure 7 (the USV matches the AUV's course and speed, no distance
 control) is simulated as its own closed loop, in the same run, under the same disturbance
 realisation and the same random numbers for transmission and reception (common random
 numbers: a message the baseline receives at a larger distance the NL2 USV receives too).
 
-Integration is explicit Euler with a fixed step ``dt``; the loop is plain scalar Python over
-pre-drawn noise, which is what keeps a 520 s run at ``dt = 0.01`` (52,000 steps, two
-closed loops) around a second.
+Every control law comes from :mod:`optnav.navigation.control` (headings, NL2) and
+:mod:`optnav.navigation.tracking` (the optional acceleration-limited tracking QP); this module
+only schedules them. Integration is explicit Euler with a fixed step ``dt``, in plain scalar
+Python over pre-drawn noise, segment by segment (the alignment phase, each window, the final
+instant). Nothing the AUV, the USV's heading or the NL1 baseline does depends on the plans, so
+:meth:`_Run.steer` integrates them first for each segment; :meth:`_Run.drive` then closes the
+NL2 loop on the USV's speed. A 520 s run at ``dt = 0.01`` (52,000 steps) takes a fraction of a
+second.
 """
 
 from __future__ import annotations
@@ -24,25 +30,29 @@ import dataclasses
 import math
 import os
 import time
-import warnings
 from typing import Any
 
 import numpy as np
 
 from optnav._types import FloatArray
 from optnav.errors import InfeasibleError, InvalidParameterError
+from optnav.navigation.control import (
+    distance_feedback,
+    heading_rate,
+    nl2_speed_geometric,
+    separation,
+    wrap_angle,
+)
 from optnav.navigation.ratebound import SpeedRateBound
-from optnav.navigation.tracking import SpeedTracker
+from optnav.navigation.tracking import SpeedTracker, horizon_reference
 from optnav.plan import Plan
 from optnav.problem import DistanceProblem
 from optnav.simulation.budget import risk_range
 from optnav.simulation.scenarios import ScenarioConfig
+from optnav.solvers import METHODS, solve
 
-__all__ = ["COLUMNS", "PLANNERS", "SimulationResult", "simulate"]
+__all__ = ["COLUMNS", "SimulationResult", "simulate"]
 
-
-#: Planner names accepted by :func:`simulate`.
-PLANNERS = ("exact", "brute", "continuous")
 
 #: Columns of :meth:`SimulationResult.to_frame`, in order.
 COLUMNS = (
@@ -87,7 +97,7 @@ class SimulationResult:
     config : ScenarioConfig
     seed : int
     planner : str
-        The planner actually used (``"brute"`` when ``"exact"`` was asked but is unavailable).
+        The method every window was planned with (a key of :data:`optnav.METHODS`).
     columns : dict of str to (M,) ndarray
         The recorded table (every ``record_dt`` seconds), keys :data:`COLUMNS`.
     windows : list of dict
@@ -166,65 +176,587 @@ def _json_ready(x: Any) -> Any:
     return x
 
 
-def _resolve_planner(planner: str, notes: list[str]) -> str:
-    from optnav.solvers.discrete import DISCRETE_METHODS
-
-    if planner not in PLANNERS:
-        raise InvalidParameterError("planner", planner, f"must be one of {list(PLANNERS)}")
-    if planner == "exact" and "exact" not in DISCRETE_METHODS:
-        notes.append(
-            "planner 'exact' is not available in this build (optnav.discrete.exact missing); "
-            "used the complete search 'brute', which returns the same optimum"
-        )
-        warnings.warn(notes[-1], RuntimeWarning, stacklevel=3)
-        return "brute"
-    if planner == "continuous":
-        try:
-            from optnav.solvers.continuous import solve_continuous  # type: ignore[attr-defined,unused-ignore]  # noqa: F401
-        except ImportError as exc:
-            raise InvalidParameterError(
-                "planner",
-                planner,
-                "is not available in this build (optnav.continuous.solve_continuous missing)",
-            ) from exc
+def _check_planner(planner: Any) -> str:
+    """``planner`` if it names a registered method, else an error listing them all."""
+    if not isinstance(planner, str) or planner not in METHODS:
+        raise InvalidParameterError("planner", planner, f"must be one of {list(METHODS)}")
     return planner
-
-
-def _solve(problem: DistanceProblem, planner: str, n_e: int, N_e: int, options: dict[str, Any]) -> Plan:
-    if planner == "continuous":
-        from optnav.solvers.continuous import solve_continuous  # type: ignore[attr-defined,unused-ignore]
-
-        plan: Plan = solve_continuous(problem, **options)
-        return plan
-    from optnav.solvers.discrete import solve_discrete
-
-    return solve_discrete(problem, n_e, N_e, method=planner, **options)
-
-
-def _plan_window(
-    problem: DistanceProblem, planner: str, n_e: int, N_e: int, options: dict[str, Any]
-) -> tuple[Plan, float, str]:
-    """Plan one window; an infeasible budget is raised to the class's smallest risk."""
-    try:
-        return _solve(problem, planner, n_e, N_e, options), problem.eps, ""
-    except InfeasibleError as exc:
-        if not math.isfinite(exc.min_risk):
-            raise
-        eps = exc.min_risk * (1 + 1e-9) + 1e-15
-        plan = _solve(problem.replace(eps=eps), planner, n_e, N_e, options)
-        return plan, eps, f"eps={problem.eps:.6g} infeasible in the class, raised to its min risk {eps:.6g}"
 
 
 def _noise(
     rng: np.random.Generator, var: tuple[float, ...] | float, n_hold: int, hold: int, n_steps: int
 ) -> list[list[float]] | None:
-    """Zero-order-hold white noise: ``n_hold`` N(0, var) samples, each held ``hold`` steps."""
+    """Zero-order-hold white noise: ``n_hold`` N(0, var) samples, each held ``hold`` steps.
+
+    Returns one list of ``n_steps`` values per component of ``var`` (``None`` if all are 0).
+    """
     v = np.atleast_1d(np.asarray(var, dtype=float))
     if not np.any(v > 0):
         return None
     samples = rng.standard_normal((n_hold, v.size)) * np.sqrt(v)
     per_step = np.repeat(samples, hold, axis=0)[:n_steps]
     return [per_step[:, j].tolist() for j in range(v.size)]
+
+
+@dataclasses.dataclass(frozen=True)
+class _Noise:
+    """The random numbers of one run, drawn before it starts (the draw order is part of the seed).
+
+    Attributes
+    ----------
+    auv : list of 4 lists of (n_steps,) floats, or None
+        Noise on the AUV's ``[dx/dt, dy/dt, dtheta/dt, dz/dt]`` (m/s, m/s, rad/s, m/s).
+    usv : list of 4 lists of (n_steps,) floats, or None
+        Noise on the USV's ``[dx/dt, dy/dt, dtheta/dt, v_s]`` (shared by the NL1 baseline).
+    speed : list of (n_steps,) floats, or None
+        The extra speed noise ``M(t)``, m/s.
+    u_tx, u_rx : (K*N + 1,) ndarray
+        Uniform numbers deciding transmission and reception at each sample instant.
+    """
+
+    auv: list[list[float]] | None
+    usv: list[list[float]] | None
+    speed: list[float] | None
+    u_tx: FloatArray
+    u_rx: FloatArray
+
+    @classmethod
+    def draw(cls, cfg: ScenarioConfig, seed: int, n_steps: int) -> _Noise:
+        """Draw every random number of a run from ``seed`` (two independent streams)."""
+        noise_seq, msg_seq = np.random.SeedSequence(int(seed)).spawn(2)
+        noise_rng = np.random.default_rng(noise_seq)
+        msg_rng = np.random.default_rng(msg_seq)
+        hold = round(cfg.noise_period / cfg.dt)
+        n_hold = n_steps // hold + 2
+        wa = _noise(noise_rng, cfg.auv_noise_var, n_hold, hold, n_steps)
+        wu = _noise(noise_rng, cfg.usv_noise_var, n_hold, hold, n_steps)
+        wm = _noise(noise_rng, cfg.usv_speed_noise_var, n_hold, hold, n_steps)
+        n_samples = cfg.K * cfg.N + 1
+        u_tx = msg_rng.random(n_samples)
+        u_rx = msg_rng.random(n_samples)
+        return cls(wa, wu, None if wm is None else wm[0], u_tx, u_rx)
+
+
+@dataclasses.dataclass(frozen=True)
+class _Window:
+    """One window's plan, sampled at the integrator steps.
+
+    Attributes
+    ----------
+    index : int
+        Window number ``k`` (0-based).
+    start : int
+        Integrator step at which it starts.
+    D : (W + 1,) ndarray
+        Planned distance at the window's steps, metres (``W = T/dt``).
+    e : (W,) ndarray
+        Planned rate ``dD/dt`` on each step, m/s.
+    D_list, e_list : list of float
+        The same, for the scalar loop.
+    rho : float
+        Cross-track offset measured at the start, metres.
+    side : float
+        ``+1`` if the USV was ahead of the AUV at the start, ``-1`` if behind.
+    eps : float
+        The budget the policy chose (NaN for a retreat).
+    """
+
+    index: int
+    start: int
+    D: FloatArray
+    e: FloatArray
+    D_list: list[float]
+    e_list: list[float]
+    rho: float
+    side: float
+    eps: float
+
+
+@dataclasses.dataclass
+class _Vehicles:
+    """The integrator state carried from one segment to the next (metres, radians, m/s).
+
+    ``xa, ya, za, tha``: the AUV; ``ths``: the heading of both USVs (the NL2 USV and the NL1
+    baseline steer with the same law, from the same start, under the same heading noise);
+    ``xb, yb``: the baseline USV; ``xs, ys``: the NL2 USV; ``vs_act``: its actuated speed and
+    ``u_target`` the tracking layer's latest command.
+    """
+
+    xa: float
+    ya: float
+    za: float
+    tha: float
+    ths: float
+    xb: float
+    yb: float
+    xs: float
+    ys: float
+    vs_act: float
+    u_target: float
+
+
+class _Run:
+    """One closed-loop simulation: constants, state and outputs shared by its phases."""
+
+    def __init__(
+        self, cfg: ScenarioConfig, seed: int, planner: str, n_e: int, N_e: int, options: dict[str, Any]
+    ) -> None:
+        self.cfg, self.planner = cfg, planner
+        self.options = dict(options)
+        if METHODS[planner].family == "discrete":
+            self.options.update(n_e=n_e, N_e=N_e)
+        self.dt = dt = cfg.dt
+        self.n_steps = n = round(cfg.duration / dt)
+        self.i_t0 = round(cfg.t0 / dt)
+        self.win_steps = round(cfg.T / dt)
+        self.delta_steps = round(cfg.T / cfg.N / dt)
+        self.rec_every = round(cfg.record_dt / dt)
+        self.theta0 = math.radians(cfg.theta0_deg)
+        self.c0, self.s0 = math.cos(self.theta0), math.sin(self.theta0)
+        self.v = cfg.auv_speed
+        self.V_lo, self.V_hi = cfg.usv.speed_range
+        self.noise = _Noise.draw(cfg, seed, n)
+        xs, ys, self.zs = cfg.usv_position
+        v_start = self.v if cfg.usv_speed is None else cfg.usv_speed
+        self.v_align = v_start
+        xa, ya, za = cfg.auv_position
+        ths = math.radians(cfg.usv_heading_deg)
+        self.state = _Vehicles(
+            xa, ya, za, math.radians(cfg.auv_heading_deg), ths, xs, ys, xs, ys, v_start, v_start
+        )
+        trk = cfg.tracking
+        self.tracker = SpeedTracker(trk, self.V_lo, self.V_hi) if trk is not None else None
+        self.a_step = trk.a_max * dt if trk is not None else math.inf
+        self.tau_steps = round(trk.tau / dt) if trk is not None else 0
+        n_rec = n // self.rec_every + 1
+        self.rec = {k: np.full(n_rec, np.nan) for k in COLUMNS}
+        self.rec["t"] = np.arange(n_rec) * self.rec_every * dt
+        self.rec["v_auv"][:] = self.v
+        self.traces: dict[str, FloatArray] = {
+            k: np.full(n + 1, np.nan) for k in ("theta_auv", "theta_usv", "d", "D_plan", "d_nl1")
+        }
+        self.windows: list[dict[str, Any]] = []
+        self.spent: list[float] = []
+        self.notes: list[str] = []
+        self.plan_seconds = 0.0
+        self.sat_steps = 0
+        self.window_steps = 0
+
+    # -- planning ---------------------------------------------------------------------------------
+    def _solve(self, problem: DistanceProblem) -> tuple[Plan, float, str]:
+        """Plan one window; an infeasible budget is raised to the class's smallest risk."""
+        try:
+            return solve(problem, method=self.planner, **self.options), problem.eps, ""
+        except InfeasibleError as exc:
+            if not math.isfinite(exc.min_risk):
+                raise
+            eps = exc.min_risk * (1 + 1e-9) + 1e-15
+            plan = solve(problem.replace(eps=eps), method=self.planner, **self.options)
+            note = f"eps={problem.eps:.6g} infeasible in the class, raised to its min risk {eps:.6g}"
+            return plan, eps, note
+
+    def plan_window(self, k: int, i: int, s: float, cross: float, rz: float, d: float) -> _Window:
+        """Measure, budget and plan window ``k`` starting at step ``i``.
+
+        Parameters
+        ----------
+        k, i : int
+            Window number and its first integrator step.
+        s, cross, rz, d : float
+            Along-track, horizontal cross-track and vertical separation and the distance
+            measured at step ``i``, metres.
+        """
+        cfg, dt, W = self.cfg, self.dt, self.win_steps
+        rho, side = math.hypot(cross, rz), 1.0 if s >= 0 else -1.0
+        tp = time.perf_counter()
+        info: dict[str, Any] = {"window": k, "t_start": i * dt, "d0": d, "rho": rho, "side": int(side)}
+        local = np.arange(W + 1) * dt
+        if d < cfg.D1:
+            # noise pushed d below D1: no plan can start there; retreat at full rate
+            D_arr = d + cfg.h * local
+            note = f"measured d={d:.3f} < D1: retreat at +h"
+            nan = math.nan
+            info.update(eps=nan, eps_used=nan, r_min=nan, r_max=nan, plan_value=nan, plan_risk=nan)
+            info.update(status="retreat", note=note)
+            eps = nan
+        else:
+            rb = None
+            if cfg.speed_feasible:
+                rb = SpeedRateBound(
+                    V_max=self.V_hi, V_min=self.V_lo, v=self.v, rho=rho, side=int(side),
+                    margin=cfg.rate_margin,
+                )
+            base = DistanceProblem(
+                d0=d, T=cfg.T, N=cfg.N, D1=cfg.D1, D2=cfg.D2, h=cfg.h, eps=1.0,
+                reception=cfg.reception, risk=cfg.risk, rate_bound=rb,
+            )
+            r_min, r_max = risk_range(base)
+            eps = float(cfg.eps_policy.choose(k, cfg.K, r_min, r_max, self.spent))
+            plan, eps_used, note = self._solve(base.replace(eps=eps))
+            plan.verify()
+            D_arr = np.interp(local, plan.knot_times, plan.knot_values)
+            info.update(
+                eps=eps, eps_used=eps_used, r_min=r_min, r_max=r_max, plan_value=plan.value,
+                plan_risk=plan.risk, status=str(plan.status), method=plan.method, note=note,
+                rates=None if plan.rates is None else [float(x) for x in plan.rates],
+            )
+        if note:
+            self.notes.append(f"window {k}: {note}")
+        info["plan_seconds"] = time.perf_counter() - tp
+        self.plan_seconds += info["plan_seconds"]
+        self.windows.append(info)
+        D_np = np.asarray(D_arr, dtype=float)
+        e_np = np.diff(D_np) / dt
+        return _Window(k, i, D_np, e_np, D_np.tolist(), e_np.tolist(), rho, side, eps)
+
+    def close_window(self, d: list[float], d_next: list[float]) -> None:
+        """Book the risk ``integral C(d) dt`` the last window realised (trapezoid over each step).
+
+        ``d`` and ``d_next`` are the distances (m) at the start and end of each of its steps.
+        """
+        half = 0.5 * self.dt
+        acc = 0.0
+        for a, b in zip(self._risk_rate(d), self._risk_rate(d_next), strict=True):
+            acc += half * a
+            acc += half * b
+        self.spent.append(acc)
+        self.windows[-1]["risk_realised"] = acc
+
+    def _risk_rate(self, d: list[float]) -> list[float]:
+        """``C(d)`` below ``D2``, 0 from ``D2`` on, 1/s (the problem's cut-off)."""
+        x = np.asarray(d, dtype=float)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            rate: list[float] = np.where(x < self.cfg.D2, self.cfg.risk(x), 0.0).tolist()
+        return rate
+
+    def track_target(self, win: _Window, j: int, s: float, v_now: float) -> float:
+        """The tracking QP's speed command (m/s) at step ``j`` of window ``win``.
+
+        ``s`` is the measured along-track separation (m), ``v_now`` the actuated speed (m/s).
+        """
+        assert self.tracker is not None
+        cfg, W, H = self.cfg, self.win_steps, self.tracker.config.horizon
+        jj = np.minimum(j + np.arange(1, H + 1) * self.tau_steps, W)
+        side = 1.0 if s >= 0 else -1.0
+        s_ref, v_cmd, cap = horizon_reference(
+            win.D[jj], win.e[np.minimum(jj, W - 1)], win.rho, side, self.v, cfg.h
+        )
+        d_lim = cfg.D1 + self.tracker.config.d1_margin
+        s_min = math.sqrt(max(d_lim * d_lim - win.rho * win.rho, 0.0))
+        return self.tracker.command(v_now, self.v, s, s_ref, v_cmd, s_min=s_min, rate_cap=cap)
+
+    # -- integration ------------------------------------------------------------------------------
+    def steer(self, a: int, b: int) -> dict[str, list[float]]:
+        """Integrate what does not depend on the plans over steps ``a .. b-1`` (eqs. 1, 3, 8-10).
+
+        The AUV under NL1 (speed ``v``, heading law (10), depth held in the band of eq. 2), the
+        USV heading under law (8) and the NL1 baseline USV (the AUV's speed, no distance
+        control). Ends at the final instant ``n_steps`` without stepping past it.
+
+        Returns
+        -------
+        dict of str to list of float
+            Per step: ``tha``, ``ths`` (rad), ``cos``, ``sin`` (of ``ths``), ``dv`` (speed
+            disturbance of both USVs, m/s), ``xb``, ``yb`` (m), ``vb`` (baseline speed, m/s),
+            ``db`` (baseline distance, m); ``xa``, ``ya``, ``za`` (m) have one more value, the
+            AUV's position after the last step.
+        """
+        cfg, st, dt, n = self.cfg, self.state, self.dt, self.n_steps
+        theta0, phi, v, zs = self.theta0, cfg.boundary_layer, self.v, self.zs
+        W_a, W_s = cfg.auv.W_max, cfg.usv.W_max
+        Zlo, Zhi = -cfg.auv.Z_max, -cfg.auv.Z_min
+        wave_a, wave_w, wave_p = cfg.wave_amplitude, cfg.wave_frequency, cfg.wave_phase
+        wa, wu, wm = self.noise.auv, self.noise.usv, self.noise.speed
+        vb_cmd = self.v_align if a < self.i_t0 else v  # segments never straddle t0
+        xa, ya, za, tha, ths, xb, yb = st.xa, st.ya, st.za, st.tha, st.ths, st.xb, st.yb
+        out: dict[str, list[float]] = {
+            k: [] for k in ("tha", "ths", "xa", "ya", "za", "cos", "sin", "dv", "xb", "yb", "vb", "db")
+        }
+        tha_l, ths_l, xa_l, ya_l, za_l = out["tha"], out["ths"], out["xa"], out["ya"], out["za"]
+        cs_l, ss_l, dv_l = out["cos"], out["sin"], out["dv"]
+        xb_l, yb_l, vb_l, db_l = out["xb"], out["yb"], out["vb"], out["db"]
+        for i in range(a, b):
+            cs, ss = math.cos(ths), math.sin(ths)
+            t = i * dt
+            dv = wave_a * math.sin(wave_w * t + wave_p) if wave_a > 0 else 0.0
+            if wu is not None and i < n:
+                dv += wu[3][i]
+            if wm is not None and i < n:
+                dv += wm[i]
+            vb_eff = vb_cmd + dv
+            bx, by, rz = xb - xa, yb - ya, zs - za
+            tha_l.append(tha)
+            ths_l.append(ths)
+            xa_l.append(xa)
+            ya_l.append(ya)
+            za_l.append(za)
+            cs_l.append(cs)
+            ss_l.append(ss)
+            dv_l.append(dv)
+            xb_l.append(xb)
+            yb_l.append(yb)
+            vb_l.append(vb_eff)
+            db_l.append(math.sqrt(bx * bx + by * by + rz * rz))
+            if i == n:
+                break
+            om_a = heading_rate(tha, theta0, W_a, phi)
+            om_s = heading_rate(ths, theta0, W_s, phi)
+            ca, sa = math.cos(tha), math.sin(tha)
+            if wa is not None:
+                xa += (v * ca + wa[0][i]) * dt
+                ya += (v * sa + wa[1][i]) * dt
+                tha += (om_a + wa[2][i]) * dt
+                za = min(max(za - wa[3][i] * dt, Zlo), Zhi)  # depth noise; eq. (2) kept by depth holding
+            else:
+                xa += v * ca * dt
+                ya += v * sa * dt
+                tha += om_a * dt
+            if wu is not None:
+                xb += (vb_eff * cs + wu[0][i]) * dt
+                yb += (vb_eff * ss + wu[1][i]) * dt
+                ths += (om_s + wu[2][i]) * dt
+            else:
+                xb += vb_eff * cs * dt
+                yb += vb_eff * ss * dt
+                ths += om_s * dt
+        xa_l.append(xa)
+        ya_l.append(ya)
+        za_l.append(za)
+        st.xa, st.ya, st.za, st.tha, st.ths, st.xb, st.yb = xa, ya, za, tha, ths, xb, yb
+        return out
+
+    def drive(
+        self, a: int, b: int, ol: dict[str, list[float]], win: _Window | None, planned: bool
+    ) -> dict[str, list[Any]]:
+        """Close the NL2 loop on the USV's speed over steps ``a .. b-1`` (eq. 15, eq. 3).
+
+        Parameters
+        ----------
+        a, b : int
+            First step and end of the segment.
+        ol : dict
+            :meth:`steer`'s output for the same steps.
+        win : _Window or None
+            The current window's plan (None before the first window).
+        planned : bool
+            Whether the steps lie inside ``win`` (NL2 follows its rate); otherwise the USV
+            cruises at the AUV's speed (at ``usv_speed`` before ``t0``).
+
+        Returns
+        -------
+        dict of str to list
+            Per step: ``d`` (m), ``xs``, ``ys`` (m), ``v_usv`` (actual speed, m/s), ``v_cmd``
+            (NL2's command, m/s), ``sat`` (bool: command outside the speed range); ``d_next``
+            (m, distance after each step) inside a window.
+        """
+        st, dt, n, v, zs, c0, s0 = self.state, self.dt, self.n_steps, self.v, self.zs, self.c0, self.s0
+        V_lo, V_hi, kfb, tracker = self.V_lo, self.V_hi, self.cfg.distance_feedback, self.tracker
+        a_step, tau_steps, i_t0 = self.a_step, self.tau_steps, self.i_t0
+        v_coast = self.v_align if win is None else v
+        D_l, e_l = (win.D_list, win.e_list) if win is not None else ([], [])
+        side = win.side if win is not None else 1.0
+        wu = self.noise.usv
+        wu0, wu1 = (wu[0], wu[1]) if wu is not None else ([], [])
+        xa_l, ya_l, za_l, cs_l, ss_l, dv_l = (ol[k] for k in ("xa", "ya", "za", "cos", "sin", "dv"))
+        out: dict[str, list[Any]] = {k: [] for k in ("d", "xs", "ys", "v_usv", "v_cmd", "sat", "d_next")}
+        d_l, xs_l, ys_l, vu_l = out["d"], out["xs"], out["ys"], out["v_usv"]
+        vc_l, sat_l, dn_l = out["v_cmd"], out["sat"], out["d_next"]
+        xs, ys, vs_act, u_target, sat_steps = st.xs, st.ys, st.vs_act, st.u_target, 0
+        for k in range(b - a):
+            i = a + k
+            s, _, d = separation(xs - xa_l[k], ys - ya_l[k], zs - za_l[k], c0, s0)
+            if planned:
+                v_cmd = nl2_speed_geometric(s, d, v, distance_feedback(e_l[k], D_l[k], d, kfb), side)
+            else:
+                v_cmd = v_coast
+            sat = not (V_lo <= v_cmd <= V_hi)
+            v_sat = min(max(v_cmd, V_lo), V_hi)
+            if tracker is None:
+                vs_act = v_sat
+            else:
+                if not planned:
+                    u_target = v_sat
+                elif (i - i_t0) % tau_steps == 0:
+                    assert win is not None
+                    u_target = self.track_target(win, k, s, vs_act)
+                vs_act += max(-a_step, min(a_step, u_target - vs_act))
+            vs_eff = vs_act + dv_l[k]
+            d_l.append(d)
+            xs_l.append(xs)
+            ys_l.append(ys)
+            vu_l.append(vs_eff)
+            vc_l.append(v_cmd)
+            sat_l.append(sat)
+            if i == n:
+                break
+            if wu is not None:
+                xs += (vs_eff * cs_l[k] + wu0[i]) * dt
+                ys += (vs_eff * ss_l[k] + wu1[i]) * dt
+            else:
+                xs += vs_eff * cs_l[k] * dt
+                ys += vs_eff * ss_l[k] * dt
+            if planned:
+                sat_steps += sat
+                nx, ny = xs - xa_l[k + 1], ys - ya_l[k + 1]
+                dn_l.append(math.sqrt(nx * nx + ny * ny + (zs - za_l[k + 1]) ** 2))
+        st.xs, st.ys, st.vs_act, st.u_target = xs, ys, vs_act, u_target
+        self.sat_steps += sat_steps
+        return out
+
+    # -- outputs ----------------------------------------------------------------------------------
+    def record(
+        self, a: int, ol: dict[str, list[float]], us: dict[str, list[Any]], win: _Window | None, planned: bool
+    ) -> None:
+        """Store a segment starting at step ``a``: full-resolution traces and the table's rows."""
+        m = len(us["d"])
+        W = self.win_steps
+        if win is None:
+            D_seg = e_seg = np.full(m, np.nan)
+        elif planned:
+            D_seg, e_seg = win.D[:m], win.e[:m]
+        else:  # after the window's end: the plan's final value, and its last rate in the table
+            D_seg = win.D[np.minimum(np.arange(a, a + m) - win.start, W)]
+            e_seg = np.full(m, win.e[-1])
+        tr = self.traces
+        tr["theta_auv"][a : a + m] = ol["tha"][:m]
+        tr["theta_usv"][a : a + m] = ol["ths"][:m]
+        tr["d"][a : a + m] = us["d"]
+        tr["d_nl1"][a : a + m] = ol["db"][:m]
+        tr["D_plan"][a : a + m] = D_seg
+        re = self.rec_every
+        off = (-a) % re
+        sl = slice(off, m, re)
+        r0 = (a + off) // re
+        rows = slice(r0, r0 + len(range(off, m, re)))
+        rec = self.rec
+        for col, key in (
+            ("x_auv", "xa"), ("y_auv", "ya"), ("z_auv", "za"), ("theta_auv", "tha"), ("theta_usv", "ths"),
+            ("x_usv_nl1", "xb"), ("y_usv_nl1", "yb"), ("theta_usv_nl1", "ths"), ("v_usv_nl1", "vb"),
+            ("d_nl1", "db"),
+        ):
+            rec[col][rows] = ol[key][sl]
+        for col, key in (
+            ("x_usv", "xs"), ("y_usv", "ys"), ("v_usv", "v_usv"), ("v_cmd", "v_cmd"), ("d", "d"),
+        ):
+            rec[col][rows] = us[key][sl]
+        rec["saturated"][rows] = np.asarray(us["sat"][sl], dtype=float)
+        rec["D_plan"][rows] = D_seg[sl]
+        rec["e"][rows] = e_seg[sl]
+        rec["eps"][rows] = math.nan if win is None else win.eps
+        rec["window"][rows] = -1 if win is None else win.index
+
+    def count_messages(self) -> tuple[float, float, int, int]:
+        """Messages at the sample instants, with and without NL2 (common random numbers).
+
+        Fills the table's running counts and returns the expected and the realised numbers of
+        received messages, NL1+NL2 then NL1 alone.
+        """
+        cfg, P, p = self.cfg, self.cfg.reception, self.cfg.p
+        steps = self.i_t0 + self.delta_steps * np.arange(cfg.K * cfg.N + 1)
+        steps = steps[steps <= self.n_steps]
+        u_tx, u_rx = self.noise.u_tx, self.noise.u_rx
+        exp2 = exp1 = 0.0
+        got2 = got1 = 0
+        running: list[tuple[float, float, int, int]] = [(exp2, exp1, got2, got1)]
+        d_at = self.traces["d"][steps].tolist()
+        db_at = self.traces["d_nl1"][steps].tolist()
+        for k, (d, d_b) in enumerate(zip(d_at, db_at, strict=True)):
+            p_nl2 = float(P(d)) if d > 0 else 1.0
+            p_nl1 = float(P(d_b)) if d_b > 0 else 1.0
+            exp2 += p * p_nl2
+            exp1 += p * p_nl1
+            if u_tx[k] < p:
+                got2 += bool(u_rx[k] < p_nl2)
+                got1 += bool(u_rx[k] < p_nl1)
+            running.append((exp2, exp1, got2, got1))
+        # the table's row at step i holds the counts after every instant <= i
+        row_steps = np.arange(len(self.rec["t"])) * self.rec_every
+        table = np.asarray(running, dtype=float)[np.searchsorted(steps, row_steps, side="right")]
+        for j, col in enumerate(("expected_received", "expected_received_nl1", "received", "received_nl1")):
+            self.rec[col][:] = table[:, j]
+        return exp2, exp1, got2, got1
+
+    def summarise(self, messages: tuple[float, float, int, int]) -> dict[str, Any]:
+        """Full-resolution statistics of the run (the keys of :meth:`SimulationResult.summary`)."""
+        cfg, dt, rec, theta0 = self.cfg, self.dt, self.rec, self.theta0
+        exp2, exp1, got2, got1 = messages
+        lo, hi = self.i_t0, self.i_t0 + cfg.K * self.win_steps
+        dw = self.traces["d"][lo : hi + 1]
+        rate = np.diff(dw) / dt
+        trk = np.abs(dw - self.traces["D_plan"][lo : hi + 1])
+        tcol = rec["t"]
+
+        def settle(theta: FloatArray) -> float:
+            # first time the heading error is within HEADING_TOL_DEG (inf if never)
+            good = np.nonzero(np.degrees(np.abs(wrap_angle(theta - theta0))) <= HEADING_TOL_DEG)[0]
+            return float(tcol[good[0]]) if good.size else math.inf
+
+        def max_err(theta: FloatArray) -> float:
+            return float(np.max(np.degrees(np.abs(wrap_angle(theta[tcol >= cfg.t0] - theta0)))))
+
+        nl1_saturated = not (self.V_lo <= self.v <= self.V_hi)
+        stats: dict[str, Any] = {
+            "messages_expected_nl1_nl2": exp2,
+            "messages_expected_nl1": exp1,
+            "messages_received_nl1_nl2": int(got2),
+            "messages_received_nl1": int(got1),
+            "message_gain": exp2 / exp1 - 1.0 if exp1 > 0 else math.nan,
+            "min_distance": float(dw.min()),
+            "max_distance": float(dw.max()),
+            "min_distance_nl1": float(np.nanmin(rec["d_nl1"][tcol >= cfg.t0])),
+            "d_start": float(dw[0]),
+            "d_end": float(dw[-1]),
+            "max_abs_rate": float(np.max(np.abs(rate))) if rate.size else 0.0,
+            "time_saturated": self.sat_steps * dt,
+            "time_saturated_nl1": (self.window_steps if nl1_saturated else 0) * dt,
+            "tracking_error_max": float(np.max(trk)),
+            "tracking_error_rms": float(np.sqrt(np.mean(trk * trk))),
+            "heading_settle_auv": settle(rec["theta_auv"]),
+            "heading_settle_usv": settle(rec["theta_usv"]),
+            "heading_error_max_auv": max_err(rec["theta_auv"]),
+            "heading_error_max_usv": max_err(rec["theta_usv"]),
+            "depth_min": float(-np.nanmax(rec["z_auv"])),
+            "depth_max": float(-np.nanmin(rec["z_auv"])),
+            "planning_seconds": self.plan_seconds,
+            "n_steps": self.n_steps,
+            "dt": dt,
+            "finite": bool(
+                all(
+                    np.all(np.isfinite(rec[k]))
+                    for k in ("x_auv", "y_auv", "z_auv", "x_usv", "y_usv", "d", "v_usv", "expected_received")
+                )
+            ),
+        }
+        if self.tracker is not None:
+            stats["tracking_qp"] = self.tracker.stats()
+        return stats
+
+    # -- the whole run ----------------------------------------------------------------------------
+    def segments(self) -> list[tuple[int, int, int, bool]]:
+        """``(first step, end, window, planned)``: alignment, the K windows, then to the final instant.
+
+        ``window`` is -1 before ``t0``; the last segment includes the final instant ``n_steps``.
+        """
+        n, i_t0, W, K = self.n_steps, self.i_t0, self.win_steps, self.cfg.K
+        out = [(0, i_t0, -1, False)] if i_t0 > 0 else []
+        out += [(i_t0 + k * W, min(i_t0 + (k + 1) * W, n), k, True) for k in range(K) if i_t0 + k * W < n]
+        out.append((min(i_t0 + K * W, n), n + 1, out[-1][2], False))
+        return out
+
+    def run(self) -> None:
+        """Integrate every segment in time order, planning each window at its first step."""
+        win: _Window | None = None
+        for a, b, k, planned in self.segments():
+            ol = self.steer(a, b)
+            if planned:
+                rx, ry, rz = self.state.xs - ol["xa"][0], self.state.ys - ol["ya"][0], self.zs - ol["za"][0]
+                s, cross, d = separation(rx, ry, rz, self.c0, self.s0)
+                win = self.plan_window(k, a, s, cross, rz, d)
+            us = self.drive(a, b, ol, win, planned)
+            self.record(a, ol, us, win, planned)
+            if planned:
+                self.window_steps += b - a
+                self.close_window(us["d"], us["d_next"])
 
 
 def simulate(
@@ -244,414 +776,45 @@ def simulate(
         From :func:`optnav.scenario` (every field overridable).
     seed : int, default 0
         Seeds the disturbances and the message realisation (independent streams).
-    planner : {"exact", "brute", "continuous"}
-        Window planner: the exact discrete solver, the paper's complete search, or the
-        continuous optimiser (``n_e``, ``N_e`` ignored). ``"exact"`` falls back to ``"brute"``
-        (same optimum, slower) when it is not installed, with a note and a warning.
+    planner : str, default "exact"
+        The window planner, any key of :data:`optnav.METHODS` (``"exact"``, ``"brute"``,
+        ``"continuous"``, or a method registered with :func:`optnav.register_method`); every
+        window is planned by :func:`optnav.solve`.
     n_e, N_e : int, default 5
-        The discrete class (eqs. 11-12).
+        The discrete class (eqs. 11-12), passed to methods of the ``"discrete"`` family only.
     planner_options : dict, optional
-        Passed to the planner (e.g. ``{"tol": 1e-6}`` for ``"continuous"``).
+        Further options of the method (e.g. ``{"tol": 1e-6}`` for ``"continuous"``).
 
     Returns
     -------
     SimulationResult
+        Table every ``record_dt`` seconds, full-resolution traces (``n_steps + 1`` values),
+        per-window records and the summary statistics.
 
     Raises
     ------
     InvalidParameterError
-        For an invalid configuration, planner or seed.
+        For an invalid configuration or seed, or a planner that is not registered (the
+        message lists the registered methods).
     """
     if not isinstance(config, ScenarioConfig):
         raise InvalidParameterError("config", config, "must be a ScenarioConfig (use optnav.scenario(k))")
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise InvalidParameterError("seed", seed, "must be a non-negative integer")
     wall0 = time.perf_counter()
-    notes: list[str] = []
-    planner = _resolve_planner(planner, notes)
-    options = dict(planner_options or {})
-    cfg = config
-    dt = cfg.dt
-    n_steps = round(cfg.duration / dt)
-    i_t0 = round(cfg.t0 / dt)
-    win_steps = round(cfg.T / dt)
-    delta_steps = round(cfg.T / cfg.N / dt)
-    rec_every = round(cfg.record_dt / dt)
-    theta0 = math.radians(cfg.theta0_deg)
-    c0, s0_ = math.cos(theta0), math.sin(theta0)
-    two_pi = 2.0 * math.pi
-
-    noise_seq, msg_seq = np.random.SeedSequence(int(seed)).spawn(2)
-    noise_rng = np.random.default_rng(noise_seq)
-    msg_rng = np.random.default_rng(msg_seq)
-    hold = round(cfg.noise_period / dt)
-    n_hold = n_steps // hold + 2
-    wa = _noise(noise_rng, cfg.auv_noise_var, n_hold, hold, n_steps)
-    wu = _noise(noise_rng, cfg.usv_noise_var, n_hold, hold, n_steps)
-    wm = _noise(noise_rng, cfg.usv_speed_noise_var, n_hold, hold, n_steps)
-    n_samples = cfg.K * cfg.N + 1
-    u_tx = msg_rng.random(n_samples)
-    u_rx = msg_rng.random(n_samples)
-
-    # vehicle limits and initial states
-    W_a, W_s = cfg.auv.W_max, cfg.usv.W_max
-    V_lo, V_hi = cfg.usv.speed_range
-    Zlo, Zhi = -cfg.auv.Z_max, -cfg.auv.Z_min
-    v = cfg.auv_speed
-    phi = cfg.boundary_layer
-    kfb = cfg.distance_feedback
-    xa, ya, za = cfg.auv_position
-    tha = math.radians(cfg.auv_heading_deg)
-    xs, ys, zs = cfg.usv_position
-    ths = math.radians(cfg.usv_heading_deg)
-    xb, yb, thb = xs, ys, ths
-    vs_act = v if cfg.usv_speed is None else cfg.usv_speed
-    v_align = vs_act
-    wave_a, wave_w, wave_p = cfg.wave_amplitude, cfg.wave_frequency, cfg.wave_phase
-
-    tracker = SpeedTracker(cfg.tracking, V_lo, V_hi) if cfg.tracking is not None else None
-    a_step = cfg.tracking.a_max * dt if cfg.tracking is not None else math.inf
-    tau_steps = round(cfg.tracking.tau / dt) if cfg.tracking is not None else 0
-    u_target = vs_act
-
-    n_rec = n_steps // rec_every + 1
-    rec = {k: np.full(n_rec, np.nan) for k in COLUMNS}
-    d_full = np.empty(n_steps + 1)
-    tha_full = np.empty(n_steps + 1)
-    ths_full = np.empty(n_steps + 1)
-    dplan_full = np.full(n_steps + 1, np.nan)
-    sat_steps = 0
-    sat_steps_nl1 = 0
-    exp_nl2 = exp_nl1 = 0.0
-    got_nl2 = got_nl1 = 0
-    windows: list[dict[str, Any]] = []
-    spent: list[float] = []
-    plan_seconds = 0.0
-    P = cfg.reception
-    sample_k = 0
-    window = -1
-    eps_now = math.nan
-    D_steps: list[float] = []
-    e_steps: list[float] = []
-    risk_acc = 0.0
-    risk_model = cfg.risk
-    D2 = cfg.D2
-    rho_w, side_w = 0.0, 1.0
-    v_cmd = vs_act
-    e_now = math.nan
-    D_now = math.nan
-    sat_flag = False
-
-    for i in range(n_steps + 1):
-        # -- measurement of the NL2 geometry (3-D, along/across theta0) -----------------------
-        rx, ry, rz = xs - xa, ys - ya, zs - za
-        s_al = rx * c0 + ry * s0_
-        cr = -rx * s0_ + ry * c0
-        d = math.sqrt(rx * rx + ry * ry + rz * rz)
-        bx, by = xb - xa, yb - ya
-        d_b = math.sqrt(bx * bx + by * by + rz * rz)
-        d_full[i] = d
-        tha_full[i] = tha
-        ths_full[i] = ths
-
-        # -- window start: measure, budget, plan -------------------------------------------------
-        if i >= i_t0 and (i - i_t0) % win_steps == 0 and (i - i_t0) // win_steps < cfg.K:
-            if window >= 0:
-                spent.append(risk_acc)
-                windows[-1]["risk_realised"] = risk_acc
-            window = (i - i_t0) // win_steps
-            risk_acc = 0.0
-            rho_w = math.hypot(cr, rz)
-            side_w = 1.0 if s_al >= 0 else -1.0
-            tp = time.perf_counter()
-            info: dict[str, Any] = {
-                "window": window,
-                "t_start": i * dt,
-                "d0": d,
-                "rho": rho_w,
-                "side": int(side_w),
-            }
-            if d < cfg.D1:
-                # noise pushed d below D1: no plan can start there; retreat at full rate
-                local = np.arange(win_steps + 1) * dt
-                D_arr = d + cfg.h * local
-                info.update(
-                    eps=math.nan,
-                    eps_used=math.nan,
-                    r_min=math.nan,
-                    r_max=math.nan,
-                    plan_value=math.nan,
-                    plan_risk=math.nan,
-                    status="retreat",
-                    note=f"measured d={d:.3f} < D1: retreat at +h",
-                )
-                notes.append(f"window {window}: {info['note']}")
-                eps_now = math.nan
-            else:
-                rb = None
-                if cfg.speed_feasible:
-                    rb = SpeedRateBound(
-                        V_max=V_hi, V_min=V_lo, v=v, rho=rho_w, side=int(side_w), margin=cfg.rate_margin
-                    )
-                base = DistanceProblem(
-                    d0=d,
-                    T=cfg.T,
-                    N=cfg.N,
-                    D1=cfg.D1,
-                    D2=cfg.D2,
-                    h=cfg.h,
-                    eps=1.0,
-                    reception=cfg.reception,
-                    risk=cfg.risk,
-                    rate_bound=rb,
-                )
-                r_min, r_max = risk_range(base)
-                eps_now = float(cfg.eps_policy.choose(window, cfg.K, r_min, r_max, spent))
-                plan, eps_used, note = _plan_window(base.replace(eps=eps_now), planner, n_e, N_e, options)
-                plan.verify()
-                local = np.arange(win_steps + 1) * dt
-                D_arr = np.interp(local, plan.knot_times, plan.knot_values)
-                info.update(
-                    eps=eps_now,
-                    eps_used=eps_used,
-                    r_min=r_min,
-                    r_max=r_max,
-                    plan_value=plan.value,
-                    plan_risk=plan.risk,
-                    status=str(plan.status),
-                    method=plan.method,
-                    note=note,
-                    rates=None if plan.rates is None else [float(x) for x in plan.rates],
-                )
-                if note:
-                    notes.append(f"window {window}: {note}")
-            info["plan_seconds"] = time.perf_counter() - tp
-            plan_seconds += info["plan_seconds"]
-            windows.append(info)
-            D_np = np.asarray(D_arr, dtype=float)
-            e_np = np.diff(D_np) / dt
-            D_steps = D_np.tolist()
-            e_steps = e_np.tolist()
-            j0 = i
-
-        in_window = window >= 0 and i < n_steps and i - i_t0 < cfg.K * win_steps
-        if window >= 0:
-            jl = i - j0
-            D_now = D_steps[jl] if jl < len(D_steps) else D_steps[-1]
-            dplan_full[i] = D_now
-
-        # -- messages at the sample instants ---------------------------------------------------
-        if i >= i_t0 and (i - i_t0) % delta_steps == 0 and sample_k < n_samples:
-            p_nl2 = float(P(d)) if d > 0 else 1.0
-            p_nl1 = float(P(d_b)) if d_b > 0 else 1.0
-            exp_nl2 += cfg.p * p_nl2
-            exp_nl1 += cfg.p * p_nl1
-            if u_tx[sample_k] < cfg.p:
-                got_nl2 += u_rx[sample_k] < p_nl2
-                got_nl1 += u_rx[sample_k] < p_nl1
-            sample_k += 1
-
-        # -- controls --------------------------------------------------------------------------
-        err = (tha - theta0 + math.pi) % two_pi - math.pi
-        if phi > 0:
-            om_a = -W_a * max(-1.0, min(1.0, err / phi))
-        else:
-            om_a = -W_a if err > 0 else (W_a if err < 0 else 0.0)
-        err = (ths - theta0 + math.pi) % two_pi - math.pi
-        if phi > 0:
-            om_s = -W_s * max(-1.0, min(1.0, err / phi))
-        else:
-            om_s = -W_s if err > 0 else (W_s if err < 0 else 0.0)
-        err = (thb - theta0 + math.pi) % two_pi - math.pi
-        if phi > 0:
-            om_b = -W_s * max(-1.0, min(1.0, err / phi))
-        else:
-            om_b = -W_s if err > 0 else (W_s if err < 0 else 0.0)
-
-        if in_window:
-            e_now = e_steps[jl]
-            # NL2 (eq. 15); with distance_feedback > 0 the rate also corrects the drift D - d
-            e_cmd = e_now + kfb * (D_now - d) if kfb > 0 else e_now
-            if e_cmd == 0.0:
-                v_cmd = v
-            elif abs(s_al) > 1e-9:
-                v_cmd = v + e_cmd * d / s_al
-            else:
-                v_cmd = math.copysign(math.inf, e_cmd * side_w)
-        else:
-            e_now = math.nan if window < 0 else 0.0
-            v_cmd = v_align if window < 0 else v
-        sat_flag = not (V_lo <= v_cmd <= V_hi)
-        v_sat = min(max(v_cmd, V_lo), V_hi)
-        if in_window and sat_flag:
-            sat_steps += 1
-
-        if tracker is not None:
-            if in_window and (i - i_t0) % tau_steps == 0:
-                H = tracker.config.horizon
-                jj = np.minimum(jl + np.arange(1, H + 1) * tau_steps, win_steps)
-                D_h = D_np[jj]
-                e_h = e_np[np.minimum(jj, win_steps - 1)]
-                side_now = 1.0 if s_al >= 0 else -1.0
-                abs_ref = np.sqrt(np.maximum(D_h * D_h - rho_w * rho_w, 0.0))
-                s_ref = side_now * abs_ref
-                with np.errstate(divide="ignore", invalid="ignore"):
-                    vc = np.where(abs_ref > 1e-6, v + e_h * D_h / s_ref, v + e_h * side_now * 1e6)
-                    cap = np.where(abs_ref > 1e-6, cfg.h * D_h / abs_ref, 1e6)
-                d_lim = cfg.D1 + tracker.config.d1_margin
-                s_min = math.sqrt(max(d_lim * d_lim - rho_w * rho_w, 0.0))
-                u_target = tracker.command(vs_act, v, s_al, s_ref, vc, s_min=s_min, rate_cap=cap)
-            elif not in_window:
-                u_target = v_sat
-            vs_act += max(-a_step, min(a_step, u_target - vs_act))
-        else:
-            vs_act = v_sat
-
-        # -- disturbances on the speeds ----------------------------------------------------------
-        t = i * dt
-        dv = wave_a * math.sin(wave_w * t + wave_p) if wave_a > 0 else 0.0
-        if wu is not None and i < n_steps:
-            dv += wu[3][i]
-        if wm is not None and i < n_steps:
-            dv += wm[0][i]
-        vs_eff = vs_act + dv
-        vb_cmd = v if window >= 0 else v_align
-        vb_eff = vb_cmd + dv
-        if not (V_lo <= vb_cmd <= V_hi):
-            sat_steps_nl1 += in_window
-
-        # -- record ------------------------------------------------------------------------------
-        if i % rec_every == 0:
-            r = i // rec_every
-            rec["t"][r] = t
-            rec["x_auv"][r], rec["y_auv"][r], rec["z_auv"][r] = xa, ya, za
-            rec["theta_auv"][r], rec["v_auv"][r] = tha, v
-            rec["x_usv"][r], rec["y_usv"][r], rec["theta_usv"][r] = xs, ys, ths
-            rec["v_usv"][r], rec["v_cmd"][r], rec["saturated"][r] = vs_eff, v_cmd, float(sat_flag)
-            rec["d"][r], rec["D_plan"][r] = d, D_now if window >= 0 else math.nan
-            rec["e"][r] = e_now if in_window else (e_steps[-1] if window >= 0 else math.nan)
-            rec["eps"][r] = eps_now
-            rec["expected_received"][r], rec["expected_received_nl1"][r] = exp_nl2, exp_nl1
-            rec["received"][r], rec["received_nl1"][r] = got_nl2, got_nl1
-            rec["window"][r] = window
-            rec["x_usv_nl1"][r], rec["y_usv_nl1"][r], rec["theta_usv_nl1"][r] = xb, yb, thb
-            rec["v_usv_nl1"][r], rec["d_nl1"][r] = vb_eff, d_b
-        if i == n_steps:
-            break
-
-        # -- realised risk of the window (trapezoid over the step) ---------------------------------
-        if in_window:
-            risk_acc += 0.5 * dt * (float(risk_model(d)) if d < D2 else 0.0)
-
-        # -- Euler step ------------------------------------------------------------------------
-        ca, sa = math.cos(tha), math.sin(tha)
-        cs, ss = math.cos(ths), math.sin(ths)
-        cb, sb = math.cos(thb), math.sin(thb)
-        if wa is not None:
-            xa += (v * ca + wa[0][i]) * dt
-            ya += (v * sa + wa[1][i]) * dt
-            tha += (om_a + wa[2][i]) * dt
-            za = min(max(za - wa[3][i] * dt, Zlo), Zhi)  # depth noise; eq. (2) kept by depth holding
-        else:
-            xa += v * ca * dt
-            ya += v * sa * dt
-            tha += om_a * dt
-        if wu is not None:
-            n0, n1, n2 = wu[0][i], wu[1][i], wu[2][i]
-            xs += (vs_eff * cs + n0) * dt
-            ys += (vs_eff * ss + n1) * dt
-            ths += (om_s + n2) * dt
-            xb += (vb_eff * cb + n0) * dt
-            yb += (vb_eff * sb + n1) * dt
-            thb += (om_b + n2) * dt
-        else:
-            xs += vs_eff * cs * dt
-            ys += vs_eff * ss * dt
-            ths += om_s * dt
-            xb += vb_eff * cb * dt
-            yb += vb_eff * sb * dt
-            thb += om_b * dt
-        if in_window:
-            # the other half of the trapezoid, at the new distance
-            nx, ny = xs - xa, ys - ya
-            dn = math.sqrt(nx * nx + ny * ny + (zs - za) ** 2)
-            risk_acc += 0.5 * dt * (float(risk_model(dn)) if dn < D2 else 0.0)
-
-    if window >= 0:
-        spent.append(risk_acc)
-        windows[-1]["risk_realised"] = risk_acc
-
-    # -- full-resolution statistics -------------------------------------------------------------------
-    lo, hi = i_t0, i_t0 + cfg.K * win_steps
-    dw = d_full[lo : hi + 1]
-    rate = np.diff(dw) / dt
-    trk = np.abs(d_full[lo : hi + 1] - dplan_full[lo : hi + 1])
-    tcol = rec["t"]
-
-    def settle(theta: FloatArray) -> float:
-        # first time the heading error is within HEADING_TOL_DEG (inf if never)
-        errd = np.degrees(np.abs(wrap_angle_arr(theta - theta0)))
-        good = np.nonzero(errd <= HEADING_TOL_DEG)[0]
-        return float(tcol[good[0]]) if good.size else math.inf
-
-    def max_err(theta: FloatArray) -> float:
-        after = tcol >= cfg.t0
-        return float(np.max(np.degrees(np.abs(wrap_angle_arr(theta[after] - theta0)))))
-
-    stats: dict[str, Any] = {
-        "messages_expected_nl1_nl2": exp_nl2,
-        "messages_expected_nl1": exp_nl1,
-        "messages_received_nl1_nl2": int(got_nl2),
-        "messages_received_nl1": int(got_nl1),
-        "message_gain": exp_nl2 / exp_nl1 - 1.0 if exp_nl1 > 0 else math.nan,
-        "min_distance": float(dw.min()),
-        "max_distance": float(dw.max()),
-        "min_distance_nl1": float(np.nanmin(rec["d_nl1"][tcol >= cfg.t0])),
-        "d_start": float(dw[0]),
-        "d_end": float(dw[-1]),
-        "max_abs_rate": float(np.max(np.abs(rate))) if rate.size else 0.0,
-        "time_saturated": sat_steps * dt,
-        "time_saturated_nl1": sat_steps_nl1 * dt,
-        "tracking_error_max": float(np.max(trk)),
-        "tracking_error_rms": float(np.sqrt(np.mean(trk * trk))),
-        "heading_settle_auv": settle(rec["theta_auv"]),
-        "heading_settle_usv": settle(rec["theta_usv"]),
-        "heading_error_max_auv": max_err(rec["theta_auv"]),
-        "heading_error_max_usv": max_err(rec["theta_usv"]),
-        "depth_min": float(-np.nanmax(rec["z_auv"])),
-        "depth_max": float(-np.nanmin(rec["z_auv"])),
-        "planning_seconds": plan_seconds,
-        "n_steps": n_steps,
-        "dt": dt,
-        "finite": bool(
-            all(
-                np.all(np.isfinite(rec[k]))
-                for k in ("x_auv", "y_auv", "z_auv", "x_usv", "y_usv", "d", "v_usv", "expected_received")
-            )
-        ),
-    }
-    if tracker is not None:
-        stats["tracking_qp"] = tracker.stats()
+    run = _Run(config, int(seed), _check_planner(planner), n_e, N_e, dict(planner_options or {}))
+    run.run()
+    stats = run.summarise(run.count_messages())
     stats["seconds"] = time.perf_counter() - wall0
-    traces = {
-        "t": np.arange(n_steps + 1) * dt,
-        "theta_auv": tha_full,
-        "theta_usv": ths_full,
-        "d": d_full,
-        "D_plan": dplan_full,
-    }
+    traces: dict[str, FloatArray] = {"t": np.arange(run.n_steps + 1, dtype=float) * run.dt}
+    traces.update((k, run.traces[k]) for k in ("theta_auv", "theta_usv", "d", "D_plan"))
     return SimulationResult(
-        config=cfg,
+        config=config,
         seed=int(seed),
-        planner=planner,
-        columns=rec,
-        windows=windows,
+        planner=run.planner,
+        columns=run.rec,
+        windows=run.windows,
         stats=stats,
-        notes=notes,
+        notes=run.notes,
         traces=traces,
     )
-
-
-def wrap_angle_arr(a: FloatArray) -> FloatArray:
-    """Wrap angles to ``[-pi, pi)`` (vectorised helper)."""
-    return (a + np.pi) % (2.0 * np.pi) - np.pi
