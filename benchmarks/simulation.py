@@ -2,6 +2,9 @@
 
 Rows of ``simulation.csv`` (one ``study`` per block):
 
+``scenario_I_seconds``
+    Wall time of ``optnav.simulate(optnav.scenario(1))`` measured around the call, median of
+    ``SCENARIO_I_REPEATS`` runs after one warm-up run (the regression guard of the closed loop).
 ``timing``
     Wall time of the whole 520 s of Scenario I (both closed loops, ten plans, ``dt = 0.01``),
     median of repeats, split into planning and the rest, and the ratio to the 2 s target.
@@ -9,7 +12,7 @@ Rows of ``simulation.csv`` (one ``study`` per block):
     Integrator step against the tracking error ``max |d - D|`` and ``max |dd/dt|``.
 ``offset``
     Cross-track offset of the USV's start against the NL2 saturation time and the tracking
-    error, plain NL2 vs the speed-feasible rate bound (:mod:`optnav.ratebound`).
+    error, plain NL2 vs the speed-feasible rate bound (:mod:`optnav.navigation.ratebound`).
 ``tracking``
     Acceleration bound of the OSQP tracking layer against tracking error, messages, and the
     QP cost (solves, iterations, microseconds per solve).
@@ -36,10 +39,36 @@ from optnav.report import offset_position
 
 #: The target of issue 4 for the whole of Scenario I, seconds.
 TARGET_SECONDS = 2.0
+#: Timed runs of Scenario I in the ``scenario_I_seconds`` row.
+SCENARIO_I_REPEATS = 5
 
 
 def _summary(cfg: optnav.ScenarioConfig, seed: int = 0, planner: str = "exact") -> dict[str, Any]:
     return optnav.simulate(cfg, seed, planner=planner).summary()
+
+
+def _scenario_i_seconds(quick: bool) -> list[dict[str, Any]]:
+    """One row: median wall time (s) of ``optnav.simulate(optnav.scenario(1))`` over repeats."""
+    cfg = optnav.scenario(1)
+    optnav.simulate(cfg)  # warm-up: imports, caches
+    times = []
+    for _ in range(SCENARIO_I_REPEATS):
+        start = time.perf_counter()
+        summary = optnav.simulate(cfg).summary()
+        times.append(time.perf_counter() - start)
+    return [
+        {
+            "study": "scenario_I_seconds",
+            "planner": "exact",
+            "dt": cfg.dt,
+            "repeats": len(times),
+            "seconds": statistics.median(times),
+            "seconds_min": min(times),
+            "seconds_max": max(times),
+            "planning_seconds": summary["planning_seconds"],
+            "messages_nl1_nl2": summary["messages_expected_nl1_nl2"],
+        }
+    ]
 
 
 def _timing(quick: bool) -> list[dict[str, Any]]:
@@ -225,7 +254,7 @@ def run(out: Path, quick: bool) -> list[dict[str, Any]]:
     out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
     rows: list[dict[str, Any]] = []
-    for study in (_timing, _dt, _offset, _tracking, _noise):
+    for study in (_scenario_i_seconds, _timing, _dt, _offset, _tracking, _noise):
         rows += study(quick)
     write_rows(out, "simulation", rows, meta={"quick": quick, "seconds": time.perf_counter() - start})
     _plot(rows, out)
@@ -241,6 +270,7 @@ def readme_block(out: Path) -> str:
     frame = pd.read_csv(Path(out) / "simulation.csv")
     parts = []
     views = {
+        "scenario_I_seconds": ["repeats", "seconds", "seconds_min", "seconds_max", "planning_seconds"],
         "timing": [
             "planner",
             "dt",
