@@ -1,7 +1,7 @@
 """Figures of the Theorem 1 study: log-log gap against ``n_e`` and ``N_e``, and a heat map.
 
-Imports matplotlib (kept out of :mod:`optnav.convergence`). Each function takes the table of
-:func:`optnav.convergence.convergence_study` (one instance) and returns a matplotlib Figure;
+Imports matplotlib (kept out of :mod:`optnav.studies.convergence`). Each function takes the table of
+:func:`optnav.studies.convergence.convergence_study` (one instance) and returns a matplotlib Figure;
 :func:`save_convergence_figures` writes both as PNG files atomically.
 """
 
@@ -36,7 +36,7 @@ def plot_gap_loglog(table: pd.DataFrame, *, title: str | None = None) -> Any:
     """Two log-log panels: gap against ``n_e`` (one line per ``N_e``) and against ``N_e``.
 
     Points are the resolved gaps ``V* - V`` of exact cells; dashed lines are the least-squares
-    fits of :func:`optnav.convergence.fit_rates`, with their slopes in the legend.
+    fits of :func:`optnav.studies.convergence.fit_rates`, with their slopes in the legend.
 
     Parameters
     ----------
