@@ -1,13 +1,14 @@
 """Exact solver for the discrete class: bidirectional label search with Lagrangian bounds.
 
 The class of section 4 of the paper (rates ``j*h/n_e`` constant on ``N_e`` equal intervals) is a
-resource-constrained longest path on a layered DAG (see :mod:`._stages`): layer ``i`` holds the
+resource-constrained longest path on a layered DAG (see :mod:`.stages`): layer ``i`` holds the
 lattice levels ``D = d0 + L*s`` at time ``i*T/N_e``, an edge is a (level, rate) pair with a
 value (``P`` summed over the interval's samples) and a risk (the exact integral of ``C``).
 
 Why not plain Pareto labels: on the paper's models ``P/C`` is nearly constant, so value and
-risk are almost proportional and nearly every partial path is Pareto-optimal (NOTES.md
-section 5). The solver therefore combines
+risk are almost proportional and nearly every partial path is Pareto-optimal (a label that
+gains value pays for it in risk at almost the same exchange rate, so dominance prunes little).
+The solver therefore combines
 
 1. **Lagrangian relaxation** solved exactly by dynamic programming over the levels: for a
    multiplier ``lambda >= 0`` the best path of ``value - lambda*(risk - eps)`` is a plain
@@ -24,7 +25,7 @@ section 5). The solver therefore combines
 3. **Combination** at the meeting layer: per level, each forward label is paired with the
    best backward label that fits the remaining budget (a sorted search), which is exact.
 
-The result is the optimum of the class, the same as complete search (:mod:`.brute`), with the
+The result is the optimum of the class, the same as complete search (:mod:`.enumerate`), with the
 same feasibility slacks. When a time or label limit stops the search, the best plan found is
 returned as ``BRACKETED`` with a rigorous upper bound: the smaller of the Lagrangian dual bound
 and the largest completion bound over the last complete layer of labels, plus a rounding margin.
@@ -45,7 +46,6 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
-import math
 import numbers
 import time
 from typing import Any
@@ -57,10 +57,11 @@ from optnav._types import FloatArray, IntArray
 from optnav.errors import InfeasibleError, InvalidParameterError
 from optnav.plan import Plan, Status
 from optnav.problem import DistanceProblem
+from optnav.solvers._checks import time_limit_seconds
 from optnav.solvers.discrete.common import RISK_SLACK, check_class, plan_from_rates
-from optnav.solvers.discrete.stages import StageTables, build_stages
+from optnav.solvers.discrete.stages import ChoiceArray, StageTables, build_stages
 
-__all__ = ["DEFAULT_MAX_LABELS", "LAMBDA_FACTORS", "solve_exact"]
+__all__ = ["DEFAULT_MAX_LABELS", "LAMBDA_FACTORS", "DualBound", "solve_exact"]
 
 
 #: Default cap on the labels stored (all layers; about 5 bytes each for the history plus 40 for
@@ -99,14 +100,8 @@ class _Side:
 
 
 def _check_options(time_limit: Any, max_labels: Any) -> tuple[float, int]:
-    if time_limit is None:
-        limit = math.inf
-    elif isinstance(time_limit, bool) or not isinstance(time_limit, numbers.Real) or not (
-        float(time_limit) > 0
-    ):
-        raise InvalidParameterError("time_limit", time_limit, "must be a positive number of seconds")
-    else:
-        limit = float(time_limit)
+    """The time limit (seconds, ``inf`` for none) and the label cap."""
+    limit = time_limit_seconds(time_limit)
     if max_labels is None:
         labels = DEFAULT_MAX_LABELS
     elif isinstance(max_labels, bool) or not isinstance(max_labels, numbers.Integral) or max_labels < 1:
@@ -415,8 +410,50 @@ class _Search:
         return best, bf, bb
 
 
-def _dual(st: StageTables, eps: float, eps_tol: float, min_choice: NDArray[np.integer[Any]],
-          deadline: float) -> dict[str, Any]:
+@dataclasses.dataclass(frozen=True)
+class DualBound:
+    """The Lagrangian dual of the discrete class, minimised exactly (:func:`_dual`).
+
+    Attributes
+    ----------
+    lam : float
+        Multiplier of the smallest dual value found, units of ``P`` per unit of risk.
+    bound : float
+        That dual value: an upper bound on the class optimum, before the rounding margin.
+    path : (N_e,) int ndarray
+        Rate indices of the best feasible path seen (the incumbent).
+    value, risk : float
+        The incumbent's ``sum P`` and exact risk.
+    steps : int
+        Lagrangian longest-path programmes solved.
+    optimal : bool
+        The unconstrained optimum meets the budget (then it is the incumbent and optimal).
+    stopped : bool
+        The deadline stopped the search before the dual was minimised.
+    """
+
+    lam: float
+    bound: float
+    path: IntArray
+    value: float
+    risk: float
+    steps: int
+    optimal: bool
+    stopped: bool
+
+
+def _least_risk_path(st: StageTables, min_choice: ChoiceArray) -> IntArray:
+    """Rate indices (N_e,) of a least-risk path from ``d0``, following ``min_choice``."""
+    ksm = np.empty(st.N_e, dtype=np.int64)
+    m = st.start
+    for i in range(st.N_e):
+        ksm[i] = min_choice[i, m]
+        m = int(st.dest[m, ksm[i]])
+    return ksm
+
+
+def _dual(st: StageTables, eps: float, eps_tol: float, min_choice: ChoiceArray,
+          deadline: float) -> DualBound:
     """Minimise the Lagrangian dual ``g(lam) = max_path [value - lam*(risk - eps)]`` exactly.
 
     ``g`` is the upper envelope of one line per path; starting from the best unconstrained path
@@ -427,6 +464,9 @@ def _dual(st: StageTables, eps: float, eps_tol: float, min_choice: NDArray[np.in
 
     Parameters
     ----------
+    st : StageTables
+    eps, eps_tol : float
+        The budget and the budget with its feasibility slack.
     min_choice : (N_e, M) int ndarray
         First edges of least-risk completions (from :meth:`StageTables.min_risk_backward`).
     deadline : float
@@ -434,21 +474,13 @@ def _dual(st: StageTables, eps: float, eps_tol: float, min_choice: NDArray[np.in
 
     Returns
     -------
-    dict
-        ``lam`` (multiplier of the smallest ``g``), ``bound`` (that ``g``, before the rounding
-        margin), ``incumbent`` (rate indices, value, risk of the best feasible path seen),
-        ``steps``, ``optimal`` (the unconstrained optimum is feasible), ``stopped``.
+    DualBound
     """
     ks0, v0, r0 = st.lagrangian_path(0.0)
     if r0 <= eps_tol:
-        return {"lam": 0.0, "bound": v0, "incumbent": (ks0, v0, r0), "steps": 1, "optimal": True,
-                "stopped": False}
-    choice = min_choice
-    ksm = np.empty(st.N_e, dtype=np.int64)
-    m = st.start
-    for i in range(st.N_e):
-        ksm[i] = choice[i, m]
-        m = int(st.dest[m, ksm[i]])
+        return DualBound(lam=0.0, bound=v0, path=ks0, value=v0, risk=r0, steps=1, optimal=True,
+                         stopped=False)
+    ksm = _least_risk_path(st, min_choice)
     vm, rm, _ = st.path_totals(ksm)
     inc = (ksm, vm, rm)
     lo, hi = (v0, r0), (vm, rm)
@@ -474,8 +506,114 @@ def _dual(st: StageTables, eps: float, eps_tol: float, min_choice: NDArray[np.in
             lo = (v, r)
         else:
             hi = (v, r)
-    return {"lam": best_lam, "bound": bound, "incumbent": inc, "steps": steps, "optimal": False,
-            "stopped": stopped}
+    return DualBound(lam=best_lam, bound=bound, path=inc[0], value=inc[1], risk=inc[2],
+                     steps=steps, optimal=False, stopped=stopped)
+
+
+@dataclasses.dataclass(frozen=True)
+class _Prepared:
+    """Everything :func:`solve_exact` sets up before the label search."""
+
+    st: StageTables
+    eps_tol: float
+    Rsuf: FloatArray
+    Rpre: FloatArray
+    dual: DualBound
+    scale: float
+    info: dict[str, Any]
+
+
+def _prepare(problem: DistanceProblem, n_e: int, N_e: int, deadline: float) -> _Prepared:
+    """Stage tables, least-risk programmes, the restriction to useful levels and the dual.
+
+    Raises
+    ------
+    InfeasibleError
+        When no profile of the class meets the budget.
+    """
+    st = build_stages(problem, n_e, N_e)
+    eps = problem.eps
+    eps_tol = eps * (1 + RISK_SLACK)
+    Rsuf, min_choice = st.min_risk_backward()
+    min_risk = float(Rsuf[0, st.start])
+    if not min_risk <= eps_tol:
+        raise InfeasibleError(eps, min_risk, f"rate profiles with n_e={n_e}, N_e={N_e}")
+    # levels no feasible profile visits (least risk to get there and to finish > eps) are
+    # left out of every Lagrangian programme: the bounds stay valid and get cheaper
+    Rpre = st.min_risk_forward()
+    st = st.restrict(Rpre + Rsuf <= eps_tol * (1 + 1e-12))
+    dual = _dual(st, eps, eps_tol, min_choice, deadline)
+    finite_values = np.where(st.admissible[None], st.patterns, 0.0)
+    value_scale = float(np.abs(finite_values).max(axis=(1, 2))[st.pattern].sum())
+    risk_scale = float(np.where(st.admissible, st.risk, 0.0).max()) * N_e
+    scale = max(1.0, value_scale + dual.lam * (eps + risk_scale))
+    info: dict[str, Any] = {
+        "candidates": (2 * n_e + 1) ** N_e,
+        "levels": st.n_levels,
+        "lambda": dual.lam,
+        "dual_bound": dual.bound + BOUND_RTOL * scale,
+        "dual_steps": dual.steps,
+        "min_risk": min_risk,
+    }
+    return _Prepared(st=st, eps_tol=eps_tol, Rsuf=Rsuf, Rpre=Rpre, dual=dual, scale=scale,
+                     info=info)
+
+
+def _run_search(search: _Search, fwd: _Side, bwd: _Side, N_e: int, progress: bool | None) -> str:
+    """Extend the smaller side until the two meet; the limit hit (``""``: none)."""
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=N_e, unit="layer", desc="exact", leave=False)
+    stopped = ""
+    try:
+        while fwd.layer < bwd.layer:
+            if fwd.size <= bwd.size:
+                search.extend_forward(fwd)
+            else:
+                search.extend_backward(bwd)
+            search.peak_labels = max(search.peak_labels, fwd.size + bwd.size)
+            if bar is not None:
+                bar.update(1)
+    except _Limit as exc:
+        stopped = str(exc)
+    finally:
+        if bar is not None:
+            bar.close()
+    return stopped
+
+
+def _best_path(search: _Search, fwd: _Side, bwd: _Side, dual: DualBound,
+               stopped: str) -> tuple[IntArray, float]:
+    """Rate indices and value of the best path: the dual's incumbent, the search's, or the best
+    combination at the meeting layer (only when the search met)."""
+    ks_best = np.asarray(dual.path, dtype=np.int64)
+    v_best = dual.value
+    if search.incumbent_path is not None:
+        ks_best = np.asarray(search.incumbent_path, dtype=np.int64)
+        v_best = search.incumbent
+    if not stopped:
+        best, bf, bb = search.combine(fwd, bwd)
+        if bf >= 0 and best > v_best:
+            ks_best = np.asarray(
+                search.forward_path(fwd, bf) + search.backward_path(bwd, bb), dtype=np.int64
+            )
+            v_best = best
+    return ks_best, v_best
+
+
+def _search_info(search: _Search, fwd: _Side) -> dict[str, Any]:
+    """Label counts of the search, for ``plan.info``."""
+    return dict(
+        labels=search.labels_created,
+        peak_labels=search.peak_labels,
+        pruned_bound=search.pruned_bound,
+        pruned_dominance=search.pruned_dominance,
+        pruned_feasibility=search.pruned_feasibility,
+        incumbent_improvements=search.improvements,
+        meet_layer=fwd.layer,
+    )
 
 
 def solve_exact(
@@ -520,113 +658,46 @@ def solve_exact(
     n_e, N_e = check_class(n_e, N_e)
     limit, label_cap = _check_options(time_limit, max_labels)
     deadline = t0 + limit
-    st = build_stages(problem, n_e, N_e)
-    eps = problem.eps
-    eps_tol = eps * (1 + RISK_SLACK)
-    Rsuf, min_choice = st.min_risk_backward()
-    min_risk = float(Rsuf[0, st.start])
-    if not min_risk <= eps_tol:
-        raise InfeasibleError(eps, min_risk, f"rate profiles with n_e={n_e}, N_e={N_e}")
-    # levels no feasible profile visits (least risk to get there and to finish > eps) are
-    # left out of every Lagrangian programme: the bounds stay valid and get cheaper
-    Rpre = st.min_risk_forward()
-    st = st.restrict(Rpre + Rsuf <= eps_tol * (1 + 1e-12))
-    dual = _dual(st, eps, eps_tol, min_choice, deadline)
-    ks_inc, v_inc, _ = dual["incumbent"]
-    finite_values = np.where(st.admissible[None], st.patterns, 0.0)
-    value_scale = float(np.abs(finite_values).max(axis=(1, 2))[st.pattern].sum())
-    risk_scale = float(np.where(st.admissible, st.risk, 0.0).max()) * N_e
-    scale = max(1.0, value_scale + dual["lam"] * (eps + risk_scale))
-    info: dict[str, Any] = {
-        "candidates": (2 * n_e + 1) ** N_e,
-        "levels": st.n_levels,
-        "lambda": dual["lam"],
-        "dual_bound": dual["bound"] + BOUND_RTOL * scale,
-        "dual_steps": dual["steps"],
-        "min_risk": min_risk,
-    }
-    if dual["optimal"]:
-        info.update(labels=0, peak_labels=0)
+    prep = _prepare(problem, n_e, N_e, deadline)
+    st, dual, info = prep.st, prep.dual, prep.info
+
+    def plan(ks: IntArray, value: float, status: Status, upper: float | None, message: str,
+             seconds: float, iterations: int = 0) -> Plan:
         return plan_from_rates(
-            problem, st.rates[ks_inc], method="exact", n_e=n_e, N_e=N_e,
-            seconds=time.perf_counter() - t0, claimed_value=v_inc, status=Status.OPTIMAL,
-            upper_bound=None, message="unconstrained optimum meets the budget", info=info,
+            problem, st.rates[ks], method="exact", n_e=n_e, N_e=N_e, seconds=seconds,
+            claimed_value=value, status=status, upper_bound=upper, iterations=iterations,
+            message=message, info=info,
         )
-    if dual["stopped"] or time.perf_counter() > deadline:
+
+    if dual.optimal:
+        info.update(labels=0, peak_labels=0)
+        return plan(dual.path, dual.value, Status.OPTIMAL, None,
+                    "unconstrained optimum meets the budget", time.perf_counter() - t0)
+    if dual.stopped or time.perf_counter() > deadline:
         info.update(labels=0, peak_labels=0, stopped="time limit")
         seconds = time.perf_counter() - t0
-        return plan_from_rates(
-            problem, st.rates[ks_inc], method="exact", n_e=n_e, N_e=N_e, seconds=seconds,
-            claimed_value=v_inc, status=Status.BRACKETED, upper_bound=info["dual_bound"],
-            message=f"time limit reached after {seconds:.3g} s (in the Lagrangian dual); "
-            "best plan with the dual bound",
-            info=info,
-        )
-    lams = np.unique(np.asarray(LAMBDA_FACTORS) * dual["lam"])
-    search = _Search(st, eps, eps_tol, lams, dual["lam"], v_inc, scale, deadline, label_cap,
-                     progress, Rsuf, Rpre)
+        return plan(dual.path, dual.value, Status.BRACKETED, info["dual_bound"],
+                    f"time limit reached after {seconds:.3g} s (in the Lagrangian dual); "
+                    "best plan with the dual bound", seconds)
+    lams = np.unique(np.asarray(LAMBDA_FACTORS) * dual.lam)
+    search = _Search(st, problem.eps, prep.eps_tol, lams, dual.lam, dual.value, prep.scale,
+                     deadline, label_cap, progress, prep.Rsuf, prep.Rpre)
     fwd = search.forward_start()
     bwd = search.backward_start()
-    bar = None
-    if progress:
-        from tqdm.auto import tqdm
-
-        bar = tqdm(total=N_e, unit="layer", desc="exact", leave=False)
-    stopped = ""
-    try:
-        while fwd.layer < bwd.layer:
-            if fwd.size <= bwd.size:
-                search.extend_forward(fwd)
-            else:
-                search.extend_backward(bwd)
-            search.peak_labels = max(search.peak_labels, fwd.size + bwd.size)
-            if bar is not None:
-                bar.update(1)
-    except _Limit as exc:
-        stopped = str(exc)
-    finally:
-        if bar is not None:
-            bar.close()
-    ks_best = np.asarray(ks_inc, dtype=np.int64)
-    v_best = v_inc
-    if search.incumbent_path is not None:
-        ks_best = np.asarray(search.incumbent_path, dtype=np.int64)
-        v_best = search.incumbent
-    if not stopped:
-        best, bf, bb = search.combine(fwd, bwd)
-        if bf >= 0 and best > v_best:
-            ks_best = np.asarray(
-                search.forward_path(fwd, bf) + search.backward_path(bwd, bb), dtype=np.int64
-            )
-            v_best = best
-    info.update(
-        labels=search.labels_created,
-        peak_labels=search.peak_labels,
-        pruned_bound=search.pruned_bound,
-        pruned_dominance=search.pruned_dominance,
-        pruned_feasibility=search.pruned_feasibility,
-        incumbent_improvements=search.improvements,
-        meet_layer=fwd.layer,
-    )
+    stopped = _run_search(search, fwd, bwd, N_e, progress)
+    ks_best, v_best = _best_path(search, fwd, bwd, dual, stopped)
+    info.update(_search_info(search, fwd))
     v_chk, _, _ = st.path_totals(ks_best)
     seconds = time.perf_counter() - t0
     if stopped:
-        side_bounds = [dual["bound"]]
+        side_bounds = [dual.bound]
         for side in (fwd, bwd):
             side_bounds.append(max(v_best, float(side.bound.max()) if side.size else -np.inf))
-        upper = min(side_bounds) + BOUND_RTOL * scale
+        upper = min(side_bounds) + BOUND_RTOL * prep.scale
         info["stopped"] = stopped
-        return plan_from_rates(
-            problem, st.rates[ks_best], method="exact", n_e=n_e, N_e=N_e, seconds=seconds,
-            claimed_value=v_chk, status=Status.BRACKETED, upper_bound=max(upper, v_chk),
-            iterations=search.labels_created,
-            message=f"{stopped} reached after {seconds:.3g} s; best plan with a rigorous bound",
-            info=info,
-        )
-    return plan_from_rates(
-        problem, st.rates[ks_best], method="exact", n_e=n_e, N_e=N_e, seconds=seconds,
-        claimed_value=v_chk, status=Status.OPTIMAL, upper_bound=None,
-        iterations=search.labels_created,
-        message=f"label search met at layer {fwd.layer}; {search.labels_created} labels",
-        info=info,
-    )
+        return plan(ks_best, v_chk, Status.BRACKETED, max(upper, v_chk),
+                    f"{stopped} reached after {seconds:.3g} s; best plan with a rigorous bound",
+                    seconds, search.labels_created)
+    return plan(ks_best, v_chk, Status.OPTIMAL, None,
+                f"label search met at layer {fwd.layer}; {search.labels_created} labels",
+                seconds, search.labels_created)

@@ -133,11 +133,6 @@ class StageTables:
             m = int(self.dest[m, k])
         return v, r, ok
 
-    def lagrangian_weights(self, i: int, lams: FloatArray) -> FloatArray:
-        """Edge weights ``value - lambda*risk`` of interval ``i``, shape (nl, M, K), ``-inf`` where
-        inadmissible."""
-        return self.value(i)[None] - np.asarray(lams, dtype=float)[:, None, None] * self.risk0[None]
-
     def band(self, layer: int) -> slice:
         """The levels of ``layer`` the Lagrangian programmes consider: those reachable from
         ``d0`` (``|L| <= n_e * layer``), within :attr:`bands` when set."""
@@ -165,7 +160,14 @@ class StageTables:
         return dataclasses.replace(self, bands=tuple(bands))
 
     def pattern_weights(self, lams: FloatArray) -> list[FloatArray]:
-        """:meth:`lagrangian_weights` for each distinct sample pattern (intervals share them)."""
+        """Edge weights ``value - lambda*risk`` for each distinct sample pattern (intervals share
+        them): one (nl, M, K) array per pattern, ``-inf`` where inadmissible.
+
+        Parameters
+        ----------
+        lams : (nl,) ndarray
+            Multipliers ``lambda >= 0``, units of ``P`` per unit of risk.
+        """
         lam = np.asarray(lams, dtype=float)[:, None, None]
         return [pat[None] - lam * self.risk0[None] for pat in self.patterns]
 
@@ -329,7 +331,7 @@ class StageTables:
 def build_stages(problem: DistanceProblem, n_e: int, N_e: int) -> StageTables:
     """Tabulate value, risk and admissibility of every (interval, level, rate) edge.
 
-    Uses the same sample layout as the complete search (:func:`._common.sample_layout`: a sample
+    Uses the same sample layout as the complete search (:func:`.common.sample_layout`: a sample
     on an interval boundary belongs to the interval that starts there) and the same ``D1``
     slack, so that both methods search exactly the same class.
 
