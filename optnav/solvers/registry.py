@@ -85,6 +85,7 @@ def register_method(
 
 
 def _lookup(method: Any) -> Method:
+    """The registered :class:`Method` of a name, or an error listing every name."""
     entry = METHODS.get(method) if isinstance(method, str) else None
     if entry is None:
         raise InvalidParameterError("method", method, f"must be one of {list(METHODS)}")

@@ -1,12 +1,14 @@
 """Continuous trajectory optimisation of ``D(t)`` with a certified global optimality gap.
 
-- :mod:`~optnav.continuous.reduction`: the exact reduction to the ``N + 1`` sample values
-  with the pairwise tent risk ``c(a, b)``;
-- :mod:`~optnav.continuous.newton`: Lagrangian barrier Newton, O(N) per step (long horizons);
-- :mod:`~optnav.continuous.ccp`: the convex-concave loop in cvxpy (reference, exact at ``D2``);
-- :mod:`~optnav.continuous.certificate`: rigorous upper bounds (split-tent tangent bound,
-  grid dynamic programme);
-- :func:`solve_continuous`: the public entry point.
+- :mod:`~optnav.solvers.continuous.reduction`: the exact reduction to the ``N + 1`` sample
+  values with the pairwise tent risk ``c(a, b)``;
+- :mod:`~optnav.solvers.continuous.backends`: the local solvers (Lagrangian barrier Newton,
+  O(N) per step; the convex-concave loop in cvxpy and on Clarabel directly, exact at ``D2``),
+  each returning a :class:`~optnav.solvers.continuous.backends.result.LocalResult`;
+- :mod:`~optnav.solvers.continuous.certificate`: rigorous upper bounds (split-tent tangent
+  bound, grid and lattice dynamic programmes) and
+  :func:`~optnav.solvers.continuous.certificate.certify`, the order they are tried in;
+- :func:`solve_continuous` (:mod:`~optnav.solvers.continuous.solve`): the public entry point.
 """
 
 from __future__ import annotations

@@ -125,6 +125,7 @@ def total_risk(problem: DistanceProblem, x: ArrayLike) -> float:
 
 
 def _cut_rate(problem: DistanceProblem, x: FloatArray) -> FloatArray:
+    """The risk rate with its cut-off at ``D2``, ``C(x)`` (same shape as ``x``)."""
     return problem.risk_rate(x)
 
 

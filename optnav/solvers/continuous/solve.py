@@ -41,6 +41,7 @@ _repair = repair
 
 def _newton(problem: DistanceProblem, start: FloatArray | None, tol: float,
             max_iterations: int, deadline: float) -> LocalResult:
+    """The Newton backend: ``max_iterations`` bounds the multiplier values (at least 20)."""
     from optnav.solvers.continuous.backends.newton import solve_budget
 
     return solve_budget(problem, start=start, tol=tol, deadline=deadline,
@@ -48,6 +49,8 @@ def _newton(problem: DistanceProblem, start: FloatArray | None, tol: float,
 
 
 def _cvxpy(solver: str) -> Callable[..., LocalResult]:
+    """The cvxpy backend with the conic ``solver`` (from the retreat profile if no start)."""
+
     def run(problem: DistanceProblem, start: FloatArray | None, tol: float,
             max_iterations: int, deadline: float) -> LocalResult:
         from optnav.solvers.continuous.backends.cvxpy_loop import ccp
@@ -61,6 +64,7 @@ def _cvxpy(solver: str) -> Callable[..., LocalResult]:
 
 def _clarabel(problem: DistanceProblem, start: FloatArray | None, tol: float,
               max_iterations: int, deadline: float) -> LocalResult:
+    """The direct Clarabel backend (from the retreat profile if no start)."""
     from optnav.solvers.continuous.backends.clarabel_loop import ccp_clarabel
 
     x0 = retreat_profile(problem) if start is None else start
@@ -89,6 +93,7 @@ def _auto_backend(problem: DistanceProblem) -> str:
 
 
 def _as_samples(problem: DistanceProblem, start: Any) -> FloatArray | None:
+    """The ``start`` option as admissible samples (N+1,), metres, or ``None``."""
     if start is None:
         return None
     if isinstance(start, Plan):
@@ -104,6 +109,7 @@ def _as_samples(problem: DistanceProblem, start: Any) -> FloatArray | None:
 
 
 def _discrete_start(problem: DistanceProblem) -> tuple[FloatArray | None, str]:
+    """Samples (N+1,) of the discrete (5, 5) optimum and a note (``None`` if it fails)."""
     from optnav.solvers.discrete import DISCRETE_METHODS, solve_discrete
 
     method = "exact" if "exact" in DISCRETE_METHODS else "brute"
@@ -291,6 +297,7 @@ def _solve_continuous(
     time_limit: float | None,
     start: Plan | ArrayLike | None,
 ) -> Plan:
+    """:func:`solve_continuous` without the overflow guard."""
     t0 = time.perf_counter()
     tol, limit = _check_arguments(problem, tol, backend, max_iterations, time_limit)
     deadline = t0 + limit
@@ -329,6 +336,8 @@ def _solve_continuous(
 
 def _plan(p: DistanceProblem, x: FloatArray, t0: float, status: Status, upper: float,
           iterations: int, message: str, info: dict[str, Any]) -> Plan:
+    """The verified plan of the tent path through ``x`` (N+1,), pulled toward the retreat
+    profile if the evaluator's chord knots add risk beyond ``eps``."""
     times, values = path_knots(p, x)
     ev = evaluate_path(p, times, values)
     if not ev.feasible:

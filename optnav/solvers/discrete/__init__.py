@@ -78,6 +78,7 @@ def solve_discrete(
 
 
 def _register(method: str, summary: str) -> None:
+    """Register a discrete method in :data:`~optnav.solvers.registry.METHODS`."""
     def run(problem: DistanceProblem, n_e: int = 5, N_e: int = 5, **options: Any) -> Plan:
         return solve_discrete(problem, n_e, N_e, method=method, **options)
 

@@ -96,6 +96,7 @@ class _Side:
 
     @property
     def size(self) -> int:
+        """Number of labels held."""
         return int(self.level.size)
 
 
@@ -194,6 +195,7 @@ class _Search:
         return out.min(axis=1)
 
     def _check_limits(self, extra: int) -> None:
+        """Raise :class:`_Limit` past the deadline or the label cap (``extra`` labels pending)."""
         if time.perf_counter() > self.deadline:
             raise _Limit("time limit")
         if self.labels_created + extra > self.max_labels:
@@ -201,6 +203,7 @@ class _Search:
 
     # -- sides ---------------------------------------------------------------------------
     def forward_start(self) -> _Side:
+        """The single forward label at ``d0``, layer 0."""
         st = self.st
         lev = np.array([st.start], dtype=np.int64)
         z = np.zeros(1)
@@ -208,6 +211,7 @@ class _Search:
         return _Side(0, lev, z, z.copy(), ub)
 
     def backward_start(self) -> _Side:
+        """Backward labels at every end level some feasible profile reaches, not bound-pruned."""
         st = self.st
         last = st.N_e
         lev = np.flatnonzero(self.Rpre[last] <= self.eps_tol).astype(np.int64)
@@ -234,6 +238,7 @@ class _Search:
         return lev[idx], val[idx], rsk[idx], ub[idx], par[idx], ch[idx]
 
     def _finish_layer(self, side: _Side, layer: int, parts: list[tuple[Any, ...]]) -> None:
+        """Make the compacted candidates the labels of ``side`` at ``layer``."""
         lev, val, rsk, ub, par, ch = self._compact(parts)
         side.layer = layer
         side.level, side.value, side.risk, side.bound = lev, val, rsk, ub
@@ -307,6 +312,7 @@ class _Search:
         return order, np.take_along_axis(c, order, axis=1), np.asarray(start)
 
     def _extend(self, side: _Side, forward: bool) -> None:
+        """Extend ``side`` by one interval, pruning by feasibility, bound and dominance."""
         st = self.st
         i = side.layer if forward else side.layer - 1  # the interval whose edges are added
         new_layer = i + 1 if forward else i

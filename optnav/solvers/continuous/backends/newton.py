@@ -39,12 +39,14 @@ class _Lagrangian:
         self.p = problem
         self.r = rate_limit(problem)
         self.d0 = problem.d0
-        # Fast path: the paper's risk with D2 out of reach (apexes stay below d_max + r/2).
+        # Fast path: a risk s/d (reciprocal_scale) with D2 out of reach (apexes stay below
+        # d_max + r/2): closed-form logarithms and derivatives of the tent risk.
         s = problem.risk.reciprocal_scale
         self.fast = s is not None and problem.d_max + self.r < problem.D2
         self.s_h = s / problem.h if s is not None and self.fast else 0.0
 
     def _risk_terms(self, x: FloatArray) -> FloatArray:
+        """Tent risk of each piece of the samples ``x`` (N+1,), shape (N,)."""
         if self.fast:
             a, b = x[:-1], x[1:]
             d = b - a
@@ -54,6 +56,7 @@ class _Lagrangian:
     def _risk_derivatives(
         self, x: FloatArray
     ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+        """``(c_a, c_b, c_aa, c_bb, c_ab)`` of each piece of ``x`` (N+1,), each (N,)."""
         a, b = x[:-1], x[1:]
         if self.fast:
             m = 0.5 * (a + b + self.r)
@@ -70,14 +73,17 @@ class _Lagrangian:
         return ga, gb, haa, hbb, hab
 
     def full(self, y: FloatArray) -> FloatArray:
+        """Samples ``(d0, y)`` (N+1,) from the free samples ``y = x_1..x_N``."""
         return np.concatenate([[self.d0], y])
 
     def slacks(self, y: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Slacks of the rate bounds (opening, closing; N each) and of ``x >= D1`` (N), metres."""
         x = self.full(y)
         d = np.diff(x)
         return self.r - d, self.r + d, y - self.p.D1
 
     def value(self, y: FloatArray, lam: float, mu: float) -> float:
+        """``L_lam + mu * barrier`` at ``y`` (N,); ``-inf`` outside the open polytope."""
         up, dn, lo = self.slacks(y)
         if up.min() <= 0 or dn.min() <= 0 or lo.min() <= 0:
             return -math.inf

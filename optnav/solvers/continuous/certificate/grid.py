@@ -40,7 +40,7 @@ def grid_bound(problem: DistanceProblem, lam: float, *, cells: int | None = None
     ----------
     problem : DistanceProblem
     lam : float
-        Multiplier ``>= 0``.
+        Multiplier ``>= 0`` of the budget, units of ``P`` per unit of risk.
     cells : int, optional
         Number of distance cells; by default as many as ``work`` element operations allow.
     work : float
@@ -49,6 +49,7 @@ def grid_bound(problem: DistanceProblem, lam: float, *, cells: int | None = None
     Returns
     -------
     Bound
+        ``method="grid"``, ``detail`` the number and width (metres) of the cells.
     """
     p = problem
     name = "grid"
@@ -133,13 +134,14 @@ def budget_grid_bound(problem: DistanceProblem, *, cells: int = 400, buckets: in
     ----------
     problem : DistanceProblem
     cells, buckets : int
-        Grid sizes.
+        Distance cells over ``[D1, d0 + h*T]`` and risk units ``beta = eps/buckets``.
     max_N : int
         Larger problems are declined (work grows like ``N * cells * buckets``).
 
     Returns
     -------
     Bound
+        ``method="budget-grid"``, ``lam = nan`` (no multiplier); ``inf`` when declined.
     """
     p = problem
     name = "budget-grid"

@@ -4,7 +4,7 @@ The distance axis is cut at ``z_j = d0 + j*w`` with ``w = h*delta/K`` (``K`` cel
 step), so the cells reachable at stage ``k`` are exactly ``|j| <= k*K`` (plus one cell of
 rounding slack each side) and only ``2K + 3`` cell offsets can be linked. The state is (cell,
 accumulated risk in units ``beta = eps/B``), as in
-:func:`optnav.continuous.certificate.budget_grid_bound`:
+:func:`~optnav.solvers.continuous.certificate.grid.budget_grid_bound`:
 
 * **bound** (cells): ``P`` at the lower cell edge (max of a non-increasing ``P`` on the cell),
   the cell-pair tent-risk lower bound at the dominating compatible pair, rounded *down* to

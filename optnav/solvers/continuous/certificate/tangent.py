@@ -282,7 +282,8 @@ def _separable_tangent(
     A : (N,) ndarray
         ``A1 + A2``, the split risk of each stage.
     slack : float
-        Allowance for numerical derivatives of a user's concave ``P`` (0 for built-in models).
+        Allowance for numerical derivatives of a concave ``P`` without a known monotone
+        curvature (0 when ``P.monotone_curvature``).
     """
     tau1, tau2 = _openings(p, s)
     P = p.reception
@@ -290,7 +291,7 @@ def _separable_tangent(
     phi = P(xs) - lam * (A1 + A2)
     slack = 0.0
     if P.monotone_curvature:
-        dP = P.derivative(xs)  # closed form for the built-in models
+        dP = P.derivative(xs)  # a model of known curvature has its derivative in closed form
     else:
         # A user's concave P: its derivative may be numerical, so use secant slopes, which
         # bracket every supergradient of a concave function (sL <= P'(x) <= sR); the
@@ -348,7 +349,8 @@ def split_tangent_bound(
     phi, g, A, slack = _separable_tangent(p, xs, lam, s, lo, hi)
     if env_idx.size:
         if not P.monotone_curvature:
-            return Bound(math.inf, name, lam, "non-concave stages need a built-in reception model")
+            return Bound(math.inf, name, lam,
+                         "non-concave stages need a reception model with monotone curvature")
         phi = phi.copy()
         g = g.copy()
         tau1, tau2 = _openings(p, s)
