@@ -96,22 +96,29 @@ def test_generic_risk_model_uses_model_integral() -> None:
 @settings(derandomize=True, max_examples=30, deadline=None)
 @given(seed=st.integers(0, 10**6))
 def test_tent_is_the_least_risk_path_between_samples(seed: int) -> None:
-    """Any admissible zig-zag between two samples has at least the tent's risk."""
+    """Any admissible zig-zag between two samples has at least the tent's risk.
+
+    The zig-zag is admissible by construction, so no draw is discarded: seven pieces with
+    random slopes in ``[-h, h]``, blended toward all ``+h`` (or all ``-h``) just enough to end
+    at ``b``; a convex combination of admissible slopes is admissible.
+    """
     p = optnav.paper_problem(N=1)
     rng = np.random.default_rng(seed)
     r = rate_limit(p)
     a = 50.0
     b = a + rng.uniform(-r, r)
-    # random admissible path: 6 pieces with random slopes, then forced to end at b
     times = np.linspace(0.0, p.T, 8)
-    vals = [a]
-    for k in range(6):
-        vals.append(vals[-1] + rng.uniform(-1, 1) * p.h * (times[k + 1] - times[k]))
-    vals.append(b)
-    vals = np.asarray(vals)
-    slopes = np.diff(vals) / np.diff(times)
-    if np.max(np.abs(slopes)) > p.h:  # not admissible: skip this draw
-        return
+    dt = np.diff(times)
+    slopes = rng.uniform(-1.0, 1.0, dt.size) * p.h
+    reach = float(slopes @ dt)
+    extreme = math.copysign(p.h, b - a - reach)  # the slopes that move the end furthest
+    theta = (b - a - reach) / (extreme * float(np.sum(dt)) - reach)
+    slopes = (1.0 - theta) * slopes + theta * extreme
+    vals = a + np.concatenate([[0.0], np.cumsum(slopes * dt)])
+    assert vals[-1] == pytest.approx(b, abs=1e-12)
+    vals[-1] = b
+    assert 0.0 <= theta <= 1.0 and float(np.min(vals)) >= p.D1
+    assert np.max(np.abs(np.diff(vals) / dt)) <= p.h * (1 + 1e-12)
     path_risk = evaluate_path(p, times, vals).risk
     assert path_risk >= float(tent_risk(p, a, b)) * (1 - 1e-12)
 

@@ -1,4 +1,4 @@
-"""The budget-lattice bound and primal path (optnav/continuous/lattice.py)."""
+"""The budget-lattice bound and primal path (optnav/solvers/continuous/certificate/lattice.py)."""
 
 from __future__ import annotations
 

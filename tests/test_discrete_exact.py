@@ -177,7 +177,8 @@ def test_bracketed_under_limits_has_a_valid_bound(options):
 
 def test_bracketed_bound_is_tight_on_paper_instance():
     """Stopped right after the Lagrangian dual (a label cap of 1), the bound is within 1e-3
-    relative of the optimum (NOTES.md: tiny duality gap)."""
+    relative of the optimum (the Lagrangian duality gap of the paper's window is tiny:
+    7e-5 relative at (10, 10))."""
     prob = optnav.paper_problem()
     plan = optnav.solve_discrete(prob, 6, 6, method="exact", max_labels=1)
     assert plan.status is optnav.Status.BRACKETED
