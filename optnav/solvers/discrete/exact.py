@@ -195,7 +195,7 @@ class _Search:
         return out.min(axis=1)
 
     def _check_limits(self, extra: int) -> None:
-        """Raise :class:`_Limit` past the deadline or the label cap (``extra`` labels pending)."""
+        """Raise ``_Limit`` past the deadline or the label cap (``extra`` labels pending)."""
         if time.perf_counter() > self.deadline:
             raise _Limit("time limit")
         if self.labels_created + extra > self.max_labels:
@@ -418,7 +418,7 @@ class _Search:
 
 @dataclasses.dataclass(frozen=True)
 class DualBound:
-    """The Lagrangian dual of the discrete class, minimised exactly (:func:`_dual`).
+    """The Lagrangian dual of the discrete class, minimised exactly (by ``_dual``).
 
     Attributes
     ----------

@@ -209,7 +209,7 @@ def _declined(problem: DistanceProblem, lam: float) -> str:
 def _required_opening(p: DistanceProblem, lam: float, lo: FloatArray, hi: FloatArray,
                       cells: int) -> FloatArray:
     """Per stage ``k`` (N+1,), the opening time ``tau`` (seconds) that makes ``phi_k`` concave
-    on the whole range ``[lo_k, hi_k]`` (metres): the maximum of :func:`_tau_required` over
+    on the whole range ``[lo_k, hi_k]`` (metres): the maximum of ``_tau_required`` over
     the distance cells the range covers (prefix maxima from the cell of ``d0``)."""
     if p.reception.concave is True:
         return np.zeros(p.N + 1)
