@@ -3,13 +3,16 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import pandas as pd
 import pytest
+from typed_errors import NAN, Row, assert_typed_error
 
 import optnav
 from optnav.cli import main as cli_main
+from optnav.errors import InvalidParameterError as _IPE
 from optnav.studies.convergence import (
     CELL_COLUMNS,
     RATE_COLUMNS,
@@ -21,6 +24,8 @@ from optnav.studies.convergence import (
 
 GRID_N = (1, 2, 4)
 GRID_M = (1, 2, 5)
+
+P = optnav.paper_problem
 
 
 @pytest.fixture(scope="module")
@@ -174,3 +179,32 @@ def test_label_cap_brackets_a_cell_deterministically() -> None:
     row = table.iloc[0]
     assert row["status"] == "bracketed"
     assert row["V_lower"] <= row["V_upper"] and math.isnan(row["V"])
+
+
+def _convergence(**kw: Any) -> Any:
+    args = dict(n_e_values=(1,), N_e_values=(1,), time_limit_per_cell=None)
+    args.update(kw)
+    return optnav.convergence_study(P(), **args)
+
+
+CONVERGENCE_ROWS: list[Row] = [
+    ("converge n_e zero", lambda: _convergence(n_e_values=(0,)), _IPE, "n_e"),
+    ("converge N_e float", lambda: _convergence(N_e_values=(2.5,)), _IPE, "N_e"),
+    ("converge method unknown", lambda: _convergence(method="magic"), _IPE, "method"),
+    ("converge time limit nan", lambda: _convergence(time_limit_per_cell=NAN), _IPE, "time"),
+    ("converge tol negative", lambda: _convergence(continuous_tol=-1.0), _IPE, "tol"),
+]
+
+
+@pytest.mark.parametrize("call, exc, match", [pytest.param(*r[1:], id=r[0]) for r in CONVERGENCE_ROWS])
+def test_bad_study_values_raise_typed_errors(call, exc, match):
+    assert_typed_error(call, exc, match)
+
+
+def test_convergence_records_absurd_classes_as_refused_with_their_size() -> None:
+    """A study cell beyond every solver's reach is a row saying so (with the size), not a crash."""
+    frame = _convergence(n_e_values=(10**4,), N_e_values=(10**4,))
+    row = frame.iloc[0]
+    assert row["status"] == "not_run"
+    assert "exceed the limit" in row["message"]
+    assert row["candidates"] == float("inf")

@@ -9,8 +9,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy import integrate
+from typed_errors import INF, NAN, Row, assert_typed_error
 
 import optnav
+from optnav.errors import InvalidParameterError
 from optnav.evaluate import piece_risk
 
 
@@ -128,3 +130,51 @@ def test_plan_path_interpolates_and_checks_times():
         plan.path([-1.0])
     d = plan.to_dict()
     assert d["status"] == "optimal" and d["method"] == "brute" and len(d["distance"]) == 51
+
+
+# -- bad input --------------------------------------------------------------------------------
+P = optnav.paper_problem
+
+EVAL_ROWS: list[Row] = [
+    ("path nan", lambda: optnav.evaluate_path(P(), [0, 50], [50, NAN]), InvalidParameterError, "finite"),
+    ("path inf", lambda: optnav.evaluate_path(P(), [0, 50], [50, INF]), InvalidParameterError, "finite"),
+    (
+        "path lengths",
+        lambda: optnav.evaluate_path(P(), [0, 25, 50], [50, 50]),
+        InvalidParameterError,
+        "knot_times",
+    ),
+    ("path one knot", lambda: optnav.evaluate_path(P(), [0], [50]), InvalidParameterError, "knot_times"),
+    (
+        "path unsorted",
+        lambda: optnav.evaluate_path(P(), [50, 0], [50, 50]),
+        InvalidParameterError,
+        "increase",
+    ),
+    (
+        "path short window",
+        lambda: optnav.evaluate_path(P(), [0, 40], [50, 50]),
+        InvalidParameterError,
+        "from 0 to T",
+    ),
+    (
+        "path strings",
+        lambda: optnav.evaluate_path(P(), ["a", "b"], [50, 50]),
+        InvalidParameterError,
+        "numbers",
+    ),
+    (
+        "rates nan",
+        lambda: optnav.evaluate_rates(P(), [0.1, NAN]),
+        InvalidParameterError,
+        "rates must be finite",
+    ),
+    ("rates empty", lambda: optnav.evaluate_rates(P(), []), InvalidParameterError, "rates"),
+    ("rates 2-D", lambda: optnav.evaluate_rates(P(), [[0.1, 0.2]]), InvalidParameterError, "rates"),
+    ("rates strings", lambda: optnav.evaluate_rates(P(), ["fast"]), InvalidParameterError, "rates"),
+]
+
+
+@pytest.mark.parametrize("call, exc, match", [pytest.param(*r[1:], id=r[0]) for r in EVAL_ROWS])
+def test_bad_values_raise_typed_errors(call, exc, match):
+    assert_typed_error(call, exc, match)

@@ -6,10 +6,18 @@ import math
 
 import numpy as np
 import pytest
+from typed_errors import INF, NAN, Row, assert_typed_error
 
 import optnav
 from optnav.errors import InvalidParameterError, ProblemTooLargeError
 from optnav.io import load_problem
+
+P = optnav.paper_problem
+
+
+def _increasing(d: np.ndarray) -> np.ndarray:
+    return np.minimum(1.0, d / 1000.0)
+
 
 BASE = dict(d0=50.0, T=50.0, N=50, D1=10.0, D2=110.0, h=0.3, eps=0.95)
 
@@ -180,3 +188,117 @@ def _to_toml(data: dict) -> str:
             lines.append(f"[{k}]")
             lines.extend(f"{kk} = {fmt(vv)}" for kk, vv in v.items())
     return "\n".join(lines) + "\n"
+
+
+# -- bad input: a typed error naming the parameter ----------------------------------------
+PROBLEM_ROWS: list[Row] = [
+    ("d0 nan", lambda: P(d0=NAN), InvalidParameterError, "d0 must be finite"),
+    ("d0 inf", lambda: P(d0=INF), InvalidParameterError, "d0 must be finite"),
+    ("d0 string", lambda: P(d0="50"), InvalidParameterError, "d0 must be a real number"),
+    ("d0 < D1", lambda: P(d0=5.0), InvalidParameterError, "d0 must be >= D1"),
+    ("T zero", lambda: P(T=0.0), InvalidParameterError, "T must be > 0"),
+    ("T negative", lambda: P(T=-50.0), InvalidParameterError, "T must be > 0"),
+    ("T nan", lambda: P(T=NAN), InvalidParameterError, "T must be finite"),
+    ("D1 zero", lambda: P(D1=0.0), InvalidParameterError, "D1 must be > 0"),
+    ("D1 negative", lambda: P(D1=-1.0), InvalidParameterError, "D1 must be > 0"),
+    ("D1 >= D2", lambda: P(D1=110.0, d0=120.0), InvalidParameterError, "D1 must be < D2"),
+    ("D1 > D2", lambda: P(D1=200.0, d0=250.0), InvalidParameterError, "D1 must be < D2"),
+    ("D2 inf", lambda: P(D2=INF), InvalidParameterError, "D2 must be finite"),
+    ("h zero", lambda: P(h=0.0), InvalidParameterError, "h must be > 0"),
+    ("h negative", lambda: P(h=-0.3), InvalidParameterError, "h must be > 0"),
+    ("h*T overflow", lambda: P(h=1e300, T=1e300), InvalidParameterError, "h must keep"),
+    ("eps zero", lambda: P(eps=0.0), InvalidParameterError, "eps must be > 0"),
+    ("eps negative", lambda: P(eps=-1.0), InvalidParameterError, "eps must be > 0"),
+    ("eps nan", lambda: P(eps=NAN), InvalidParameterError, "eps must be finite"),
+    ("N zero", lambda: P(N=0), InvalidParameterError, "N must be >= 1"),
+    ("N negative", lambda: P(N=-5), InvalidParameterError, "N must be >= 1"),
+    ("N float", lambda: P(N=50.0), InvalidParameterError, "N must be an integer"),
+    ("N bool", lambda: P(N=True), InvalidParameterError, "N must be an integer"),
+    ("N absurd", lambda: P(N=10**12), ProblemTooLargeError, "1e+12 sampling intervals N"),
+    (
+        "unknown field",
+        lambda: P(colour="red"),
+        InvalidParameterError,
+        "colour is not a DistanceProblem field",
+    ),
+    ("replace unknown", lambda: P().replace(colour="red"), InvalidParameterError, "colour"),
+    (
+        "reception not a model",
+        lambda: P(reception=lambda d: 1 / d),
+        InvalidParameterError,
+        "reception must be",
+    ),
+    ("risk not a model", lambda: P(risk=3.0), InvalidParameterError, "risk must be a RiskModel"),
+    (
+        "reception increasing",
+        lambda: P(reception=optnav.CallableReception(_increasing)),
+        InvalidParameterError,
+        "reception must be non-increasing",
+    ),
+    (
+        "reception above 1",
+        lambda: P(reception=optnav.CallableReception(lambda d: 2.0 + 0 * d)),
+        InvalidParameterError,
+        "reception must be a probability in [0, 1]",
+    ),
+    (
+        "reception negative",
+        lambda: P(reception=optnav.CallableReception(lambda d: -1.0 / d)),
+        InvalidParameterError,
+        "reception must be a probability",
+    ),
+    (
+        "reception nan",
+        lambda: P(reception=optnav.CallableReception(lambda d: np.nan * d)),
+        InvalidParameterError,
+        "reception must be finite",
+    ),
+    (
+        "reception raises",
+        lambda: P(reception=optnav.CallableReception(lambda d: 1 / 0)),
+        InvalidParameterError,
+        "reception raised ZeroDivisionError",
+    ),
+    (
+        "reception wrong shape",
+        lambda: P(reception=optnav.CallableReception(lambda d: np.ones(3))),
+        InvalidParameterError,
+        "reception",
+    ),
+    (
+        "risk increasing",
+        lambda: P(risk=optnav.CallableRisk(lambda d: d)),
+        InvalidParameterError,
+        "risk must be non-increasing",
+    ),
+    (
+        "risk negative",
+        lambda: P(risk=optnav.CallableRisk(lambda d: -1.0 / d)),
+        InvalidParameterError,
+        "risk must be >= 0",
+    ),
+    (
+        "from_dict not a table",
+        lambda: optnav.DistanceProblem.from_dict([1, 2]),
+        InvalidParameterError,
+        "problem",
+    ),
+    (
+        "from_dict unknown key",
+        lambda: optnav.DistanceProblem.from_dict({**P().to_dict(), "colour": 1}),
+        InvalidParameterError,
+        "colour is not a DistanceProblem field",
+    ),
+    (
+        "from_dict missing key",
+        lambda: optnav.DistanceProblem.from_dict({"d0": 50.0}),
+        InvalidParameterError,
+        "required",
+    ),
+]
+
+
+
+@pytest.mark.parametrize("call, exc, match", [pytest.param(*r[1:], id=r[0]) for r in PROBLEM_ROWS])
+def test_bad_values_raise_typed_errors(call, exc, match):
+    assert_typed_error(call, exc, match)

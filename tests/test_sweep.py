@@ -4,12 +4,15 @@ from __future__ import annotations
 
 import importlib.util
 import math
+from typing import Any
 
 import pandas as pd
 import pytest
+from typed_errors import NAN, Row, assert_typed_error
 
 import optnav
 from optnav.cli import main as cli_main
+from optnav.errors import InvalidParameterError as _IPE
 from optnav.studies import sweeps as sweep_mod
 from optnav.studies.sweeps import grid_tasks, run_tasks, scenario_tasks, sweep, write_table
 
@@ -133,3 +136,32 @@ def test_cli_sweep_grid(tmp_path, capsys) -> None:
 def test_grid_tasks_are_deterministic_keys() -> None:
     tasks = grid_tasks(optnav.paper_problem(), (1, 2), (1,), (0.9, 1.0))
     assert len({t.key for t in tasks}) == 4
+
+
+def _sweep(**kw: Any) -> Any:
+    return optnav.sweep(progress=False, scheduler="serial", **kw)
+
+
+SWEEP_ROWS: list[Row] = [
+    ("sweep kind unknown", lambda: _sweep(kind="magic"), _IPE, "kind"),
+    (
+        "sweep scenario 9",
+        lambda: _sweep(kind="scenario", scenarios=(9,), seeds=1),
+        _IPE,
+        "scenario",
+    ),
+    ("sweep seeds negative", lambda: _sweep(kind="scenario", seeds=-1), _IPE, ""),
+    (
+        "sweep batch zero",
+        lambda: _sweep(kind="scenario", seeds=1, batch_size=0),
+        _IPE,
+        "batch",
+    ),
+    ("sweep eps nan", lambda: _sweep(kind="grid", eps_values=(NAN,)), _IPE, "eps"),
+    ("sweep n_e zero", lambda: _sweep(kind="grid", n_e_values=(0,)), _IPE, "n_e"),
+]
+
+
+@pytest.mark.parametrize("call, exc, match", [pytest.param(*r[1:], id=r[0]) for r in SWEEP_ROWS])
+def test_bad_sweep_values_raise_typed_errors(call, exc, match):
+    assert_typed_error(call, exc, match)

@@ -4,13 +4,17 @@ from __future__ import annotations
 
 import json
 import math
+import os
 
 import numpy as np
 import pandas as pd
 import pytest
+from typed_errors import NAN, Row, assert_typed_error
 
 import optnav
 from optnav.cli import main
+from optnav.errors import InvalidParameterError as _IPE
+from optnav.errors import ProblemTooLargeError
 from optnav.report import offset_position
 from optnav.simulation.closed_loop import COLUMNS
 from optnav.solvers import Method
@@ -305,3 +309,67 @@ def test_noise_realisation_does_not_depend_on_dt():
     c = optnav.simulate(optnav.scenario(2, K=2, dt=0.01), seed=6).to_frame()
     assert np.max(np.abs(a["d"] - b["d"])) < 0.1
     assert np.max(np.abs(a["d"] - c["d"])) > 1.0
+
+
+# -- bad input --------------------------------------------------------------------------------
+SIMULATION_ROWS: list[Row] = [
+    ("scenario 0", lambda: optnav.scenario(0), _IPE, "scenario"),
+    ("scenario 4", lambda: optnav.scenario(4), _IPE, "scenario"),
+    ("scenario float", lambda: optnav.scenario(1.5), _IPE, "scenario"),
+    ("scenario unknown override", lambda: optnav.scenario(1, colour=1), _IPE, "colour"),
+    ("scenario dt zero", lambda: optnav.scenario(1, dt=0.0), _IPE, "dt"),
+    ("scenario dt nan", lambda: optnav.scenario(1, dt=NAN), _IPE, "dt"),
+    ("scenario K zero", lambda: optnav.scenario(1, K=0), _IPE, "K"),
+    ("scenario K float", lambda: optnav.scenario(1, K=2.5), _IPE, "K"),
+    ("scenario N zero", lambda: optnav.scenario(1, N=0), _IPE, "N"),
+    ("scenario D1 >= D2", lambda: optnav.scenario(1, D1=200.0), _IPE, "D1"),
+    ("simulate not a config", lambda: optnav.simulate({"k": 1}), _IPE, "config"),
+    (
+        "simulate seed negative",
+        lambda: optnav.simulate(optnav.scenario(1), seed=-1),
+        _IPE,
+        "seed",
+    ),
+    (
+        "simulate seed float",
+        lambda: optnav.simulate(optnav.scenario(1), seed=1.5),
+        _IPE,
+        "seed",
+    ),
+    (
+        "simulate planner unknown",
+        lambda: optnav.simulate(optnav.scenario(1, K=1), planner="magic"),
+        _IPE,
+        "planner",
+    ),
+    ("FixedEps nan", lambda: optnav.FixedEps(NAN), _IPE, "eps"),
+    ("FixedEps zero", lambda: optnav.FixedEps(0.0), _IPE, "eps"),
+    ("FractionEps > 1", lambda: optnav.FractionEps(1.5), _IPE, "fraction"),
+    ("MissionBudget negative", lambda: optnav.MissionBudget(-1.0), _IPE, "total"),
+    (
+        "scenario absurd steps",
+        lambda: optnav.simulate(optnav.scenario(1, dt=1e-12), seed=0),
+        ProblemTooLargeError,
+        "",
+    ),
+]
+
+
+@pytest.mark.parametrize("call, exc, match", [pytest.param(*r[1:], id=r[0]) for r in SIMULATION_ROWS])
+def test_bad_simulation_values_raise_typed_errors(call, exc, match):
+    assert_typed_error(call, exc, match)
+
+
+def _fail_rename(monkeypatch):
+    def boom(src, dst):
+        raise OSError("simulated crash during rename")
+
+    monkeypatch.setattr(optnav.io.os, "replace", boom)
+
+
+def test_simulation_csv_is_atomic(tmp_path, monkeypatch):
+    result = optnav.simulate(optnav.scenario(1, K=1), seed=0)
+    _fail_rename(monkeypatch)
+    with pytest.raises(OSError, match="simulated crash"):
+        result.to_csv(tmp_path / "timeseries.csv")
+    assert os.listdir(tmp_path) == []

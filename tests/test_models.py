@@ -1,0 +1,100 @@
+"""Model constructors and ``model_from_dict``: bad input raises a typed error naming the parameter."""
+
+from __future__ import annotations
+
+import pytest
+from typed_errors import INF, NAN, Row, assert_typed_error
+
+import optnav
+from optnav.errors import InvalidParameterError
+
+MODEL_ROWS: list[Row] = [
+    (
+        "reciprocal offset negative",
+        lambda: optnav.ReciprocalReception(-1.0),
+        InvalidParameterError,
+        "reception.offset",
+    ),
+    (
+        "reciprocal offset nan",
+        lambda: optnav.ReciprocalReception(NAN),
+        InvalidParameterError,
+        "reception.offset",
+    ),
+    (
+        "reciprocal offset string",
+        lambda: optnav.ReciprocalReception("a"),
+        InvalidParameterError,
+        "reception.offset",
+    ),
+    (
+        "exponential p0 > 1",
+        lambda: optnav.ExponentialReception(p0=2.0),
+        InvalidParameterError,
+        "reception.p0",
+    ),
+    (
+        "exponential length 0",
+        lambda: optnav.ExponentialReception(length=0.0),
+        InvalidParameterError,
+        "reception.length",
+    ),
+    ("risk scale 0", lambda: optnav.ReciprocalRisk(0.0), InvalidParameterError, "risk.scale"),
+    ("risk scale inf", lambda: optnav.ReciprocalRisk(INF), InvalidParameterError, "risk.scale"),
+    ("callable not callable", lambda: optnav.CallableReception(3), InvalidParameterError, "must be callable"),
+    (
+        "model_from_dict not a table",
+        lambda: optnav.model_from_dict("reception", [1]),
+        InvalidParameterError,
+        "table",
+    ),
+    (
+        "model_from_dict no kind",
+        lambda: optnav.model_from_dict("reception", {}),
+        InvalidParameterError,
+        "reception.kind",
+    ),
+    (
+        "model_from_dict unknown kind",
+        lambda: optnav.model_from_dict("reception", {"kind": "laser"}),
+        InvalidParameterError,
+        "reception.kind must be one of",
+    ),
+    (
+        "model_from_dict kind not a string",
+        lambda: optnav.model_from_dict("reception", {"kind": ["a"]}),
+        InvalidParameterError,
+        "reception.kind must be a string",
+    ),
+    (
+        "model_from_dict unknown key",
+        lambda: optnav.model_from_dict("reception", {"kind": "reciprocal", "colour": 1}),
+        InvalidParameterError,
+        "unknown or missing keys",
+    ),
+    (
+        "acoustic frequency nan",
+        lambda: optnav.AcousticReception(frequency_khz=NAN),
+        InvalidParameterError,
+        "reception.frequency_khz",
+    ),
+    (
+        "acoustic shipping > 1",
+        lambda: optnav.AcousticReception(shipping=2.0),
+        InvalidParameterError,
+        "reception.shipping",
+    ),
+    (
+        "table increasing beyond [0,1]",
+        lambda: optnav.TableReception([1, 2], [0.5, 1.5]),
+        InvalidParameterError,
+        "reception.value",
+    ),
+    ("table one range", lambda: optnav.TableRisk([5, 5], [0.1, 0.2]), InvalidParameterError, "risk.distance"),
+]
+
+
+
+@pytest.mark.parametrize("call, exc, match", [pytest.param(*r[1:], id=r[0]) for r in MODEL_ROWS])
+def test_bad_values_raise_typed_errors(call, exc, match):
+    assert_typed_error(call, exc, match)
