@@ -182,6 +182,9 @@ def _listed_names(mod) -> list[str]:
     return names
 
 
+_IMPORT_FAILURES: list[str] = []
+
+
 def _build_api_index() -> dict[str, dict]:
     """module -> {"submodules", "entries"}; an entry is a dict(name, kind, target, own).
 
@@ -195,7 +198,7 @@ def _build_api_index() -> dict[str, dict]:
         try:
             modules[name] = importlib.import_module(name)
         except Exception as exc:  # noqa: BLE001 - reported by the coverage check
-            print(f"optnav docs: cannot import {name}: {exc!r}", file=sys.stderr)
+            _IMPORT_FAILURES.append(f"{name} (import failed: {exc!r})")
     listed = {name: _listed_names(mod) for name, mod in modules.items()}
     docs = {name: _attr_docs(name) for name in modules}
 
@@ -220,7 +223,7 @@ def _build_api_index() -> dict[str, dict]:
             try:
                 obj = getattr(mod, name)
             except AttributeError:
-                print(f"optnav docs: {modname}.__all__ names {name!r}, which is missing", file=sys.stderr)
+                _IMPORT_FAILURES.append(f"{modname}.{name} (in __all__ but not defined)")
                 continue
             kind = _kind(obj)
             if kind == "module":
@@ -311,7 +314,7 @@ def _check_api_coverage(app, exception) -> None:
 
     found = set(app.env.domaindata["py"]["objects"]) | set(app.env.domaindata["py"]["modules"])
     missing = [f"optnav.{n}" for n in optnav.__all__ if f"optnav.{n}" not in found]
-    missing += [m for m in API_INDEX if m not in found]
+    missing += [m for m in API_INDEX if m not in found] + _IMPORT_FAILURES
     if missing:
         raise ExtensionError("API reference misses: " + ", ".join(missing))
 
