@@ -121,7 +121,6 @@ autosummary_ignore_module_all = False
 
 autodoc_typehints = "none"  # numpydoc's Parameters sections carry the types
 autodoc_member_order = "bysource"
-autodoc_default_options = {"show-inheritance": True}
 
 numpydoc_show_class_members = False
 numpydoc_class_members_toctree = False
@@ -303,7 +302,12 @@ shutil.rmtree(_API_DIR, ignore_errors=True)
 autosummary_context = {"optnav_api": API_INDEX,
                        "optnav_values": {f"{m}.{e['name']}": _data_value(f"{m}.{e['name']}")
                                          for m, v in API_INDEX.items() for e in v["entries"]
-                                         if e["kind"] == "data"}}
+                                         if e["kind"] == "data"},
+                       # classes whose bases say something (not just ``object``): "Bases:" shown
+                       "optnav_bases": sorted({f"{m}.{e['name']}" for m, v in API_INDEX.items()
+                                               for e in v["entries"] if e["kind"] == "class"
+                                               and getattr(importlib.import_module(m), e["name"]
+                                                           ).__bases__ != (object,)})}
 
 
 def _check_api_coverage(app, exception) -> None:
@@ -412,13 +416,7 @@ html_show_sourcelink = True
 html_last_updated_fmt = None
 
 
-def _drop_object_base(app, name, obj, options, bases) -> None:
-    """``Bases: object`` says nothing."""
-    bases[:] = [b for b in bases if b is not object]
-
-
 def setup(app):
-    app.connect("autodoc-process-bases", _drop_object_base)
     app.connect("build-finished", _check_api_coverage)
     app.connect("autodoc-process-docstring", _plain_text_formulas, priority=400)  # before numpydoc
     return {"parallel_read_safe": True}
