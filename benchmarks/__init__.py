@@ -32,7 +32,9 @@ __all__ = [
 ]
 
 #: Sub-benchmarks the harness runs, in order (module names inside this package).
-BENCHMARKS: tuple[str, ...] = ("discrete", "continuous", "simulation", "convergence", "fuzz", "sweep")
+BENCHMARKS: tuple[str, ...] = (
+    "discrete", "continuous", "simulation", "convergence", "fuzz", "sweep", "import_time",
+)
 
 #: Default results folder (inside the repository's benchmarks/ folder).
 DEFAULT_OUT = Path(__file__).resolve().parent / "results"
