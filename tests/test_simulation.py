@@ -303,10 +303,11 @@ def test_unknown_planner_lists_the_registered_methods():
 
 
 def test_noise_realisation_does_not_depend_on_dt():
-    # zero-order-hold noise (noise_period = 1 s): the same disturbance at any integrator step
-    a = optnav.simulate(optnav.scenario(2, K=2, dt=0.01), seed=5).to_frame()
-    b = optnav.simulate(optnav.scenario(2, K=2, dt=0.02), seed=5).to_frame()
-    c = optnav.simulate(optnav.scenario(2, K=2, dt=0.01), seed=6).to_frame()
+    # zero-order-hold noise (noise_period = 1 s), open loop: the same disturbance at any step
+    kw = {"K": 2, "noise_period": 1.0, "closed_loop": None}
+    a = optnav.simulate(optnav.scenario(2, dt=0.01, **kw), seed=5).to_frame()
+    b = optnav.simulate(optnav.scenario(2, dt=0.02, **kw), seed=5).to_frame()
+    c = optnav.simulate(optnav.scenario(2, dt=0.01, **kw), seed=6).to_frame()
     assert np.max(np.abs(a["d"] - b["d"])) < 0.1
     assert np.max(np.abs(a["d"] - c["d"])) > 1.0
 

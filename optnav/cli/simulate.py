@@ -88,7 +88,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg,
         dest="noise_period",
         type=float,
         default=None,
-        help="sample-and-hold period of the white noise, s (default 1; see docs/simulation.md)",
+        help="hold each white-noise sample this many seconds (default: drawn every step; see docs/simulation.md)",
     )
     p.add_argument(
         "--distance-feedback",

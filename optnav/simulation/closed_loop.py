@@ -48,6 +48,7 @@ from optnav.navigation.tracking import SpeedTracker, horizon_reference
 from optnav.plan import Plan
 from optnav.problem import DistanceProblem
 from optnav.simulation.budget import risk_range
+from optnav.simulation.inloop import ClosedLoop
 from optnav.simulation.scenarios import ScenarioConfig
 from optnav.solvers import METHODS, solve
 
@@ -223,10 +224,10 @@ class _Noise:
     @classmethod
     def draw(cls, cfg: ScenarioConfig, seed: int, n_steps: int) -> _Noise:
         """Draw every random number of a run from ``seed`` (two independent streams)."""
-        noise_seq, msg_seq = np.random.SeedSequence(int(seed)).spawn(2)
+        noise_seq, msg_seq = np.random.SeedSequence(int(seed)).spawn(2)  # (estimation: child 2)
         noise_rng = np.random.default_rng(noise_seq)
         msg_rng = np.random.default_rng(msg_seq)
-        hold = round(cfg.noise_period / cfg.dt)
+        hold = max(1, round(cfg.noise_hold / cfg.dt))
         n_hold = n_steps // hold + 2
         wa = _noise(noise_rng, cfg.auv_noise_var, n_hold, hold, n_steps)
         wu = _noise(noise_rng, cfg.usv_noise_var, n_hold, hold, n_steps)
@@ -279,7 +280,9 @@ class _Vehicles:
     ``xa, ya, za, tha``: the AUV; ``ths``: the heading of both USVs (the NL2 USV and the NL1
     baseline steer with the same law, from the same start, under the same heading noise);
     ``xb, yb``: the baseline USV; ``xs, ys``: the NL2 USV; ``vs_act``: its actuated speed and
-    ``u_target`` the tracking layer's latest command.
+    ``u_target`` the tracking layer's latest command; ``ths2``: the NL2 USV's own heading once
+    the closed loop's LOS guidance steers it (NaN until then), ``w_r`` the observer's estimate
+    of the range-rate disturbance (m/s).
     """
 
     xa: float
@@ -293,6 +296,8 @@ class _Vehicles:
     ys: float
     vs_act: float
     u_target: float
+    ths2: float = math.nan
+    w_r: float = 0.0
 
 
 class _Run:
@@ -341,6 +346,7 @@ class _Run:
         self.plan_seconds = 0.0
         self.sat_steps = 0
         self.window_steps = 0
+        self.loop = ClosedLoop(self, seed) if cfg.closed_loop is not None else None
 
     # -- planning ---------------------------------------------------------------------------------
     def _solve(self, problem: DistanceProblem) -> tuple[Plan, float, str]:
@@ -371,8 +377,8 @@ class _Run:
         tp = time.perf_counter()
         info: dict[str, Any] = {"window": k, "t_start": i * dt, "d0": d, "rho": rho, "side": int(side)}
         local = np.arange(W + 1) * dt
-        if d < cfg.D1:
-            # noise pushed d below D1: no plan can start there; retreat at full rate
+        if d < (cfg.D1 if self.loop is None else self.loop.d_safe):
+            # noise pushed d below D1 (closed loop: below D_safe): no plan starts there; retreat at +h
             D_arr = d + cfg.h * local
             note = f"measured d={d:.3f} < D1: retreat at +h"
             nan = math.nan
@@ -386,13 +392,18 @@ class _Run:
                     V_max=self.V_hi, V_min=self.V_lo, v=self.v, rho=rho, side=int(side),
                     margin=cfg.rate_margin,
                 )
+            D1p = cfg.D1 if self.loop is None else self.loop.d_safe
             base = DistanceProblem(
-                d0=d, T=cfg.T, N=cfg.N, D1=cfg.D1, D2=cfg.D2, h=cfg.h, eps=1.0,
+                d0=max(d, D1p), T=cfg.T, N=cfg.N, D1=D1p, D2=cfg.D2, h=cfg.h, eps=1.0,
                 reception=cfg.reception, risk=cfg.risk, rate_bound=rb,
             )
             r_min, r_max = risk_range(base)
             eps = float(cfg.eps_policy.choose(k, cfg.K, r_min, r_max, self.spent))
-            plan, eps_used, note = self._solve(base.replace(eps=eps))
+            reserve = 0.0 if self.loop is None else self.loop.replanner.reserve(cfg.T, d)
+            eps_plan = max(eps - reserve, r_min * (1 + 1e-9))
+            plan, eps_used, note = self._solve(base.replace(eps=eps_plan))
+            eps_used = max(eps, eps_used)
+            info["eps_planned"] = eps_plan
             plan.verify()
             D_arr = np.interp(local, plan.knot_times, plan.knot_values)
             info.update(
@@ -549,6 +560,9 @@ class _Run:
             (NL2's command, m/s), ``sat`` (bool: command outside the speed range); ``d_next``
             (m, distance after each step) inside a window.
         """
+        if planned and self.loop is not None:
+            assert win is not None
+            return self.loop.drive(a, b, ol, win)
         st, dt, n, v, zs, c0, s0 = self.state, self.dt, self.n_steps, self.v, self.zs, self.c0, self.s0
         V_lo, V_hi, kfb, tracker = self.V_lo, self.V_hi, self.cfg.distance_feedback, self.tracker
         a_step, tau_steps, i_t0 = self.a_step, self.tau_steps, self.i_t0
@@ -619,7 +633,8 @@ class _Run:
             e_seg = np.full(m, win.e[-1])
         tr = self.traces
         tr["theta_auv"][a : a + m] = ol["tha"][:m]
-        tr["theta_usv"][a : a + m] = ol["ths"][:m]
+        ths = us.get("ths", ol["ths"])
+        tr["theta_usv"][a : a + m] = ths[:m]
         tr["d"][a : a + m] = us["d"]
         tr["d_nl1"][a : a + m] = ol["db"][:m]
         tr["D_plan"][a : a + m] = D_seg
@@ -630,7 +645,7 @@ class _Run:
         rows = slice(r0, r0 + len(range(off, m, re)))
         rec = self.rec
         for col, key in (
-            ("x_auv", "xa"), ("y_auv", "ya"), ("z_auv", "za"), ("theta_auv", "tha"), ("theta_usv", "ths"),
+            ("x_auv", "xa"), ("y_auv", "ya"), ("z_auv", "za"), ("theta_auv", "tha"),
             ("x_usv_nl1", "xb"), ("y_usv_nl1", "yb"), ("theta_usv_nl1", "ths"), ("v_usv_nl1", "vb"),
             ("d_nl1", "db"),
         ):
@@ -639,6 +654,7 @@ class _Run:
             ("x_usv", "xs"), ("y_usv", "ys"), ("v_usv", "v_usv"), ("v_cmd", "v_cmd"), ("d", "d"),
         ):
             rec[col][rows] = us[key][sl]
+        rec["theta_usv"][rows] = ths[sl]
         rec["saturated"][rows] = np.asarray(us["sat"][sl], dtype=float)
         rec["D_plan"][rows] = D_seg[sl]
         rec["e"][rows] = e_seg[sl]

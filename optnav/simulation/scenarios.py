@@ -11,6 +11,7 @@ whose model (3) has no fourth state, the fourth component is applied to its spee
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Any
 
 from optnav._validate import real, real_vector
@@ -19,6 +20,7 @@ from optnav.models import ReceptionModel, ReciprocalReception, ReciprocalRisk, R
 from optnav.navigation.kinematics import AUV, USV
 from optnav.navigation.tracking import TrackingConfig
 from optnav.simulation.budget import DEFAULT_POLICY, EpsPolicy, policy_from_spec
+from optnav.simulation.feedback import ClosedLoopConfig
 
 #: Largest number of fixed integration steps a scenario may ask for (memory for the traces).
 MAX_STEPS = 2 * 10**7
@@ -72,8 +74,11 @@ class ScenarioConfig:
         Variance of the extra speed noise ``M(t)`` (Scenario III: 1e-4).
     wave_amplitude, wave_frequency, wave_phase : float
         Sea-wave sinusoid added to ``v_s``: m/s, rad/s, rad (Scenario III: 0.2, 0.07, 0).
-    noise_period : float
-        Sample-and-hold period of the white noise, seconds (1 s, the sampling interval delta).
+    noise_period : float or None
+        ``None`` (default): the white noise is drawn afresh at every integrator step (the
+        reading that reproduces the paper's figures and claims, docs/simulation.md section 5);
+        a number: each sample is held that many seconds (e.g. 1 s, the sampling interval
+        delta; the default before issue 11).
     dt : float
         Integrator step, seconds (0.01).
     record_dt : float
@@ -91,6 +96,10 @@ class ScenarioConfig:
     distance_feedback : float
         Gain ``k`` (1/s) of an optional correction ``e + k (D - d)`` of NL2's rate (0 = the
         paper's open-loop NL2 within a window).
+    closed_loop : ClosedLoopConfig or None
+        Replanning, LOS guidance, barrier filter, estimation within each window
+        (:mod:`optnav.simulation.feedback`); ``None`` = the paper's open-loop NL2 (the default
+        of Scenario I; Scenarios II and III default to ``ClosedLoopConfig()``).
     """
 
     name: str = "Scenario I"
@@ -119,7 +128,7 @@ class ScenarioConfig:
     wave_amplitude: float = 0.0
     wave_frequency: float = 0.07
     wave_phase: float = 0.0
-    noise_period: float = 1.0
+    noise_period: float | None = None
     dt: float = 0.01
     record_dt: float = 0.1
     boundary_layer: float = 0.0
@@ -128,12 +137,15 @@ class ScenarioConfig:
     rate_margin: float = 0.0
     tracking: TrackingConfig | None = None
     distance_feedback: float = 0.0
+    closed_loop: ClosedLoopConfig | None = None
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
         for name in ("theta0_deg", "auv_heading_deg", "usv_heading_deg", "wave_phase", "wave_frequency"):
             set_(self, name, real(name, getattr(self, name)))
-        for name in ("T", "D1", "D2", "h", "p", "auv_speed", "noise_period", "dt", "record_dt"):
+        if self.noise_period is not None:
+            set_(self, "noise_period", real("noise_period", self.noise_period, lo=0.0, lo_open=True))
+        for name in ("T", "D1", "D2", "h", "p", "auv_speed", "dt", "record_dt"):
             set_(self, name, real(name, getattr(self, name), lo=0.0, lo_open=True))
         for name in (
             "t0",
@@ -173,6 +185,15 @@ class ScenarioConfig:
                 "depth -z must lie in [Z_min, Z_max] (Assumption 1, eq. 16)",
             )
         set_(self, "eps_policy", policy_from_spec(self.eps_policy))
+        if self.closed_loop is not None and not isinstance(self.closed_loop, ClosedLoopConfig):
+            raise InvalidParameterError("closed_loop", self.closed_loop, "must be a ClosedLoopConfig or None")
+        if self.closed_loop is not None and self.closed_loop.replan_period is not None:
+            steps = self.closed_loop.replan_period / (self.T / self.N)
+            if abs(steps - round(steps)) > 1e-6 or round(steps) < 1:
+                raise InvalidParameterError(
+                    "closed_loop.replan_period", self.closed_loop.replan_period,
+                    "must be a multiple of the sampling interval T/N", context=f"T/N={self.T / self.N!r}",
+                )
         if self.tracking is not None and not isinstance(self.tracking, TrackingConfig):
             raise InvalidParameterError("tracking", self.tracking, "must be a TrackingConfig or None")
         n_steps = self.duration / self.dt
@@ -186,7 +207,10 @@ class ScenarioConfig:
             raise InvalidParameterError(
                 "record_dt", self.record_dt, "must be a multiple of dt", context=f"dt={self.dt!r}"
             )
-        for name, period in (("T", self.T), ("t0", self.t0), ("noise_period", self.noise_period)) + (
+        periods = (("T", self.T), ("t0", self.t0)) + (
+            (("noise_period", self.noise_period),) if self.noise_period is not None else ()
+        )
+        for name, period in periods + (
             (("tracking.tau", self.tracking.tau),) if self.tracking is not None else ()
         ):
             steps = period / self.dt
@@ -209,6 +233,19 @@ class ScenarioConfig:
     def noisy(self) -> bool:
         """Whether any random disturbance is present."""
         return any(self.auv_noise_var) or any(self.usv_noise_var) or self.usv_speed_noise_var > 0
+
+    @property
+    def noise_hold(self) -> float:
+        """Seconds one noise sample is held: ``noise_period``, or ``dt`` when drawn every step."""
+        return self.dt if self.noise_period is None else self.noise_period
+
+    @property
+    def usv_ahead(self) -> bool:
+        """Whether the USV starts ahead of the AUV along ``theta0``."""
+        th = math.radians(self.theta0_deg)
+        rx = self.usv_position[0] - self.auv_position[0]
+        ry = self.usv_position[1] - self.auv_position[1]
+        return rx * math.cos(th) + ry * math.sin(th) >= 0.0
 
     def replace(self, **changes: Any) -> ScenarioConfig:
         """A validated copy with some fields changed."""
@@ -235,6 +272,7 @@ _SCENARIOS: dict[int, dict[str, Any]] = {
         "name": "Scenario II",
         "auv_noise_var": (1.5, 1.5, 0.001, 0.009),
         "usv_noise_var": (2.5, 2.5, 0.001, 0.1),
+        "closed_loop": ClosedLoopConfig(),
     },
     3: {
         "name": "Scenario III",
@@ -243,6 +281,7 @@ _SCENARIOS: dict[int, dict[str, Any]] = {
         "usv_speed_noise_var": 0.0001,
         "wave_amplitude": 0.2,
         "wave_frequency": 0.07,
+        "closed_loop": ClosedLoopConfig(),
     },
 }
 
@@ -254,7 +293,8 @@ def scenario(k: int, **overrides: Any) -> ScenarioConfig:
     ----------
     k : {1, 2, 3}
         I: noise-free; II: white noise on both motion models; III: noise plus speed noise and
-        a sea-wave sinusoid on the USV speed.
+        a sea-wave sinusoid on the USV speed. II and III run the closed loop
+        (``closed_loop=ClosedLoopConfig()``); ``closed_loop=None`` gives the paper's open loop.
     **overrides
         Fields of :class:`ScenarioConfig`, e.g. ``dt=0.05``, ``K=2``, ``eps_policy="fixed:0.95"``.
 
