@@ -743,9 +743,49 @@ class _Run:
                 )
             ),
         }
+        stats.update(self._closed_loop_stats(rate))
         if self.tracker is not None:
             stats["tracking_qp"] = self.tracker.stats()
         return stats
+
+    def _closed_loop_stats(self, rate: FloatArray) -> dict[str, Any]:
+        """Safety, budget and closed-loop numbers of the run (scalars, for sweeps and the report).
+
+        ``risk_ratio_max``: the largest ``risk_realised / eps_used`` over the planned windows
+        (retreat windows have no budget); ``windows_over_eps``: how many exceed 1;
+        ``below_D1``: whether ``min_distance < D1``; ``max_abs_rate_1s``: ``max |dd/dt|`` with
+        the rate taken over the sampling interval ``T/N`` (m/s); ``rho_max``: the largest
+        cross-track offset (horizontal and depth) after ``t0``, m; ``nl2_ahead``: NL1+NL2
+        expects more messages than NL1 alone.
+        """
+        cfg, dt, rec = self.cfg, self.dt, self.rec
+        ratios = [
+            w["risk_realised"] / w["eps_used"] for w in self.windows
+            if math.isfinite(w.get("eps_used", math.nan)) and w["eps_used"] > 0
+        ]
+        lo, hi = self.i_t0, self.i_t0 + cfg.K * self.win_steps
+        d_s = self.traces["d"][lo : hi + 1 : self.delta_steps]
+        after = rec["t"] >= cfg.t0
+        rx = rec["x_usv"][after] - rec["x_auv"][after]
+        ry = rec["y_usv"][after] - rec["y_auv"][after]
+        rz = self.zs - rec["z_auv"][after]
+        cross = -rx * self.s0 + ry * self.c0
+        loop = self.loop
+        rate_1s = float(np.max(np.abs(np.diff(d_s)))) / (self.delta_steps * dt) if d_s.size > 1 else 0.0
+        return {
+            "risk_ratio_max": max(ratios) if ratios else math.nan,
+            "windows_over_eps": int(sum(r > 1.0 for r in ratios)),
+            "below_D1": bool(np.min(self.traces["d"][lo : hi + 1]) < cfg.D1),
+            "max_abs_rate_1s": rate_1s,
+            "rho_max": float(np.max(np.hypot(cross, rz))) if cross.size else math.nan,
+            "d_safe": cfg.D1 if loop is None else loop.d_safe,
+            "replans": int(sum(w.get("replans", 0) for w in self.windows)),
+            "replan_solves": 0 if loop is None else loop.replanner.solves,
+            "replan_seconds": 0.0 if loop is None else loop.replanner.seconds,
+            "barrier_seconds": 0.0 if loop is None else loop.barrier_steps * dt,
+            "estimator_updates": 0 if loop is None or loop.est is None else loop.est.updates,
+            "nl2_ahead": bool(self.rec["expected_received"][-1] > self.rec["expected_received_nl1"][-1]),
+        }
 
     # -- the whole run ----------------------------------------------------------------------------
     def segments(self) -> list[tuple[int, int, int, bool]]:

@@ -84,7 +84,7 @@ class ClosedLoopConfig:
     max_angle: float = 0.5
     safety: bool = True
     barrier_gain: float = 1.0
-    p_fail: float = 1e-6
+    p_fail: float = 1e-4
     margin: float | None = None
     risk_z: float = 3.0
     observer_tau: float | None = None
@@ -126,8 +126,8 @@ def safety_margin(cfg: Any, extra_var: float = 0.0) -> float:
     lo, hi = cfg.usv.speed_range
     ahead = cfg.usv_ahead
     authority = (hi - cfg.auv_speed if ahead else cfg.auv_speed - lo) - cfg.wave_amplitude
-    p = 1e-6 if cl is None else cl.p_fail
-    return tube_margin(sigma2, cfg.noise_hold, authority, p_fail=p, floor=0.25 if sigma2 > 0 else 0.0)
+    p = 1e-4 if cl is None else cl.p_fail
+    return tube_margin(sigma2, cfg.noise_hold, authority, p_fail=p, z=2.0, floor=0.1)
 
 
 class Replanner:
