@@ -90,7 +90,8 @@ def test_label_cap_flag_brackets(capsys):
 def test_every_registered_method_plans(capsys):
     """``--method`` reaches every method of the registry through ``optnav.solve``."""
     for name, entry in optnav.METHODS.items():
-        argv = [PAPER, "--method", name, "--n-e", "2", "--N-e", "2", "--N", "10"]
+        klass = ["--n-e", "2", "--N-e", "2"] if entry.family == "discrete" else []
+        argv = [PAPER, "--method", name, *klass, "--N", "10"]
         code, out, err = _run(capsys, *argv)
         assert code == 0, (name, err)
         data = json.loads(out)
@@ -106,10 +107,28 @@ def test_unknown_method_lists_every_registered_one(capsys):
         assert repr(name) in err
 
 
-def test_option_the_method_does_not_take_is_refused(capsys):
-    code, _, err = _run(capsys, PAPER, "--method", "brute", "--max-labels", "10")
-    assert code == 2
-    assert "max_labels" in err and "is not an option of method 'brute'" in err
+@pytest.mark.parametrize("argv, option", [
+    (["--method", "brute", "--max-labels", "10"], "max_labels"),
+    (["--method", "continuous", "--n-e", "3"], "n_e"),
+    (["--method", "continuous", "--N-e", "3"], "N_e"),
+    (["--method", "exact", "--tol", "1e-3"], "tol"),
+])
+def test_option_the_method_does_not_take_is_refused(capsys, argv, option):
+    code, out, err = _run(capsys, PAPER, *argv)
+    assert code == 2 and out == ""
+    assert option in err and "is not an option of method" in err
+
+
+def test_plan_json_carries_version_and_inputs(capsys):
+    code, out, _ = _run(capsys, PAPER, "--N", "10", "--eps", "0.5", "--n-e", "2", "--N-e", "2",
+                        "--method", "brute")
+    assert code == 2  # infeasible: nothing on stdout
+    code, out, err = _run(capsys, PAPER, "--N", "10", "--method", "brute")
+    assert code == 0, err
+    data = json.loads(out)
+    assert data["optnav_version"] == optnav.__version__ and data["command"] == "plan"
+    assert data["inputs"]["problem"] == PAPER and data["inputs"]["N"] == 10
+    assert data["inputs"]["method"] == "brute"
 
 
 @pytest.mark.parametrize("argv, pattern", [
@@ -206,7 +225,8 @@ CLI_CASES: list[tuple[str, list[str], str]] = [
     ("simulate eps nan", ["simulate", "--out", "{tmp}/out", "--eps-policy", "fixed:nan"], "eps"),
     ("simulate n_e zero", ["simulate", "--out", "{tmp}/out", "--n-e", "0"], "n_e"),
     ("simulate p > 1", ["simulate", "--out", "{tmp}/out", "--p", "2"], "p must be"),
-    ("simulate planner", ["simulate", "--out", "{tmp}/out", "--planner", "magic"], "planner"),
+    ("simulate method", ["simulate", "--out", "{tmp}/out", "--method", "magic"], "--method"),
+    ("reproduce method", ["reproduce", "--out", "{tmp}/out", "--method", "magic"], "--method"),
     ("simulate no out", ["simulate"], "required"),
     ("reproduce dt zero", ["reproduce", "--out", "{tmp}/out", "--dt", "0"], "dt"),
     ("reproduce K zero", ["reproduce", "--out", "{tmp}/out", "--K", "0"], "K"),

@@ -163,6 +163,8 @@ def test_output_files_are_written_through_atomic_write():
             offenders.append(f"{path.name}: {m.group(0)}")
         for m in _OPEN_FOR_WRITE.finditer(text):
             offenders.append(f"{path.name}: {m.group(0)}")
+        if "open(mode" in text and "append-only journal" not in text:
+            offenders.append(f"{path.name}: open(mode")
         for bad in (".write_text(", ".write_bytes(", "np.save(", "np.savetxt("):
             if bad in text:
                 offenders.append(f"{path.name}: {bad}")

@@ -1,4 +1,9 @@
-"""``optnav plan PROBLEM.toml``: plan one window with any registered method, print it as JSON."""
+"""``optnav plan PROBLEM.toml``: plan one window with any registered method, print it as JSON.
+
+The output is always one JSON object on one line (schema in docs/cli.md): the plan's fields,
+``feasible``, and the provenance (``optnav_version``, ``command``, ``inputs``). ``--json`` is
+accepted for compatibility and changes nothing.
+"""
 
 from __future__ import annotations
 
@@ -7,6 +12,7 @@ import json
 import sys
 from typing import Any
 
+from optnav.cli import add_method_argument, provenance
 from optnav.io import load_problem
 from optnav.problem import DistanceProblem
 from optnav.solvers.registry import METHODS
@@ -16,8 +22,9 @@ __all__ = ["FIELD_FLAGS", "add_problem_arguments", "method_options", "problem_fr
 #: Flags that override fields of the problem file (flag name -> field).
 FIELD_FLAGS = {"d0": float, "T": float, "N": int, "D1": float, "D2": float, "h": float, "eps": float}
 
-#: Solver options with a default on the command line: given to a method only if it takes them.
-DEFAULTED_OPTIONS = ("n_e", "N_e", "tol")
+#: Solver options with a default on the command line: given to a method only if it takes them,
+#: and refused by a method that lacks them when given explicitly.
+DEFAULTED_OPTIONS = {"n_e": 5, "N_e": 5, "tol": 1e-6}
 #: Solver options without a default: given when set, and refused by a method that lacks them.
 OPTIONAL_OPTIONS = ("max_candidates", "time_limit", "max_labels")
 
@@ -38,33 +45,36 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg,
     """Add the ``plan`` sub-command to ``sub``."""
     p = sub.add_parser("plan", help="plan one window (any registered method)")
     add_problem_arguments(p)
-    p.add_argument("--method", default="exact",
-                   help=f"one of {' | '.join(METHODS)} (default exact)")
-    p.add_argument("--n-e", dest="n_e", type=int, default=5, help="rate resolution n_e (default 5)")
-    p.add_argument("--N-e", dest="N_e", type=int, default=5, help="number of rate intervals N_e (default 5)")
-    p.add_argument("--tol", type=float, default=1e-6, help="relative gap target (continuous)")
+    add_method_argument(p, default="exact", help=f"one of {' | '.join(METHODS)} (default exact)")
+    p.add_argument("--n-e", dest="n_e", type=int, default=None,
+                   help="rate resolution n_e (discrete; default 5)")
+    p.add_argument("--N-e", dest="N_e", type=int, default=None,
+                   help="number of rate intervals N_e (discrete; default 5)")
+    p.add_argument("--tol", type=float, default=None, help="relative gap target (continuous; default 1e-6)")
     p.add_argument("--max-candidates", type=int, default=None, help="brute's refusal threshold")
     p.add_argument("--time-limit", type=float, default=None,
                    help="seconds before the solver returns a bracketed plan (exact, continuous)")
     p.add_argument("--max-labels", type=int, default=None,
                    help="exact: label cap before it returns a bracketed plan")
-    p.add_argument("--json", action="store_true", help="print one JSON object (the default output)")
+    p.add_argument("--json", action="store_true", help=argparse.SUPPRESS)  # always JSON
     p.set_defaults(func=run)
 
 
 def method_options(args: argparse.Namespace) -> dict[str, Any]:
     """The ``optnav.solve`` options the flags give ``args.method``.
 
-    Flags with a default (``--n-e``, ``--N-e``, ``--tol``) go to the methods that take them;
-    flags without one go to the solver whenever they are set, so a method that does not take
-    one refuses it by name. An unknown method gets none: :func:`optnav.solve` then lists every
-    registered method.
+    Flags with a default (``--n-e``, ``--N-e``, ``--tol``) get it for the methods that take
+    them; every flag that is set goes to the solver, so a method that does not take it refuses
+    it by name. An unknown method gets none: :func:`optnav.solve` then lists every registered
+    method.
     """
     entry = METHODS.get(args.method)
     if entry is None:
         return {}
-    options = {key: getattr(args, key) for key in DEFAULTED_OPTIONS if key in entry.options}
-    options.update({key: getattr(args, key) for key in OPTIONAL_OPTIONS if getattr(args, key) is not None})
+    options = {key: default for key, default in DEFAULTED_OPTIONS.items() if key in entry.options}
+    for key in (*DEFAULTED_OPTIONS, *OPTIONAL_OPTIONS):
+        if getattr(args, key, None) is not None:
+            options[key] = getattr(args, key)
     return options
 
 
@@ -76,6 +86,7 @@ def run(args: argparse.Namespace) -> int:
     plan = solve(problem, method=args.method, **method_options(args))
     out = plan.to_dict()
     out["feasible"] = plan.evaluate().feasible
+    out.update(provenance(args))
     json.dump(out, sys.stdout, allow_nan=False)
     sys.stdout.write("\n")
     return 0

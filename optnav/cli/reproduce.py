@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from optnav.cli import check_method, run_folder
 from optnav.cli.simulate import add_run_arguments, overrides_from_args
 
 
@@ -28,16 +29,18 @@ def run(args: argparse.Namespace) -> int:
 
     from optnav.report import reproduce
 
-    summaries = reproduce(
-        args.out,
-        seed=args.seed,
-        planner=args.planner,
-        n_e=args.n_e,
-        N_e=args.N_e,
-        figures=not args.no_figures,
-        extensions=not args.no_extensions,
-        **overrides_from_args(args),
-    )
+    check_method(args.method)
+    with run_folder(args) as staged:
+        summaries = reproduce(
+            staged.path,
+            seed=args.seed,
+            planner=args.method,
+            n_e=args.n_e,
+            N_e=args.N_e,
+            figures=not args.no_figures,
+            extensions=not args.no_extensions,
+            **overrides_from_args(args),
+        )
     report = Path(args.out) / "report.md"
     print(f"wrote {report} ({len(summaries)} runs)", file=sys.stdout)
     return 0

@@ -7,6 +7,7 @@ import json
 import sys
 from typing import Any
 
+from optnav.cli import add_method_argument, check_method, provenance, run_folder
 from optnav.solvers.registry import METHODS
 
 #: Flags overriding scenario fields (flag dest -> field, type).
@@ -27,8 +28,8 @@ FIELD_FLAGS: dict[str, type] = {
 def add_run_arguments(p: argparse.ArgumentParser) -> None:
     """Planner, seed and scenario-override flags shared by ``simulate`` and ``reproduce``."""
     p.add_argument("--seed", type=int, default=0, help="seed of the noise and message draws (default 0)")
-    p.add_argument("--planner", default="exact",
-                   help=f"any method: {' | '.join(METHODS)} (default exact)")
+    add_method_argument(p, default="exact", help=f"any method: {' | '.join(METHODS)} (default exact)",
+                        old_names=("--planner",))
     p.add_argument("--n-e", dest="n_e", type=int, default=5, help="rate resolution n_e (default 5)")
     p.add_argument("--N-e", dest="N_e", type=int, default=5, help="number of rate intervals N_e (default 5)")
     p.add_argument("--dt", type=float, default=None, help="integrator step, s (default 0.01)")
@@ -113,9 +114,11 @@ def run(args: argparse.Namespace) -> int:
         overrides["speed_feasible"] = True
     if args.a_max is not None:
         overrides["tracking"] = TrackingConfig(a_max=args.a_max)
+    check_method(args.method)
     config = scenario(args.scenario, **overrides)
-    result = simulate(config, args.seed, planner=args.planner, n_e=args.n_e, N_e=args.N_e)
-    written = write_outputs(result, args.out, figures=not args.no_figures)
+    with run_folder(args) as staged:
+        result = simulate(config, args.seed, planner=args.method, n_e=args.n_e, N_e=args.N_e)
+        written = write_outputs(result, staged.path, figures=not args.no_figures)
     s = result.summary()
     brief = {
         k: s[k]
@@ -131,7 +134,8 @@ def run(args: argparse.Namespace) -> int:
             "seconds",
         )
     }
-    brief["files"] = sorted(str(p) for p in written.values())
+    brief["files"] = sorted(str(staged.published(p)) for p in written.values())
+    brief.update(provenance(args))
     json.dump(brief, sys.stdout, allow_nan=False)
     sys.stdout.write("\n")
     return 0
