@@ -9,6 +9,7 @@ numbers next to the paper's claims.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 import os
 import platform
@@ -95,6 +96,9 @@ def reproduce(
     N_e: int = 5,
     figures: bool = True,
     extensions: bool = True,
+    seeds: int = 100,
+    workers: int = 2,
+    progress: Callable[[str], None] | None = None,
     **overrides: Any,
 ) -> dict[str, Any]:
     """Run Scenarios I-III (and the extensions) and write ``out_dir/report.md`` with the figures.
@@ -110,6 +114,13 @@ def reproduce(
         Write the PNGs.
     extensions : bool, default True
         Also run the speed-feasible planning and acceleration-limited tracking comparisons.
+    seeds : int, default 100
+        Monte Carlo seeds per noisy scenario (closed and open loop) over which every claim is
+        judged (0 = the single seed only).
+    workers : int, default 2
+        Processes for the Monte Carlo runs.
+    progress : callable, optional
+        Called with one line of text as each stage starts (the CLI prints it to stderr).
     **overrides
         Fields applied to every scenario (e.g. ``dt=0.05``, ``K=2`` for a quick run).
 
@@ -125,15 +136,20 @@ def reproduce(
     def run(config: ScenarioConfig) -> SimulationResult:
         return simulate(config, seed, planner=planner, n_e=n_e, N_e=N_e)
 
+    say = progress or (lambda _msg: None)
+    say(f"running Scenarios I-III (seed {seed})")
     runs = _paper_runs(run, overrides)
     if extensions:
+        say("running the extensions (offset start, tracking, rate bound, open loop, held noise)")
         runs.update(_extension_runs(run, overrides))
     summaries: dict[str, Any] = {}
     for name, res in runs.items():
-        write_outputs(res, out / name, figures=figures and (name.startswith("scenario") or "offset" in name))
+        say(f"writing {name}")
+        write_outputs(res, out / name, figures=figures and _has_figures(name))
         summaries[name] = res.summary()
+    mc = monte_carlo(seeds, planner, workers, say, overrides) if seeds > 0 else {}
     seconds = time.perf_counter() - start
-    text = _report_text(runs, summaries, seconds, figures)
+    text = _report_text(runs, summaries, seconds, figures, mc)
     with atomic_write(out / "report.md") as fh:
         fh.write(text)
     write_json(out / "summaries.json", {"seconds": seconds, "runs": summaries})
@@ -141,6 +157,93 @@ def reproduce(
 
 
 Runner = Callable[[ScenarioConfig], SimulationResult]
+
+#: First seed of the report's Monte Carlo (seeds SEED0 .. SEED0 + seeds - 1).
+SEED0 = 1000
+
+
+def _has_figures(name: str) -> bool:
+    """Whether run ``name`` gets figures (every one of them is referenced in report.md)."""
+    return name in FIGURE_RUNS
+
+
+def _mc_one(args: tuple[int, bool, int, str, dict[str, Any]]) -> dict[str, Any]:
+    """One Monte Carlo run: the scalars the claims are judged on."""
+    k, closed, seed, planner, overrides = args
+    cfg = scenario(k, **overrides)
+    if not closed:
+        cfg = cfg.replace(closed_loop=None)
+    r = simulate(cfg, seed, planner=planner).summary()
+    w = r["windows"]
+    ends = [x["d0"] for x in w[1:]] + [r["d_end"]]
+    starts = [x["d0"] for x in w]
+    decreasing = all(b < a or b <= cfg.D1 + 1.0 for a, b in zip(starts, ends, strict=True))
+    return {
+        "min_d": r["min_distance"], "ahead": r["nl2_ahead"], "risk": r["risk_ratio_max"],
+        "rate": r["max_abs_rate"], "rate_1s": r["max_abs_rate_1s"], "decreasing": decreasing,
+        "msgs": r["messages_expected_nl1_nl2"], "msgs1": r["messages_expected_nl1"],
+        "sat": r["time_saturated"],
+    }
+
+
+def monte_carlo(
+    seeds: int, planner: str, workers: int, say: Callable[[str], None], overrides: dict[str, Any]
+) -> dict[str, list[dict[str, Any]]]:
+    """Scenarios II and III, closed and open loop, over ``seeds`` seeds (in ``workers`` processes).
+
+    Returns
+    -------
+    dict
+        ``"<k>_closed"`` / ``"<k>_open"`` -> one dict of scalars per run (see :func:`_mc_one`).
+    """
+    from concurrent.futures import ProcessPoolExecutor
+
+    out: dict[str, list[dict[str, Any]]] = {}
+    with ProcessPoolExecutor(max_workers=max(1, workers)) as pool:
+        for k in (2, 3):
+            for closed in (True, False):
+                key = f"{k}_{'closed' if closed else 'open'}"
+                say(f"Monte Carlo {key}: {seeds} seeds")
+                jobs = [(k, closed, SEED0 + i, planner, overrides) for i in range(seeds)]
+                out[key] = list(pool.map(_mc_one, jobs, chunksize=5))
+    return out
+
+
+def _mc_section(mc: dict[str, list[dict[str, Any]]], cfg: ScenarioConfig) -> list[str]:
+    """Every claim judged over the Monte Carlo runs: fraction that holds and worst case."""
+    if not mc:
+        return []
+    n = len(next(iter(mc.values())))
+    lines = [
+        "",
+        f"## The claims over {n} seeds per noisy scenario (seeds {SEED0}..{SEED0 + n - 1})",
+        "",
+        "Strict criteria: d >= D1 at every integrator step; abs(dd/dt) <= h with no tolerance (at the",
+        "integrator step, and over the sampling interval of 1 s); the separation decreases in every",
+        "window (or is within 1 m of D1); every window's realised risk, from the true distance, within",
+        "its eps. `closed` is optnav's closed loop (the default), `open` the paper's open-loop law.",
+        "",
+        "| scenario | loop | d >= D1 | worst min d (m) | NL1+NL2 > NL1 | risk <= eps | worst risk/eps "
+        "| abs(dd/dt) <= h (step / 1 s) | worst (1 s) | separation decreases | mean messages |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for key, rows in mc.items():
+        k, loop = key.split("_")
+        m = len(rows)
+
+        def count(flags: list[bool], m: int = m) -> str:
+            return f"{sum(flags)}/{m}"
+
+        lines.append(
+            f"| {k} | {loop} | {count([r['min_d'] >= cfg.D1 for r in rows])} | "
+            f"{_f(min(r['min_d'] for r in rows), 2)} | {count([bool(r['ahead']) for r in rows])} | "
+            f"{count([r['risk'] <= 1.0 for r in rows])} | {_f(max(r['risk'] for r in rows), 3)} | "
+            f"{count([r['rate'] <= cfg.h for r in rows])} / {count([r['rate_1s'] <= cfg.h for r in rows])} | "
+            f"{_f(max(r['rate_1s'] for r in rows), 2)} | {count([bool(r['decreasing']) for r in rows])} | "
+            f"{_f(sum(r['msgs'] for r in rows) / m, 2)} |"
+        )
+    lines.append("")
+    return lines
 
 
 def _paper_runs(run: Runner, overrides: dict[str, Any]) -> dict[str, SimulationResult]:
@@ -174,8 +277,11 @@ def _extension_runs(run: Runner, overrides: dict[str, Any]) -> dict[str, Simulat
     )
     for k in (2, 3):
         base = scenario(k, **overrides)
-        runs[f"scenario{k}_noise_per_step"] = run(
-            base.replace(noise_period=base.dt, name=f"{base.name}, noise drawn every step")
+        runs[f"scenario{k}_open_loop"] = run(
+            base.replace(closed_loop=None, name=f"{base.name}, paper's open loop")
+        )
+        runs[f"scenario{k}_noise_held"] = run(
+            base.replace(noise_period=1.0, name=f"{base.name}, noise held 1 s")
         )
     return runs
 
@@ -191,11 +297,15 @@ def _tracking_row(name: str, r: dict[str, Any]) -> str:
     return f"| {name} | " + " | ".join(cells) + " |"
 
 
-def _report_text(runs: dict[str, SimulationResult], s: dict[str, Any], seconds: float, figures: bool) -> str:
+def _report_text(
+    runs: dict[str, SimulationResult], s: dict[str, Any], seconds: float, figures: bool,
+    mc: dict[str, list[dict[str, Any]]] | None = None,
+) -> str:
     """The whole of ``report.md``: one function per section."""
     cfg = runs["scenario1"].config
     lines = _header(runs["scenario1"], seconds)
     lines += _claims_table(s, cfg)
+    lines += _mc_section(mc or {}, cfg)
     lines += _noise_note(s, cfg)
     lines += _scenario1_numbers(s["scenario1"], cfg)
     if "offset_plain" in s:
@@ -237,6 +347,7 @@ def _claims_table(s: dict[str, Any], cfg: ScenarioConfig) -> list[str]:
     lines += [_messages_row(k, s[key]) for k, key in PAPER_SCENARIOS]
     lines += [_separation_row(k, s[key]) for k, key in PAPER_SCENARIOS]
     lines += _bound_rows(s["scenario1"], cfg)
+    lines += [_d1_row(k, s[key], cfg) for k, key in PAPER_SCENARIOS]
     lines += [_stability_row(k, s[key], cfg) for k, key in PAPER_SCENARIOS[1:]]
     return lines
 
@@ -261,10 +372,12 @@ def _messages_row(k: int, r: dict[str, Any]) -> str:
 
 
 def _separation_row(k: int, r: dict[str, Any]) -> str:
-    d0s = [w["d0"] for w in r["windows"]]
+    d0s = [w["d0"] for w in r["windows"]] + [r["d_end"]]
+    ok = all(b < a or b <= 11.0 for a, b in itertools.pairwise(d0s))
     return (
-        f"| separation decreases over the windows (Figs. 5, 9, 18) | {k} | d at window starts: "
-        f"{', '.join(_f(x, 1) for x in d0s)}; end {_f(r['d_end'], 1)} m | {_ok(r['d_end'] < d0s[0])} |"
+        f"| separation decreases in every window (or stays within 1 m of D1) (Figs. 5, 9, 18) | {k} | "
+        f"d at window starts: {', '.join(_f(x, 1) for x in d0s[:-1])}; end {_f(r['d_end'], 1)} m "
+        f"| {_ok(ok)} |"
     )
 
 
@@ -274,14 +387,21 @@ def _bound_rows(r1: dict[str, Any], cfg: ScenarioConfig) -> list[str]:
         f"| d >= D1 and abs(dd/dt) <= h (eqs. 4, 6) | 1 | "
         f"min d {_f(r1['min_distance'])} m (D1 = {cfg.D1:g}), "
         f"max abs(dd/dt) {_f(r1['max_abs_rate'], 4)} m/s (h = {cfg.h:g}) | "
-        f"{_ok(r1['min_distance'] >= cfg.D1 and r1['max_abs_rate'] <= cfg.h * 1.02)} |",
+        f"{_ok(r1['min_distance'] >= cfg.D1 and r1['max_abs_rate'] <= cfg.h)} |",
         f"| d follows D (eq. 20) | 1 | max abs(d - D) {_f(r1['tracking_error_max'], 4)} m, "
         f"RMS {_f(r1['tracking_error_rms'], 4)} m | {_ok(r1['tracking_error_max'] < 0.1)} |",
     ]
 
 
+def _d1_row(k: int, r: dict[str, Any], cfg: ScenarioConfig) -> str:
+    return (
+        f"| d >= D1 (eq. 4), this seed | {k} | min d {_f(r['min_distance'], 2)} m (D1 = {cfg.D1:g}, "
+        f"barrier at {_f(r['d_safe'], 2)} m) | {_ok(r['min_distance'] >= cfg.D1)} |"
+    )
+
+
 def _stability_row(k: int, r: dict[str, Any], cfg: ScenarioConfig) -> str:
-    stable = r["finite"] and r["max_distance"] < 10 * cfg.D2
+    stable = r["finite"] and r["max_distance"] < 10 * cfg.D2 and r["min_distance"] >= cfg.D1
     return (
         f"| system stable under noise | {k} | finite: {r['finite']}, d in [{_f(r['min_distance'], 1)}, "
         f"{_f(r['max_distance'], 1)}] m, depth in [{_f(r['depth_min'], 2)}, {_f(r['depth_max'], 2)}] m, "
@@ -290,16 +410,21 @@ def _stability_row(k: int, r: dict[str, Any], cfg: ScenarioConfig) -> str:
 
 
 def _noise_note(s: dict[str, Any], cfg: ScenarioConfig) -> list[str]:
-    """Why the collision bound is not guaranteed under noise."""
-    return [
+    """What the closed loop does under noise, and what the paper's open loop does."""
+    o2, o3 = s.get("scenario2_open_loop"), s.get("scenario3_open_loop")
+    lines = [
         "",
-        "Under noise the collision bound is not guaranteed (the plan is open-loop within a window):",
-        f"minimum distance {_f(s['scenario2']['min_distance'], 2)} m (II) and "
-        f"{_f(s['scenario3']['min_distance'], 2)} m (III) against D1 = {cfg.D1:g} m. The cross-track offset",
-        "performs a random walk that NL2 does not control, so the USV can come close to abeam, where",
-        "eq. (15) demands unbounded speeds; the saturation times above measure it.",
-        "",
+        "Scenarios II and III run optnav's closed loop (replanning, LOS guidance, barrier filter at",
+        "D_safe = D1 + tube margin, docs/simulation.md): minimum distance "
+        f"{_f(s['scenario2']['min_distance'], 2)} m (II) and {_f(s['scenario3']['min_distance'], 2)} m (III)"
+        f" against D1 = {cfg.D1:g} m.",
     ]
+    if o2 is not None and o3 is not None:
+        lines.append(
+            f"The paper's open loop on the same seed: {_f(o2['min_distance'], 2)} m (II), "
+            f"{_f(o3['min_distance'], 2)} m (III)."
+        )
+    return [*lines, ""]
 
 
 def _scenario1_numbers(r1: dict[str, Any], cfg: ScenarioConfig) -> list[str]:
@@ -365,10 +490,9 @@ def _noise_variance_section(runs: dict[str, SimulationResult], s: dict[str, Any]
     lines = [
         "## The two readings of the noise variance",
         "",
-        "docs/simulation.md section 5: optnav holds each N(0, variance) sample for 1 s (the paper's",
-        "sampling interval); drawing a new sample at every integrator step instead gives the same",
-        f"variances a diffusion {config.noise_period / config.dt:g} "
-        "times smaller. Seed as above:",
+        "docs/simulation.md section 5: optnav draws a new N(0, variance) sample at every integrator",
+        "step (the default); holding each sample for 1 s (the paper's sampling interval) gives the",
+        f"same variances a diffusion {1.0 / config.dt:g} times larger. Closed loop, seed as above:",
         "",
         "| scenario | noise | NL2 saturated (s) | RMS abs(d - D) (m) | min d (m) "
         "| messages NL1+NL2 / NL1 |",
@@ -376,8 +500,8 @@ def _noise_variance_section(runs: dict[str, SimulationResult], s: dict[str, Any]
     ]
     for k in (2, 3):
         for key, label in (
-            (f"scenario{k}", "held 1 s (default)"),
-            (f"scenario{k}_noise_per_step", "every step"),
+            (f"scenario{k}", "every step (default)"),
+            (f"scenario{k}_noise_held", "held 1 s"),
         ):
             r = s[key]
             lines.append(
@@ -426,10 +550,15 @@ FIGURE_CAPTIONS = {
 }
 
 
+#: The runs whose figures are written (and all referenced below).
+FIGURE_RUNS = ("scenario1", "scenario2", "scenario3", "scenario2_open_loop", "scenario3_open_loop",
+               "offset_plain", "offset_speed_feasible")
+
+
 def _figures_section(runs: dict[str, SimulationResult]) -> list[str]:
-    """Links to every figure of the paper's scenarios and the offset comparison."""
+    """Links to every figure written: the paper's scenarios, the open loop, the offset comparison."""
     lines = ["## Figures", ""]
-    for key in ("scenario1", "scenario2", "scenario3", "offset_plain", "offset_speed_feasible"):
+    for key in FIGURE_RUNS:
         if key not in runs:
             continue
         lines += [f"### {runs[key].config.name}", ""]

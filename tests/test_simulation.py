@@ -236,7 +236,7 @@ def test_cli_simulate_writes_files(tmp_path, capsys):
 @pytest.mark.slow
 def test_cli_reproduce_writes_report(tmp_path):
     out = tmp_path / "rep"
-    assert main(["reproduce", "--K", "1", "--dt", "0.05", "--out", str(out)]) == 0
+    assert main(["reproduce", "--K", "1", "--dt", "0.05", "--seeds", "2", "--out", str(out)]) == 0
     text = (out / "report.md").read_text()
     assert "NL1+NL2 receives more than NL1" in text and "speed-feasible" in text
     for k in (1, 2, 3):
@@ -374,3 +374,30 @@ def test_simulation_csv_is_atomic(tmp_path, monkeypatch):
     with pytest.raises(OSError, match="simulated crash"):
         result.to_csv(tmp_path / "timeseries.csv")
     assert os.listdir(tmp_path) == []
+
+
+# -- the closed loop (issue 11) ---------------------------------------------------------------
+def test_closed_loop_keeps_d1_and_budget_under_noise():
+    # short runs, few seeds: the 1000-seed validation lives in benchmarks/closed_loop.py
+    for k in (2, 3):
+        for seed in (1, 2):
+            s = optnav.simulate(optnav.scenario(k, K=2), seed=seed).summary()
+            assert s["min_distance"] >= 10.0
+            assert s["windows_over_eps"] == 0
+            assert s["nl2_ahead"]
+
+
+def test_open_loop_and_held_noise_remain_available():
+    cfg = optnav.scenario(2, K=1, noise_period=1.0, closed_loop=None)
+    assert cfg.noise_hold == 1.0 and cfg.closed_loop is None
+    s = optnav.simulate(cfg, seed=3).summary()
+    assert s["replans"] == 0 and s["d_safe"] == 10.0
+    assert optnav.scenario(2).noise_period is None and optnav.scenario(2).closed_loop is not None
+
+
+def test_closed_loop_with_estimation_runs():
+    from optnav.simulation.feedback import ClosedLoopConfig
+
+    cfg = optnav.scenario(3, K=1, closed_loop=ClosedLoopConfig(estimation=True))
+    s = optnav.simulate(cfg, seed=4).summary()
+    assert s["finite"] and s["estimator_updates"] >= 0 and s["min_distance"] > 0

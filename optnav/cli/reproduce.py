@@ -20,6 +20,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg,
         action="store_true",
         help="only the paper's three scenarios (no rate-bound / tracking comparisons)",
     )
+    p.add_argument("--seeds", type=int, default=100,
+                   help="Monte Carlo seeds per noisy scenario for the claims (default 100; 0 = off)")
     p.set_defaults(func=run)
 
 
@@ -39,6 +41,8 @@ def run(args: argparse.Namespace) -> int:
             N_e=args.N_e,
             figures=not args.no_figures,
             extensions=not args.no_extensions,
+            seeds=args.seeds,
+            progress=lambda msg: print(f"optnav reproduce: {msg}", file=sys.stderr, flush=True),
             **overrides_from_args(args),
         )
     report = Path(args.out) / "report.md"
