@@ -59,7 +59,8 @@ NOTABLE = ("typed_error:VerificationError", "typed_error:SolverError")
 BRUTE_MAX = 200_000
 #: The discrete method cross-checking the continuous ones in --quick mode (complete search).
 CROSS_CHECK = "brute"
-DEFECTS = ("untyped_error", "violation", "timeout", "disagreement", "infeasible_inconsistent")
+DEFECTS = ("untyped_error", "violation", "timeout", "disagreement", "infeasible_inconsistent",
+           "deadline_overrun", "unit_disagreement")
 
 BAD_REALS: tuple[Any, ...] = (math.nan, math.inf, -math.inf, -1.0, 0.0, "1.0", None, 1e308)
 BAD_INTS: tuple[Any, ...] = (0, -1, 2.5, "5", None, True, math.nan, 10**12)
@@ -295,15 +296,24 @@ def _build(case: dict[str, Any], limit: float | None) -> tuple[Any, dict[str, An
 
 def _run_method(
     problem: Any, method: str, case: dict[str, Any], limit: float | None, max_labels: int | None,
-    recheck: bool,
+    recheck: bool, *, deadline: float | None = None,
 ) -> tuple[dict[str, Any], Any]:
-    """One solver call classified: its outcome record and the plan (``None`` unless valid)."""
+    """One solver call classified: its outcome record and the plan (``None`` unless valid).
+
+    ``deadline`` (seconds) is given as ``time_limit`` to a method that takes one (the wide fuzz).
+    """
     rec: dict[str, Any] = {"stage": method}
     plan = None
     t0 = time.perf_counter()
     try:
         with time_limit(limit):
-            plan = _solve(problem, method, case, limit, max_labels)
+            if deadline is not None:
+                options = solve_options(method, case, None, max_labels)
+                if "time_limit" in getattr(optnav.METHODS.get(method), "options", ()):
+                    options["time_limit"] = deadline
+                plan = optnav.solve(problem, method=method, **options)
+            else:
+                plan = _solve(problem, method, case, limit, max_labels)
             try:
                 plan.verify()
                 ev = plan.evaluate()
@@ -579,7 +589,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
     parser.add_argument("--progress", action="store_true")
     parser.add_argument("--methods", default=None, help="comma-separated solvers (default: all present)")
+    parser.add_argument("--wide", action="store_true",
+                        help="the wide fuzz (every scale, deadlines, unit changes): --quick 50 cases, "
+                             "--full 10,000 per solver family")
+    parser.add_argument("--family", choices=("discrete", "continuous"), default=None,
+                        help="wide fuzz: one solver family (default: both, one after the other)")
     args = parser.parse_args(argv)
+    if args.wide:
+        return _main_wide(args)
     if args.cases is not None and args.cases < 1:
         parser.error("--cases must be >= 1")
     methods = None if args.methods is None else [m for m in args.methods.split(",") if m]
@@ -589,6 +606,252 @@ def main(argv: list[str] | None = None) -> int:
     for r in sorted(rows, key=lambda r: -r["count"]):
         print(f"{r['count']:8d}  {r['outcome']}{'   <-- defect' if r['defect'] else ''}")
     return 1 if any(r["defect"] for r in rows) else 0
+
+
+
+# -- the wide fuzz: every scale, every model kind, deadlines, unit changes --------------------
+#: Seconds of ``time_limit`` every method that takes one gets in the wide fuzz.
+WIDE_DEADLINE = 2.0
+#: Hang alarm of one call in the wide fuzz (well above the deadline and its allowed overrun).
+WIDE_HANG = 30.0
+#: Allowed overrun of a deadline: 10 % + 1 s (issue 12).
+OVERRUN = (1.10, 1.0)
+#: Unit changes of the paper window: (label, metres -> unit factor, seconds -> unit factor).
+UNIT_CHANGES: tuple[tuple[str, float, float], ...] = (
+    ("mm", 1e3, 1.0),
+    ("um", 1e6, 1.0),
+    ("hours", 1.0, 1.0 / 3600.0),
+    ("mm+hours", 1e3, 1.0 / 3600.0),
+    ("um+hours", 1e6, 1.0 / 3600.0),
+    ("um+minutes", 1e6, 1.0 / 60.0),
+)
+
+
+def _log_uniform(rng: np.random.Generator, lo: float, hi: float) -> float:
+    return float(10 ** rng.uniform(math.log10(lo), math.log10(hi)))
+
+
+def _wide_reception(rng: np.random.Generator, kind: str, L: float, D1: float, span: float) -> dict[str, Any]:
+    """A reception spec of ``kind`` at length scale ``L``."""
+    if kind == "reciprocal":
+        return {"kind": "reciprocal", "offset": L * float(rng.uniform(0.01, 0.5))}
+    if kind == "exponential":
+        return {"kind": "exponential", "p0": float(rng.uniform(0.2, 1.0)),
+                "length": L * float(rng.uniform(0.1, 5))}
+    if kind == "acoustic":
+        preset = str(rng.choice(["short-range-hf", "medium-range-telemetry", "long-range-lf"]))
+        return {"kind": "acoustic", "preset": preset, "nominal_range": float(rng.uniform(D1, span))}
+    if kind == "table":
+        xs = np.sort(rng.uniform(0.0, span, int(rng.integers(2, 12))))
+        mid, width = rng.uniform(D1, span), L * rng.uniform(0.05, 1.0)
+        ys = np.clip(1.0 / (1.0 + np.exp((xs - mid) / width)) + rng.normal(0, 0.05, xs.size), 0.0, 1.0)
+        return {"kind": "table", "distance": xs.tolist(), "value": ys.tolist()}
+    return {"kind": "logistic", "mid": float(rng.uniform(D1, span)),
+            "width": L * float(rng.uniform(0.05, 1.0))}
+
+
+def random_wide_case(rng: np.random.Generator, invalid_rate: float = 0.0) -> dict[str, Any]:
+    """A valid case at any scale: h in [1e-12, 1e2], distances in [1e-3, 1e10], T in [1e-3, 1e7],
+    N up to 1e5, every reception kind and both risk kinds (issue 12)."""
+    L = _log_uniform(rng, 1e-3, 1e10)
+    D1 = L * float(rng.uniform(0.05, 1.0))
+    D2 = min(D1 + L * float(rng.uniform(0.2, 5.0)), 1e10)
+    T = _log_uniform(rng, 1e-3, 1e7)
+    h = _log_uniform(rng, 1e-12, 1e2)
+    N = int(min(1e5, round(_log_uniform(rng, 1, 1e5))))
+    d0 = D1 if rng.random() < 0.1 else min(D1 + float(rng.uniform(0.0, 1.2)) * (D2 - D1), 1e10)
+    scale = L * float(rng.uniform(0.2, 3.0))
+    eps = float(T * scale / max(d0, D1) * 10 ** rng.uniform(-1.5, 1.0))
+    span = D2 + min(h * T, 10 * L) + L
+    kind = str(rng.choice(["reciprocal", "exponential", "acoustic", "table", "logistic"]))
+    risk: dict[str, Any] = {"kind": "reciprocal", "scale": scale}
+    if rng.random() < 0.2:
+        xs = np.sort(rng.uniform(0.0, D2 * 1.2, int(rng.integers(2, 8))))
+        risk = {"kind": "table", "distance": xs.tolist(), "value": (scale / (scale + xs)).tolist()}
+    case: dict[str, Any] = {
+        "fields": dict(d0=d0, T=T, N=N, D1=D1, D2=D2, h=h, eps=eps),
+        "reception": _wide_reception(rng, kind, L, D1, span), "risk": risk,
+        "n_e": int(rng.integers(1, 5)), "N_e": int(rng.integers(1, 5)), "method": None, "mutation": None,
+    }
+    if rng.random() < invalid_rate:
+        mutate(case, rng)
+    return case
+
+
+def _overrun(rec: dict[str, Any], method: str) -> dict[str, Any] | None:
+    """A ``deadline_overrun`` record when a call outlived its time limit by more than 10 % + 1 s."""
+    allowed = OVERRUN[0] * WIDE_DEADLINE + OVERRUN[1]
+    if rec.get("outcome") != "timeout" and rec.get("seconds", 0.0) > allowed:
+        takes = "time_limit" in optnav.METHODS[method].options if method in optnav.METHODS else False
+        return {"stage": method, "outcome": "deadline_overrun",
+                "detail": f"{rec['seconds']:.2f} s with time_limit={WIDE_DEADLINE:g} s"
+                          + ("" if takes else " (the method takes no time_limit)")}
+    return None
+
+
+def run_wide_case(case: dict[str, Any], methods: list[str]) -> list[dict[str, Any]]:
+    """Every method on one wide case, each with ``time_limit=WIDE_DEADLINE`` where it takes one."""
+    problem, failure = _build(case, WIDE_HANG)
+    if failure is not None:
+        return [failure]
+    out: list[dict[str, Any]] = []
+    plans: dict[str, Any] = {}
+    for method in methods:
+        rec, plan = _run_method(problem, method, case, WIDE_HANG, None, True, deadline=WIDE_DEADLINE)
+        out.append(rec)
+        late = _overrun(rec, method)
+        if late is not None:
+            out.append(late)
+        if plan is not None:
+            plans[method] = plan
+    out.extend(_cross_check(plans))
+    return out
+
+
+def _in_units(metres: float, seconds: float) -> optnav.DistanceProblem:
+    """The paper's window with lengths times ``metres`` and times times ``seconds``."""
+    from optnav.models import ReciprocalReception, ReciprocalRisk
+
+    p = optnav.paper_problem()
+    return optnav.DistanceProblem(
+        d0=p.d0 * metres, T=p.T * seconds, N=p.N, D1=p.D1 * metres, D2=p.D2 * metres,
+        h=p.h * metres / seconds, eps=p.eps * seconds,
+        reception=ReciprocalReception(offset=1.2 * metres), risk=ReciprocalRisk(scale=1.0 * metres),
+    )
+
+
+def _unit_record(
+    method: str, label: str, base: Any, plan: Any, metres: float, seconds: float
+) -> dict[str, Any]:
+    """Compare a plan in other units with the plan in metres and seconds (back-converted)."""
+    stage = f"{method}@{label}"
+    if isinstance(base, Exception) or isinstance(plan, Exception):
+        same = type(base) is type(plan)
+        return {"stage": stage, "outcome": "unit_ok" if same else "unit_disagreement",
+                "detail": f"{type(base).__name__} in m/s vs {type(plan).__name__} in {label}"}
+    times = np.asarray(plan.knot_times) / seconds
+    values = np.asarray(plan.knot_values) / metres
+    ev = optnav.evaluate_path(optnav.paper_problem(), times, values)
+    gap = abs(ev.value - base.value) / max(abs(base.value), 1e-300)
+    tol = 1e-6 if optnav.METHODS[method].family == "discrete" else 1e-3
+    ok = ev.feasible and gap <= tol
+    return {"stage": stage, "outcome": "unit_ok" if ok else "unit_disagreement",
+            "detail": f"value {base.value!r} in m/s, {ev.value!r} back from {label} (rel {gap:.2e}); "
+                      f"feasible {ev.feasible}"}
+
+
+def unit_campaign(methods: list[str] | None = None) -> list[dict[str, Any]]:
+    """The paper window in mm, um, hours and mixtures, through every method: the same plan."""
+    records = []
+    for method in methods or _methods():
+        options = {"tol": 1e-4} if not _is_discrete(method) else {"n_e": 5, "N_e": 5}
+        results = {}
+        for label, metres, seconds in (("m/s", 1.0, 1.0), *UNIT_CHANGES):
+            try:
+                with time_limit(WIDE_HANG):
+                    results[label] = optnav.solve(_in_units(metres, seconds), method=method, **options)
+            except (Exception, CaseTimeout) as exc:  # compared, not raised
+                results[label] = exc if isinstance(exc, Exception) else RuntimeError(str(exc))
+        for label, metres, seconds in UNIT_CHANGES:
+            records.append(_unit_record(method, label, results["m/s"], results[label], metres, seconds))
+    return records
+
+
+#: The wide fuzz's defect categories (issue 12's targets) and the outcomes each counts.
+WIDE_CATEGORIES: dict[str, tuple[str, ...]] = {
+    "untyped_errors": ("untyped_error",),
+    "verification_errors": ("typed_error:VerificationError", "violation"),
+    "inconsistent_infeasibility": ("infeasible_inconsistent",),
+    "deadline_overruns": ("deadline_overrun",),
+    "hangs": ("timeout",),
+    "disagreements": ("disagreement",),
+    "unit_disagreements": ("unit_disagreement",),
+}
+
+
+def _category(outcome: str) -> str | None:
+    for name, prefixes in WIDE_CATEGORIES.items():
+        if outcome in prefixes or outcome.split(":")[0] in prefixes:
+            return name
+    return None
+
+
+def wide_campaign(cases: int, seed: int = 0, *, methods: list[str] | None = None,
+                  progress: bool = False, units: bool = True) -> dict[str, Any]:
+    """The wide fuzz: ``cases`` cases of :func:`random_wide_case` through ``methods``.
+
+    Returns the outcome counts, the issue's defect categories (:data:`WIDE_CATEGORIES`) and up to
+    five examples (with the case) per category, plus the unit-change records when ``units``.
+    """
+    rng = np.random.default_rng(seed)
+    methods = methods or _methods()
+    counts: collections.Counter[str] = collections.Counter()
+    examples: dict[str, list[dict[str, Any]]] = collections.defaultdict(list)
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=cases, unit="case", desc="wide fuzz", disable=not sys.stderr.isatty())
+    t0 = time.perf_counter()
+    slowest = 0.0
+    records = unit_campaign(methods) if units else []
+    for rec in records:
+        _tally(rec, counts, examples, None)
+    for i in range(cases):
+        case = random_wide_case(rng)
+        for rec in run_wide_case(case, methods):
+            slowest = max(slowest, float(rec.get("seconds", 0.0)))
+            _tally(rec, counts, examples, {"case_index": i, "case": _jsonable_case(case)})
+        if bar is not None:
+            bar.update(1)
+    if bar is not None:
+        bar.close()
+    categories = {name: sum(v for o, v in counts.items() if _category(o.split(":", 1)[1]) == name)
+                  for name in WIDE_CATEGORIES}
+    return {"cases": cases, "seed": seed, "methods": methods, "seconds": time.perf_counter() - t0,
+            "slowest_call_s": slowest, "deadline_s": WIDE_DEADLINE, "hang_alarm_s": WIDE_HANG,
+            "counts": dict(sorted(counts.items())), "categories": categories,
+            "unit_changes": [label for label, _, _ in UNIT_CHANGES], "examples": dict(examples)}
+
+
+def _tally(rec: dict[str, Any], counts: collections.Counter[str], examples: dict[str, list[dict[str, Any]]],
+           where: dict[str, Any] | None) -> None:
+    counts[f"{rec['stage'].split('@')[0]}:{rec['outcome']}"] += 1
+    name = _category(rec["outcome"])
+    if name is not None and len(examples[name]) < 5:
+        examples[name].append({**rec, **(where or {})})
+
+
+def run_wide(out: Path, cases: int, *, seed: int = 0, family: str | None = None,
+             progress: bool = False) -> dict[str, Any]:
+    """Run :func:`wide_campaign` on one solver family (or all) and write ``fuzz_wide*.json|csv``."""
+    from benchmarks import write_rows
+
+    methods = _methods(family)
+    result = wide_campaign(cases, seed, methods=methods, progress=progress)
+    rows = [{"category": k, "count": v} for k, v in result["categories"].items()]
+    rows += [{"category": f"outcome {k}", "count": v} for k, v in result["counts"].items()]
+    name = "fuzz_wide" if family is None else f"fuzz_wide_{family}"
+    write_rows(Path(out), name, rows, meta={k: v for k, v in result.items() if k != "counts"})
+    return result
+
+
+#: Cases of the wide fuzz per solver family.
+WIDE_QUICK, WIDE_FULL = 50, 10_000
+
+
+def _main_wide(args: argparse.Namespace) -> int:
+    """``--wide``: run the wide fuzz per family, print the categories; exit 1 on any defect."""
+    n = args.cases if args.cases is not None else (WIDE_FULL if args.full else WIDE_QUICK)
+    families = [args.family] if args.family else ["discrete", "continuous"]
+    defects = 0
+    for family in families:
+        result = run_wide(args.out, n, seed=args.seed, family=family, progress=args.progress)
+        print(f"wide fuzz, {family}: {n} cases in {result['seconds']:.0f} s")
+        for name, count in result["categories"].items():
+            print(f"{count:8d}  {name}")
+            defects += count
+    return 1 if defects else 0
 
 
 if __name__ == "__main__":

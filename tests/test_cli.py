@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import shutil
 import subprocess
 import sys
@@ -280,6 +281,34 @@ CLI_CASES: list[tuple[str, list[str], str]] = [
     ("plan continuous tol nan", ["plan", "{ex}", "--method", "continuous", "--tol", "nan"], "tol"),
     ("plan continuous tol zero", ["plan", "{ex}", "--method", "continuous", "--tol", "0"], "tol"),
     ("bench unknown", ["bench", "--only", "nosuch", "--out", "{tmp}/out", "--no-readme"], "nosuch"),
+    # check before computing: --out, names, inputs (issue 12)
+    ("plan fifo", ["plan", "{tmp}/fifo.toml"], "not a regular file"),
+    ("plan dev zero", ["plan", "/dev/zero"], "not a regular file"),
+    ("simulate out is a file", ["simulate", "--out", "{tmp}/afile", "--K", "1"], "is an existing file"),
+    ("simulate out under a file", ["simulate", "--out", "{tmp}/afile/run"], "is a file"),
+    ("simulate out unwritable", ["simulate", "--out", "/proc/optnav-run"], "cannot be written"),
+    ("simulate out foreign", ["simulate", "--out", "{tmp}"], "without an optnav"),
+    ("reproduce out is a file", ["reproduce", "--out", "{tmp}/afile"], "is an existing file"),
+    ("converge out is a file", ["converge", "{ex}", "--out", "{tmp}/afile"], "is an existing file"),
+    ("converge name escapes", ["converge", "{ex}", "--out", "{tmp}/out", "--name", "../x"], "--name"),
+    ("converge name absolute", ["converge", "{ex}", "--out", "{tmp}/out", "--name", "/etc/x"], "--name"),
+    ("converge brute limit", ["converge", "{ex}", "--method", "brute", "--time-limit", "3"], "--time-limit"),
+    ("converge brute labels", ["converge", "{ex}", "--method", "brute", "--max-labels", "3"], "--max-labels"),
+    ("converge exact candidates", ["converge", "{ex}", "--max-candidates", "9"], "--max-candidates"),
+    ("converge continuous", ["converge", "{ex}", "--method", "continuous"], "--method"),
+    ("sweep time limit zero", ["sweep", "grid", "--time-limit", "0", "--out", "{tmp}/out"], "--time-limit"),
+    ("sweep scheduler words", ["sweep", "grid", "--scheduler", "foo bar", "--out", "{tmp}/out"], "scheduler"),
+    ("sweep out a file", ["sweep", "grid", "--scheduler", "serial", "--out", "{tmp}/afile"], "existing file"),
+    ("sweep out unwritable", ["sweep", "grid", "--scheduler", "serial", "--out", "/proc/g.csv"], "cannot be"),
+    ("sweep grid runs", ["sweep", "grid", "--runs", "3", "--out", "{tmp}/out"], "--runs"),
+    ("sweep scenario eps", ["sweep", "scenario", "--eps", "1", "--out", "{tmp}/out"], "--eps"),
+    ("sweep scenario method", ["sweep", "scenario", "--method", "brute", "--out", "{tmp}/out"], "--method"),
+    ("sweep workers serial", ["sweep", "grid", "--workers", "2", "--scheduler", "serial"], "--workers"),
+    ("sweep brute time limit", ["sweep", "grid", "--method", "brute", "--time-limit", "1"], "--time-limit"),
+    ("sweep continuous", ["sweep", "grid", "--method", "continuous", "--out", "{tmp}/out"], "--method"),
+    ("sweep resume other", ["sweep", "grid", "--resume", "--scheduler", "serial", "--out", "{tmp}/j.csv"],
+     "journal of a different sweep"),
+    ("sweep task timeout", ["sweep", "grid", "--task-timeout", "-1", "--out", "{tmp}/out"], "task_timeout"),
     (
         "sweep scenario 9 with progress",
         ["sweep", "scenario", "--scenarios", "9", "--out", "{tmp}/out", "--scheduler", "serial"],
@@ -293,6 +322,9 @@ def test_cli_bad_input_exits_nonzero_with_one_line(tmp_path, capsys, argv, match
 
     _toml(tmp_path, "d0 = [\n", "bad.toml")
     _toml(tmp_path, GOOD + "colour = 1\n", "unknown.toml")
+    _toml(tmp_path, "", "afile")
+    (tmp_path / "j.csv.partial.jsonl").write_text('{"journal": "optnav sweep", "fingerprint": "other"}\n')
+    os.mkfifo(tmp_path / "fifo.toml")
     argv = [a.format(tmp=tmp_path, ex=EXAMPLE) for a in argv]
     try:
         code = main(argv)
