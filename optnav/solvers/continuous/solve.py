@@ -24,6 +24,8 @@ from optnav.problem import DistanceProblem
 from optnav.solvers._checks import time_limit_seconds
 from optnav.solvers.continuous.backends.result import LocalResult
 from optnav.solvers.continuous.certificate import certify
+from optnav.solvers.continuous.certificate.band import HAVE_NUMBA as HAVE_BAND
+from optnav.solvers.continuous.certificate.band import dp_start
 from optnav.solvers.continuous.reduction import (
     path_knots,
     rate_limit,
@@ -249,7 +251,7 @@ def _closed_form(p: DistanceProblem, t0: float, info: dict[str, Any]) -> Plan | 
 
 def _local_solve(
     p: DistanceProblem, name: str, x_start: FloatArray | None, inner_tol: float,
-    max_iterations: int, deadline: float, info: dict[str, Any],
+    max_iterations: int, deadline: float, info: dict[str, Any], fallbacks: bool = True,
 ) -> tuple[FloatArray, float | None, int, list[str]]:
     """Run ``name``, then its fallbacks, until one succeeds; record each in ``info``.
 
@@ -264,7 +266,7 @@ def _local_solve(
     errors : list of str
         One line per failed backend.
     """
-    order = [name, *[b for b in _FALLBACK[name] if b != name]]
+    order = [name, *[b for b in _FALLBACK[name] if b != name]] if fallbacks else [name]
     errors: list[str] = []
     for b in order:
         try:
@@ -289,6 +291,32 @@ def _local_solve(
     return x, None, 0, errors
 
 
+def _value(p: DistanceProblem, x: FloatArray) -> float:
+    """``sum P`` of samples ``x``."""
+    return math.fsum(p.reception(x))
+
+
+def _dp_route(p: DistanceProblem, inner_tol: float, max_iterations: int, deadline: float,
+              info: dict[str, Any]) -> tuple[FloatArray, float | None, int]:
+    """Global start from the band DP (multiplier bisection, splice), polished by Newton.
+
+    Returns the (repaired) samples (N+1,), the multiplier (``None`` when Newton failed,
+    then the samples are the DP start itself) and the Newton steps.
+    """
+    x_dp, lam_dp = dp_start(p)
+    x_dp = repair(p, x_dp)
+    info["start"] = f"band DP start (grid r/2, lam {lam_dp:.6g})"
+    info["dp_multiplier"] = lam_dp
+    x, lam, its, _errors = _local_solve(p, "newton", x_dp, inner_tol, max_iterations,
+                                        deadline, info, fallbacks=False)
+    if lam is None:
+        return x_dp, None, 0
+    x = repair(p, np.asarray(x, dtype=float))
+    if _value(p, x) < _value(p, x_dp):
+        return x_dp, lam_dp, its
+    return x, lam, its
+
+
 def _solve_continuous(
     problem: DistanceProblem,
     tol: float,
@@ -308,11 +336,21 @@ def _solve_continuous(
         return closed
     x_start = _as_samples(p, start)
     name = _auto_backend(p) if backend == "auto" else backend
-    if x_start is None and name != "newton" and p.N <= 20_000:
-        x_start, info["start"] = _discrete_start(p)
     inner_tol = min(1e-6, max(1e-12, 1e-2 * tol))
-    x, lam, iterations, errors = _local_solve(p, name, x_start, inner_tol, max_iterations,
-                                              deadline, info)
+    dp: tuple[FloatArray, float | None, int] | None = None
+    if x_start is None and backend == "auto" and HAVE_BAND and p.N <= 20_000:
+        dp = _dp_route(p, inner_tol, max_iterations, deadline, info)
+        if dp[1] is not None:  # Newton polished the DP start: done
+            x, lam, iterations = dp
+            errors: list[str] = []
+    if dp is None or dp[1] is None:
+        if x_start is None and name != "newton" and p.N <= 20_000:
+            x_start, info["start"] = _discrete_start(p)
+        x, lam, iterations, errors = _local_solve(p, name, x_start, inner_tol, max_iterations,
+                                                  deadline, info)
+        if dp is not None and _value(p, dp[0]) > _value(p, repair(p, np.asarray(x, float))):
+            x, lam, iterations = dp[0], info.get("dp_multiplier"), dp[2]
+            info["primal"] = "band DP start (better than the local backends)"
     x = repair(p, np.asarray(x, dtype=float))
     lam_v = float(lam) if lam is not None and math.isfinite(lam) and lam >= 0 else math.nan
     cert = certify(p, x, lam_v, tol=tol, deadline=deadline)

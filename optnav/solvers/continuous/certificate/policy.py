@@ -4,7 +4,8 @@ Every bound is rigorous on its own (:mod:`.tangent`, :mod:`.grid`, :mod:`.lattic
 policy only decides which are worth their cost. In order, each only while the relative gap
 ``(bound - value)/value`` still exceeds ``tol``:
 
-1. the split-tent tangent bound at the local solver's multiplier (any N, cheap);
+1. the split-tent tangent bound at the local solver's multiplier (any N, cheap), then the
+   band DP bound (:mod:`.band`, split times from the profile, grid refined until ``tol``);
 2. the Lagrangian grid bound, minimised over the multiplier (N <= 2000);
 3. with numba and N <= 200: the best admissible lattice path (it replaces the local answer
    when better), then the budget-lattice bound minimised over the multiplier;
@@ -19,6 +20,8 @@ import time
 
 from optnav._types import FloatArray
 from optnav.problem import DistanceProblem
+from optnav.solvers.continuous.certificate.band import HAVE_NUMBA as HAVE_BAND
+from optnav.solvers.continuous.certificate.band import band_search
 from optnav.solvers.continuous.certificate.bound import Bound
 from optnav.solvers.continuous.certificate.grid import budget_grid_bound, grid_bound
 from optnav.solvers.continuous.certificate.lattice import HAVE_NUMBA, lattice_budget
@@ -91,6 +94,10 @@ def certify(problem: DistanceProblem, x: FloatArray, lam: float, *, tol: float,
     if math.isfinite(lam):
         bounds.append(split_tangent_bound(p, x, lam))
         best = min(b.value for b in bounds)
+        if _gap(best, value) > tol and HAVE_BAND and lam >= 0.0:
+            band, K = band_search(p, x, lam, value, tol, deadline)
+            bounds.append(Bound(band, "band-dp", lam, f"K={K}"))
+            best = min(best, band)
         if _gap(best, value) > tol and N <= 2000:
             bounds.append(_grid_search(p, lam, deadline))
     best = min((b.value for b in bounds), default=math.inf)

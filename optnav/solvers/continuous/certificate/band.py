@@ -1,0 +1,439 @@
+"""Lagrangian band dynamic programmes on a rate-aligned distance grid.
+
+Relaxing the budget with a multiplier ``lam >= 0`` leaves the chain
+
+    L_lam(x) = sum_k P(x_k) - lam * sum_k c(x_k, x_{k+1})
+
+whose only coupling is ``|x_{k+1} - x_k| <= r`` (a band). Samples can be restricted to
+``[D1, D2]`` without loss: clipping a profile at ``D2`` keeps it admissible, raises ``P`` and
+never raises the tent risk (``C = 0`` from ``D2`` on). On the grid ``g_j = d0 + j*s`` with
+``s = r/K`` every rate-feasible step is a whole number of cells, so:
+
+* :func:`grid_path` maximises ``L_lam`` *exactly* over grid profiles (any model: the tent
+  risk of two grid points needs ``G`` only at grid and half-grid points, tabulated once), and
+  returns the profile: the primal start, any non-increasing ``P`` and ``C``;
+* :func:`band_bound` bounds ``max L_lam`` over *all* profiles from above through the
+  split-tent relaxation ``c(a, b) >= A(a, s_k) + A(b, delta - s_k)`` (any split times
+  ``s_k``, equality at the apex times), which makes the chain separable,
+  ``sum_k phi_k(x_k)``; rounding every sample *up* to the grid keeps the band, and
+  ``phi_k`` on the cell ``(g_{j-1}, g_j]`` is bounded by its values at the cell edges and
+  the breakpoints inside, plus ``s^2/8`` times a bound on ``-phi_k''`` when the models
+  declare ``monotone_curvature`` (second order); otherwise by monotonicity alone,
+  ``P(l) - lam (A(u, .) + A(u, .))`` (first order). The DP over cells is a sliding-window
+  maximum (van Herk / Gil-Werman, three comparisons per cell), linear in the grid size.
+
+Weak duality makes ``lam*eps + band_bound`` an upper bound on the optimum for every
+``lam >= 0``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from optnav._types import FloatArray, IntArray
+from optnav.problem import DistanceProblem
+from optnav.solvers.continuous.reduction import antiderivative, rate_limit
+
+__all__ = ["HAVE_NUMBA", "Grid", "band_bound", "band_search", "dp_start", "grid_path"]
+
+try:  # numba is the optional extra 'fast'
+    import numba
+
+    HAVE_NUMBA = True
+except ImportError:  # pragma: no cover - exercised without the extra
+    numba = None  # type: ignore[assignment]
+    HAVE_NUMBA = False
+
+
+def _jit(fn: Callable[..., Any]) -> Callable[..., Any]:
+    """``numba.njit(cache=True)`` when numba is installed, the Python function otherwise."""
+    if HAVE_NUMBA:
+        return numba.njit(cache=True, nogil=True)(fn)
+    return fn  # pragma: no cover
+
+
+class Grid:
+    """The rate-aligned grid ``g_j = base + j*s`` covering ``[D1, D2]``, ``s = r/K``.
+
+    Attributes
+    ----------
+    s : float
+        Spacing, metres.
+    K : int
+        Cells per rate step.
+    base : float
+        ``g_0``: the smallest ``d0 + i*s >= D1`` (metres).
+    M : int
+        Number of points; ``g_{M-1} >= D2`` (the cell of ``D2`` is the last).
+    j0 : int
+        Index of ``d0``.
+    """
+
+    def __init__(self, p: DistanceProblem, K: int) -> None:
+        r = rate_limit(p)
+        self.K = int(K)
+        self.s = r / self.K
+        lo = math.ceil((p.D1 - p.d0) / self.s - 1e-12)
+        hi = math.ceil((p.D2 - p.d0) / self.s - 1e-12)
+        hi = max(hi, 0)
+        self.base = p.d0 + lo * self.s
+        self.j0 = -lo
+        self.M = hi - lo + 1
+
+    def points(self) -> FloatArray:
+        """Grid points (M,), metres."""
+        return np.asarray(self.base + self.s * np.arange(self.M), dtype=np.float64)
+
+
+@_jit
+def _grid_dp(Pg: FloatArray, Gh: FloatArray, j0: int, K: int, N: int, lam: float,
+             h: float, back: IntArray) -> FloatArray:  # pragma: no cover - numba kernel
+    """Forward DP of ``L_lam`` over grid profiles; ``back[k, j]`` the best offset into ``j``."""
+    M = Pg.size
+    ninf = -np.inf
+    V = np.full(M, ninf)
+    W = np.full(M, ninf)
+    V[j0] = Pg[j0]
+    scale = lam / h
+    for k in range(1, N + 1):
+        lo = max(0, j0 - k * K)
+        hi = min(M - 1, j0 + k * K)
+        plo = max(0, j0 - (k - 1) * K)
+        phi = min(M - 1, j0 + (k - 1) * K)
+        for j in range(lo, hi + 1):
+            best = ninf
+            barg = 0
+            g2j = Gh[2 * j]
+            for i in range(max(plo, j - K), min(phi, j + K) + 1):
+                v = V[i]
+                if v == ninf:
+                    continue
+                v -= scale * (2.0 * Gh[i + j + K] - Gh[2 * i] - g2j)
+                if v > best:
+                    best = v
+                    barg = i - j
+            W[j] = best + Pg[j]
+            back[k, j] = barg
+        for j in range(lo, hi + 1):
+            V[j] = W[j]
+    return V
+
+
+def grid_path(p: DistanceProblem, lam: float, K: int) -> tuple[FloatArray, float]:
+    """The profile maximising ``L_lam`` over the grid ``d0 + j r/K`` within ``[D1, D2]``.
+
+    Parameters
+    ----------
+    p : DistanceProblem
+    lam : float
+        Multiplier, units of ``P`` per unit of risk (``>= 0``).
+    K : int
+        Grid cells per rate step ``r = h*delta`` (``1 <= K <= 60``).
+
+    Returns
+    -------
+    x : (N+1,) ndarray
+        Admissible up to the budget (rates and ``[D1, D2]`` hold exactly up to rounding of
+        ``d0 + j*s``), metres.
+    value : float
+        ``max L_lam`` over grid profiles (not a bound).
+    """
+    g = Grid(p, K)
+    pts = g.points()
+    half = g.base + 0.5 * g.s * np.arange(2 * g.M + K + 1)
+    Pg = np.asarray(p.reception(pts), dtype=float)
+    Gh = np.asarray(antiderivative(p, half), dtype=float)
+    back = np.zeros((p.N + 1, g.M), dtype=np.int8)
+    V = _grid_dp(Pg, Gh, g.j0, K, p.N, float(lam), p.h, back)
+    j = int(np.argmax(V))
+    value = float(V[j])
+    idx = np.empty(p.N + 1, dtype=np.int64)
+    for k in range(p.N, 0, -1):
+        idx[k] = j
+        j = j + int(back[k, j])
+    idx[0] = j
+    x = g.base + g.s * idx.astype(float)
+    x[0] = p.d0
+    x = np.clip(x, p.D1, p.D2)
+    return x, value
+
+
+@_jit
+def _band_max(V: FloatArray, K: int, lo: int, hi: int, out: FloatArray,
+              pre: FloatArray, suf: FloatArray) -> None:  # pragma: no cover - numba kernel
+    """``out[j] = max(V[j-K .. j+K])`` for every j (van Herk / Gil-Werman, -inf outside)."""
+    M = V.size
+    w = 2 * K + 1
+    ninf = -np.inf
+    # padded index q = j + K, q in [0, M + 2K)
+    L = M + 2 * K
+    for q in range(L):
+        j = q - K
+        v = V[j] if 0 <= j < M and lo <= j <= hi else ninf
+        if q % w == 0:
+            pre[q] = v
+        else:
+            pre[q] = max(pre[q - 1], v)
+    for q in range(L - 1, -1, -1):
+        j = q - K
+        v = V[j] if 0 <= j < M and lo <= j <= hi else ninf
+        if q % w == w - 1 or q == L - 1:
+            suf[q] = v
+        else:
+            suf[q] = max(suf[q + 1], v)
+    for j in range(M):
+        # window in padded indices [j, j + 2K]
+        out[j] = max(suf[j], pre[j + 2 * K])
+
+
+@_jit
+def _bound_dp(U: FloatArray, pair: IntArray, j0: int, K: int, v0: float) -> float:
+    """``max sum_k U[pair[k], j_k]`` over grid index paths with ``|j_k - j_{k-1}| <= K``,
+    ``j_0 = j0`` contributing ``v0``. ``pair`` has one entry per stage ``1..N``."""
+    M = U.shape[1]
+    N = pair.size
+    V = np.full(M, -np.inf)
+    V[j0] = v0
+    out = np.empty(M)
+    pre = np.empty(M + 2 * K)
+    suf = np.empty(M + 2 * K)
+    for k in range(1, N + 1):
+        plo = max(0, j0 - (k - 1) * K)
+        phi = min(M - 1, j0 + (k - 1) * K)
+        _band_max(V, K, plo, phi, out, pre, suf)
+        row = U[pair[k - 1]]
+        lo = max(0, j0 - k * K)
+        hi = min(M - 1, j0 + k * K)
+        for j in range(M):
+            V[j] = out[j] + row[j] if lo <= j <= hi else -np.inf
+    best = -np.inf
+    for j in range(M):
+        if V[j] > best:
+            best = V[j]
+    return best
+
+
+def _A(p: DistanceProblem, x: FloatArray, t: float) -> FloatArray:
+    """``A(x, t) = (G(x + h t) - G(x))/h``: risk of rising from ``x`` at rate ``h`` for ``t`` s."""
+    if t <= 0.0:
+        return np.zeros(x.shape)
+    return (antiderivative(p, x + p.h * t) - antiderivative(p, x)) / p.h
+
+
+def _dC(p: DistanceProblem, x: FloatArray) -> FloatArray:
+    """``C'(x)`` below ``D2``, 0 from ``D2`` on."""
+    out = np.zeros(x.shape)
+    below = x < p.D2
+    if below.any():
+        out[below] = p.risk.derivative(x[below])
+    return out
+
+
+def _second_order_ok(p: DistanceProblem) -> bool:
+    """Whether both models declare a positive non-increasing ``f''`` with no breakpoints."""
+    return bool(p.reception.monotone_curvature and p.risk.monotone_curvature
+                and not p.reception.breakpoints() and not p.risk.breakpoints())
+
+
+def _A_curv_sup(p: DistanceProblem, lo: FloatArray, up: FloatArray, t: float) -> FloatArray:
+    """Upper bound of ``A''(x, t) = (C'(x + h t) - C'(x))/h`` on each cell ``[lo, up]``
+    (``C'`` increasing and ``<= 0``: the first term is at most ``C'(up + h t)`` when that
+    stays below ``D2`` and at most 0 otherwise; the second at most ``-C'(lo)``)."""
+    if t <= 0.0:
+        return np.zeros(lo.shape)
+    ht = p.h * t
+    first = np.where(up + ht < p.D2, _dC(p, np.minimum(up + ht, p.D2)), 0.0)
+    return (first - _dC(p, lo)) / p.h
+
+
+def _cell_bounds(p: DistanceProblem, grid: Grid, lam: float, t_in: float,
+                 t_out: float) -> FloatArray:
+    """Upper bounds (M,) of ``phi = P - lam (A(., t_in) + A(., t_out))`` on each cell
+    ``(g_{j-1}, g_j] cap [D1, D2]``."""
+    g = grid.points()
+    up = np.minimum(g, p.D2)
+    lo = np.maximum(np.concatenate([[g[0] - grid.s], g[:-1]]), p.D1)
+    lo = np.minimum(lo, up)
+    A_up = _A(p, up, t_in) + _A(p, up, t_out)
+    first = np.asarray(p.reception(lo), float) - lam * A_up
+    if not _second_order_ok(p):
+        return first
+    P_up = np.asarray(p.reception(up), float)
+    phi_up = P_up - lam * A_up
+    phi_lo = np.asarray(p.reception(lo), float) - lam * (_A(p, lo, t_in) + _A(p, lo, t_out))
+    top = np.maximum(phi_lo, phi_up)
+    bps = np.array([p.D2 - p.h * t for t in (t_in, t_out) if t > 0.0], dtype=float)
+    bps = bps[(bps > p.D1) & (bps < p.D2)]
+    if bps.size:
+        phi_b = (np.asarray(p.reception(bps), float)
+                 - lam * (_A(p, bps, t_in) + _A(p, bps, t_out)))
+        cell = np.clip(np.searchsorted(g, bps, side="left"), 0, grid.M - 1)
+        np.maximum.at(top, cell, phi_b)
+    curv = (-np.asarray(p.reception.second_derivative(up), float)
+            + lam * (_A_curv_sup(p, lo, up, t_in) + _A_curv_sup(p, lo, up, t_out)))
+    second = top + (up - lo) ** 2 / 8.0 * np.maximum(curv, 0.0)
+    return np.minimum(first, second)
+
+
+def _split_codes(p: DistanceProblem, x: FloatArray, Q: int) -> IntArray:
+    """Split times of the tents of ``x`` (N+1,), quantised to ``delta/Q`` (N,) integers."""
+    r = rate_limit(p)
+    s = np.clip((np.diff(x) + r) / (2.0 * p.h), 0.0, p.delta)
+    return np.rint(s / p.delta * Q).astype(np.int64)
+
+
+def band_bound(p: DistanceProblem, lam: float, x_split: FloatArray, K: int,
+               Q: int = 4096) -> float:
+    """Rigorous upper bound ``lam*eps + max sum_k phi_k(x_k)`` on the continuous optimum.
+
+    Parameters
+    ----------
+    p : DistanceProblem
+    lam : float
+        Multiplier ``>= 0``, units of ``P`` per unit of risk.
+    x_split : (N+1,) ndarray
+        Samples whose tent apex times give the split times (any profile: the bound is valid
+        for every choice, and tight when it is the maximiser), metres.
+    K : int
+        Cells per rate step (spacing ``r/K``).
+    Q : int
+        Split times are rounded to multiples of ``delta/Q`` (any value is valid); stages with
+        equal (incoming, outgoing) split share their cell bounds.
+
+    Returns
+    -------
+    float
+        The bound, units of ``sum P``; ``inf`` when ``lam`` is not a finite number ``>= 0``.
+    """
+    if not (math.isfinite(lam) and lam >= 0.0):
+        return math.inf
+    grid = Grid(p, K)
+    N = p.N
+    q = _split_codes(p, x_split, Q)
+    q_in = q  # stage k = 1..N: incoming piece k-1 (opening time delta - s_{k-1})
+    q_out = np.concatenate([q[1:], [-1]])  # outgoing piece k (none at stage N)
+    code = q_in * (Q + 2) + (q_out + 1)
+    uniq, pair = np.unique(code, return_inverse=True)
+    U = np.empty((uniq.size, grid.M))
+    for i, c in enumerate(uniq):
+        qi, qo = divmod(int(c), Q + 2)
+        t_in = p.delta - qi * p.delta / Q
+        t_out = (qo - 1) * p.delta / Q if qo > 0 else 0.0
+        U[i] = _cell_bounds(p, grid, lam, max(t_in, 0.0), max(t_out, 0.0))
+    s0 = q[0] * p.delta / Q
+    v0 = float(p.reception(np.array([p.d0]))[0] - lam * _A(p, np.array([p.d0]), s0)[0])
+    # Rounding: quadrature-based antiderivatives carry 1e-12 relative error, closed forms a
+    # few ulps; the N-term sums of the DP add at most N * 2^-53 of the absolute total.
+    rel = 1e-14 if p.risk.exact_integral else 4e-12
+    Gmax = float(np.max(np.abs(antiderivative(p, np.array([p.D1, p.D2]))))) + 1e-300
+    best = float(_bound_dp(U, pair.astype(np.int64), grid.j0, grid.K, v0))
+    absmax = float(np.max(np.abs(U))) + abs(v0)
+    margin = N * (rel * lam * 4.0 * Gmax / p.h + 2.3e-16 * absmax) + N * N * 1.2e-16 * absmax
+    return best + lam * p.eps + margin
+
+
+def band_search(p: DistanceProblem, x: FloatArray, lam: float, value: float, tol: float,
+                deadline: float, K0: int = 8, K_max: int = 512) -> tuple[float, int]:
+    """The band bound at ``lam`` with split times from ``x``, refining the grid until the
+    relative gap to ``value`` is below ``tol`` or the next grid would pass ``deadline``.
+
+    The second-order cell error falls like ``K^-2``, so the next ``K`` is predicted from
+    the last gap. Returns ``(bound, K of the last evaluation)``; every evaluation is a
+    valid bound and the smallest is returned.
+    """
+    import time
+
+    K = K0
+    best = math.inf
+    last_gap = math.inf
+    while True:
+        t = time.perf_counter()
+        b = band_bound(p, lam, x, K, Q=_q_for(p, x, K))
+        best = min(best, b)
+        gap = (best - value) / max(abs(value), 1e-300)
+        spent = time.perf_counter() - t
+        if gap <= tol or K >= K_max or gap > 0.5 * last_gap:
+            return best, K  # met, or the gap is not the grid's (a duality gap)
+        last_gap = gap
+        K_new = min(K_max, max(2 * K, math.ceil(K * math.sqrt(gap / (0.3 * tol)))))
+        if time.perf_counter() + spent * (K_new / K) ** 1.2 > deadline:
+            return best, K
+        if K_new > 4 * K and gap < 100 * tol:
+            K_new = 4 * K
+        K = K_new
+
+
+def _q_for(p: DistanceProblem, x: FloatArray, K: int, cap: float = 3e7) -> int:
+    """The finest split-time quantum ``delta/Q`` whose shared cell tables fit ``cap`` floats."""
+    M = Grid(p, K).M
+    Q = 2 ** 20
+    while Q > 64:
+        q = _split_codes(p, x, Q)
+        n_pairs = np.unique(q[:-1] * (Q + 2) + q[1:]).size + 1
+        if n_pairs * M <= cap:
+            return Q
+        Q //= 4
+    return Q
+
+
+def dp_start(p: DistanceProblem, K: int = 2, iterations: int = 30) -> tuple[FloatArray, float]:
+    """The grid maximiser of ``L_lam`` within budget at the multiplier found by bisection.
+
+    The risk of the grid maximiser falls as ``lam`` grows; bisection on ``log lam`` brackets
+    the budget and the within-budget end is returned with its multiplier. It is a global
+    start: every grid profile competes, whatever the shape of ``P`` and ``C``.
+    """
+    from optnav.solvers.continuous.reduction import total_risk
+
+    lo, hi = 0.0, 1.0
+    x_hi, _ = grid_path(p, hi, K)
+    for _ in range(60):
+        if total_risk(p, x_hi) <= p.eps:
+            break
+        lo, hi = hi, 4.0 * hi
+        x_hi, _ = grid_path(p, hi, K)
+    for _ in range(iterations):
+        mid = 0.5 * (lo + hi) if lo == 0.0 or hi / lo > 4 else math.sqrt(lo * hi)
+        xm, _ = grid_path(p, mid, K)
+        if total_risk(p, xm) <= p.eps:
+            hi, x_hi = mid, xm
+        else:
+            lo = mid
+        if hi - lo <= 1e-7 * hi:
+            break
+    x_lo, _ = grid_path(p, lo, K) if lo > 0.0 else grid_path(p, 0.0, K)
+    return _splice(p, x_lo, x_hi), hi
+
+
+def _splice(p: DistanceProblem, x_over: FloatArray, x_in: FloatArray) -> FloatArray:
+    """Best admissible time splice of the two maximisers bracketing the multiplier's
+    breakpoint: ``x_over`` (over budget) up to stage ``j``, then opening at the full rate
+    toward ``x_in`` (never above it... capped at ``D2``); ``j`` by bisection on the risk."""
+    from optnav.solvers.continuous.reduction import total_risk
+
+    r = rate_limit(p)
+
+    def spliced(j: int) -> FloatArray:
+        y = x_over.copy()
+        for k in range(j + 1, y.size):
+            y[k] = max(min(y[k - 1] + r, max(x_in[k], y[k - 1] - r)), y[k - 1] - r)
+            y[k] = max(y[k], p.D1)
+        return y
+
+    best, best_v = x_in, math.fsum(p.reception(x_in))
+    lo, hi = 0, p.N  # risk grows with j: spliced(0) ~ x_in side, spliced(N) = x_over
+    if total_risk(p, spliced(lo)) > p.eps:
+        return best
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if total_risk(p, spliced(mid)) <= p.eps:
+            lo = mid
+        else:
+            hi = mid
+    y = spliced(lo)
+    v = math.fsum(p.reception(y))
+    return y if v > best_v else best
