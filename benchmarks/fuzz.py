@@ -304,7 +304,7 @@ def _run_method(
     """
     rec: dict[str, Any] = {"stage": method}
     plan = None
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     try:
         with time_limit(limit):
             if deadline is not None:
@@ -335,6 +335,7 @@ def _run_method(
     except Exception as exc:  # a defect
         rec.update(outcome=f"untyped_error:{type(exc).__name__}", detail=_brief(exc))
     rec["seconds"] = time.perf_counter() - t0
+    rec["cpu_seconds"] = time.process_time() - c0
     return rec, plan
 
 
@@ -683,8 +684,10 @@ def _overrun(rec: dict[str, Any], method: str) -> dict[str, Any] | None:
     allowed = OVERRUN[0] * WIDE_DEADLINE + OVERRUN[1]
     if rec.get("outcome") != "timeout" and rec.get("seconds", 0.0) > allowed:
         takes = "time_limit" in optnav.METHODS[method].options if method in optnav.METHODS else False
-        return {"stage": method, "outcome": "deadline_overrun",
-                "detail": f"{rec['seconds']:.2f} s with time_limit={WIDE_DEADLINE:g} s"
+        cpu = rec.get("cpu_seconds", math.nan)
+        # the wall clock counts; the CPU time says whether the machine's load explains it
+        return {"stage": method, "outcome": "deadline_overrun" if cpu > allowed else "deadline_overrun_load",
+                "detail": f"{rec['seconds']:.2f} s wall, {cpu:.2f} s CPU with time_limit={WIDE_DEADLINE:g} s"
                           + ("" if takes else " (the method takes no time_limit)")}
     return None
 
@@ -763,6 +766,7 @@ WIDE_CATEGORIES: dict[str, tuple[str, ...]] = {
     "verification_errors": ("typed_error:VerificationError", "violation"),
     "inconsistent_infeasibility": ("infeasible_inconsistent",),
     "deadline_overruns": ("deadline_overrun",),
+    "deadline_overruns_wall_clock_only": ("deadline_overrun_load",),
     "hangs": ("timeout",),
     "disagreements": ("disagreement",),
     "unit_disagreements": ("unit_disagreement",),

@@ -19,6 +19,7 @@ import contextlib
 import dataclasses
 import hashlib
 import json
+import logging
 import math
 import os
 import re
@@ -52,6 +53,8 @@ __all__ = [
     "safe_name",
     "write_json",
 ]
+
+_log = logging.getLogger(__name__)
 
 #: Largest input file read (problem TOML, model tables): 64 MiB.
 MAX_INPUT_BYTES = 64 * 2**20
@@ -343,6 +346,7 @@ def clean_stale_temporaries(folder: str | os.PathLike[str], name: str) -> list[P
             else:
                 entry.unlink()
             removed.append(entry)
+            _log.info("removed %s, left by a writer that is gone", entry)
     return removed
 
 
@@ -597,6 +601,7 @@ def results_folder(
             _swap_in(staging, target)
         else:
             _publish_named(staging, target, name, inputs)
+        _log.info("published %s%s", target, "" if name is None else f" ({name}_*)")
     except BaseException as exc:
         shutil.rmtree(staging, ignore_errors=True)
         if created and name is not None:

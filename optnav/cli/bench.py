@@ -90,8 +90,11 @@ def _relay(source: IO[bytes], sink: TextIO) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run ``python -m benchmarks`` in the checkout; its exit code is the command's."""
     root = checkout_root()
+    env = dict(os.environ)
+    if getattr(args, "quiet", False) or not sys.stderr.isatty():
+        env["TQDM_DISABLE"] = "1"  # tqdm >= 4.66 reads its defaults from TQDM_* variables
     with subprocess.Popen(benchmark_command(args), cwd=root, stdout=subprocess.PIPE,
-                          stderr=subprocess.PIPE) as proc:
+                          stderr=subprocess.PIPE, env=env) as proc:
         assert proc.stdout is not None and proc.stderr is not None
         relays = [threading.Thread(target=_relay, args=(proc.stdout, sys.stdout), daemon=True),
                   threading.Thread(target=_relay, args=(proc.stderr, sys.stderr), daemon=True)]

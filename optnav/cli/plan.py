@@ -12,7 +12,7 @@ import json
 import sys
 from typing import Any
 
-from optnav.cli import add_method_argument, provenance
+from optnav.cli import add_method_argument, progress_enabled, provenance
 from optnav.io import load_problem
 from optnav.problem import DistanceProblem
 from optnav.solvers.registry import METHODS
@@ -83,7 +83,11 @@ def run(args: argparse.Namespace) -> int:
     from optnav.solvers.registry import solve
 
     problem = problem_from_args(args)
-    plan = solve(problem, method=args.method, **method_options(args))
+    options = method_options(args)
+    entry = METHODS.get(args.method)
+    if entry is not None and "progress" in entry.options and progress_enabled(args):
+        options["progress"] = True  # a bar on stderr for the methods that have one, on a terminal
+    plan = solve(problem, method=args.method, **options)
     out = plan.to_dict()
     out["feasible"] = plan.evaluate().feasible
     out.update(provenance(args))

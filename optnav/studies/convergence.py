@@ -29,6 +29,7 @@ No plotting here; figures are in :mod:`optnav.plotting.convergence`.
 from __future__ import annotations
 
 import math
+import sys
 import time
 from collections.abc import Sequence
 from typing import Any
@@ -354,7 +355,7 @@ def convergence_study(
     continuous_tol : float
         Relative gap target of the continuous solver.
     progress : bool
-        Show a tqdm progress bar over the cells.
+        Show a tqdm progress bar over the cells (only when stderr is a terminal).
     max_labels_per_cell : int, optional
         Passed to the solvers that take a ``max_labels`` cap (a deterministic work limit);
         past it the cell is a bracket.
@@ -429,7 +430,7 @@ def _run_grid(
 ) -> tuple[dict[str, Any], list[dict[str, Any]]]:
     """The continuous bracket, then one row per cell, with an optional progress bar."""
     bar = None
-    if progress:
+    if progress and sys.stderr.isatty():  # no carriage-return lines in logs
         from tqdm.auto import tqdm
 
         bar = tqdm(total=len(cells) + 1, desc=f"converge {instance}", unit="cell")

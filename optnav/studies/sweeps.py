@@ -34,6 +34,7 @@ from __future__ import annotations
 import dataclasses
 import importlib.util
 import json
+import logging
 import math
 import os
 import re
@@ -69,6 +70,8 @@ __all__ = [
     "sweep",
     "write_table",
 ]
+
+_log = logging.getLogger(__name__)
 
 #: The sweep kinds :func:`sweep` accepts.
 SWEEP_KINDS = ("scenario", "grid")
@@ -450,6 +453,7 @@ class _Progress:
 
     def failed(self, task: Task, exc: BaseException) -> None:
         self.failures[task.key] = f"{type(exc).__name__}: {str(exc)[:300]}"
+        _log.warning("sweep task %s failed: %s", task.key, self.failures[task.key])
 
 
 def run_tasks(
@@ -506,6 +510,7 @@ def run_tasks(
                unit="run", desc="sweep", disable=not progress or not sys.stderr.isatty())
     state = _Progress(done, {}, journal, bar)
     how = "serial"
+    _log.info("%d sweep tasks to run, %d taken from the journal", len(todo), len(tasks) - len(todo))
     try:
         dist = None
         if scheduler != "serial":
