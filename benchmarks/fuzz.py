@@ -743,15 +743,20 @@ def _unit_record(
                       f"feasible {ev.feasible}"}
 
 
-def unit_campaign(methods: list[str] | None = None) -> list[dict[str, Any]]:
-    """The paper window in mm, um, hours and mixtures, through every method: the same plan."""
+def unit_campaign(
+    methods: list[str] | None = None, *, limit: float | None = WIDE_HANG
+) -> list[dict[str, Any]]:
+    """The paper window in mm, um, hours and mixtures, through every method: the same plan.
+
+    ``limit`` is the hang alarm of each solve (``None``: none, as the test suite runs it).
+    """
     records = []
     for method in methods or _methods():
         options = {"tol": 1e-4} if not _is_discrete(method) else {"n_e": 5, "N_e": 5}
         results = {}
         for label, metres, seconds in (("m/s", 1.0, 1.0), *UNIT_CHANGES):
             try:
-                with time_limit(WIDE_HANG):
+                with time_limit(limit):
                     results[label] = optnav.solve(_in_units(metres, seconds), method=method, **options)
             except (Exception, CaseTimeout) as exc:  # compared, not raised
                 results[label] = exc if isinstance(exc, Exception) else RuntimeError(str(exc))

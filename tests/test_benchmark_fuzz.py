@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
+import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -219,3 +220,38 @@ def test_fuzz_script_quick_writes_its_files(tmp_path):
     assert sum(r["count"] for r in rows) >= 15
     assert not any(r["defect"] for r in rows)
     assert math.isfinite(sum(r["count"] for r in rows))
+
+
+# -- the wide fuzz -----------------------------------------------------------------------------
+def test_wide_cases_span_the_issue_ranges():
+    """Drawing only (no solve): every scale of issue 12, every model kind."""
+    rng = np.random.default_rng(0)
+    cases = [fuzz.random_wide_case(rng) for _ in range(3000)]
+    f = {k: np.array([c["fields"][k] for c in cases]) for k in ("h", "T", "N", "D1", "D2", "d0")}
+    assert 1e-12 <= f["h"].min() < 1e-10 and 10 < f["h"].max() <= 1e2
+    assert 1e-3 <= f["T"].min() < 1e-2 and 1e6 < f["T"].max() <= 1e7
+    assert f["N"].min() >= 1 and 1e4 < f["N"].max() <= 1e5
+    assert 1e-4 < f["D1"].min() < 1e-2 and 1e9 < f["D2"].max() <= 1e10
+    assert (f["D1"] < f["D2"]).all() and (f["d0"] >= f["D1"]).all()
+    kinds = {c["reception"]["kind"] for c in cases}
+    assert kinds == {"reciprocal", "exponential", "acoustic", "table", "logistic"}
+    assert {c["risk"]["kind"] for c in cases} == {"reciprocal", "table"}
+
+
+def test_unit_changed_paper_windows_give_the_same_plan():
+    """mm, um, hours and mixtures: every method's plan, converted back, is the plan in m and s."""
+    records = fuzz.unit_campaign(limit=None)
+    assert len(records) == len(optnav.METHODS) * len(fuzz.UNIT_CHANGES)
+    bad = [r for r in records if r["outcome"] != "unit_ok"]
+    assert not bad, bad
+
+
+def test_wide_classification():
+    late = fuzz._overrun({"outcome": "plan", "seconds": 10.0, "cpu_seconds": 9.0}, "exact")
+    assert late is not None and late["outcome"] == "deadline_overrun"
+    busy = fuzz._overrun({"outcome": "plan", "seconds": 10.0, "cpu_seconds": 0.5}, "exact")
+    assert busy is not None and busy["outcome"] == "deadline_overrun_load"
+    assert fuzz._overrun({"outcome": "plan", "seconds": 3.1, "cpu_seconds": 3.1}, "exact") is None  # 2.2 + 1
+    assert fuzz._category("typed_error:VerificationError") == "verification_errors"
+    assert fuzz._category("untyped_error:ZeroDivisionError") == "untyped_errors"
+    assert fuzz._category("timeout") == "hangs" and fuzz._category("plan") is None

@@ -332,5 +332,6 @@ def test_a_task_that_kills_its_worker_keeps_the_other_rows() -> None:
     ) as c:
         tasks = [Task("ok", lambda: [{"x": 1}], ()), Task("kill", killer, ())]
         with pytest.raises(SweepError, match="1 of 2 sweep tasks failed") as err:
-            run_tasks(tasks, scheduler=c.scheduler_address, progress=False)
+            # a retry, so that "ok" survives even if it shared the dying worker
+            run_tasks(tasks, scheduler=c.scheduler_address, progress=False, retries=1)
     assert err.value.rows == [{"x": 1}] and "KilledWorker" in err.value.failures["kill"]
