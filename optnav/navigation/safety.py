@@ -11,11 +11,10 @@ The margin is the *tube* the noise can push ``d`` below the barrier while the fi
 back at its full authority ``a`` (m/s): for a range rate disturbed by white noise of
 intensity ``q_w = sigma_r**2 * tau`` (m^2/s; ``sigma_r**2`` the variance of the range-rate
 disturbance, ``tau`` the time over which one noise sample is held: the integrator step when it
-is drawn every step, ``noise_period`` when it is held) against a restoring drift ``a``, the
-excursion below the barrier exceeds ``m`` with probability ``exp(-2 a m / q_w)``
-(the sup of a Brownian motion with drift). :func:`tube_margin` inverts it for a failure
-probability ``p`` per excursion and adds the displacement of one held sample that the filter
-cannot see coming, ``z sigma_r tau``.
+is drawn every step, ``noise_period`` when it is held), the filter's restoring rate is ``gamma |b|`` (an Ornstein-Uhlenbeck process) until it reaches ``a``, then
+``a`` (a Brownian motion with drift). :func:`tube_margin` sizes the margin for a failure
+probability per *run* (not per excursion: a run at the barrier makes hundreds of them), and
+adds the displacement of one held sample that the filter cannot see coming, ``z sigma_r tau``.
 """
 
 from __future__ import annotations
@@ -48,25 +47,67 @@ def range_rate_variance(auv_var: tuple[float, ...], usv_var: tuple[float, ...], 
     return max(auv_var[0], auv_var[1]) + max(usv_var[0], usv_var[1]) + usv_var[3] + speed_var
 
 
+def _ou_quantile(rate: float) -> float:
+    """The ``x > 1`` with ``x phi(x) = rate`` (``phi`` the standard normal density), by bisection."""
+    if rate >= 0.24:  # x phi(x) peaks at 0.242 (x = 1)
+        return 1.0
+    lo, hi = 1.0, 40.0
+    for _ in range(80):
+        mid = 0.5 * (lo + hi)
+        if mid * math.exp(-0.5 * mid * mid) / math.sqrt(2.0 * math.pi) > rate:
+            lo = mid
+        else:
+            hi = mid
+    return hi
+
+
 def tube_margin(
-    sigma2: float, tau: float, authority: float, p_fail: float = 1e-6, z: float = 3.0, floor: float = 0.25
+    sigma2: float,
+    tau: float,
+    authority: float,
+    p_fail: float = 1e-4,
+    z: float = 2.0,
+    floor: float = 0.1,
+    *,
+    gamma: float = 1.0,
+    exposure: float = 500.0,
 ) -> float:
-    """The margin (m) that keeps ``d >= D1`` with probability ``1 - p_fail`` per excursion.
+    """The margin (m) that keeps ``d >= D1`` over a whole run with probability ``1 - p_fail``.
+
+    Below the barrier the filter restores ``b = d - D_safe`` at the rate ``gamma |b|`` until
+    that reaches the USV's authority ``a``; the range-rate noise has intensity
+    ``q_w = sigma2 tau``. Two regimes:
+
+    * **linear** (``gamma m <= a``): ``b`` is an Ornstein-Uhlenbeck process of stationary std
+      ``s = sqrt(q_w / (2 gamma))``, whose escape rate past ``-m`` is
+      ``gamma (m/s) phi(m/s)``; over ``exposure`` seconds at the barrier the failure
+      probability is at most ``p_fail`` when ``x phi(x) = p_fail / (gamma exposure)``,
+      ``m = x s``;
+    * **saturated** (``gamma m > a``): past ``a/gamma`` the restoring drift is ``a``, and one
+      excursion of a Brownian motion with drift ``a`` goes deeper than ``m'`` with probability
+      ``exp(-2 a m'/q_w)``; with ``n = exposure / max(tau, 1/gamma)`` excursions per run,
+      ``m = a/gamma + q_w/(2a) ln(n / p_fail)``.
+
+    Plus the displacement of one held sample the filter cannot see coming, ``z sqrt(sigma2) tau``.
 
     Parameters
     ----------
     sigma2 : float
         Variance of the range-rate disturbance, m^2/s^2 (:func:`range_rate_variance`).
     tau : float
-        Hold time of one noise sample, seconds.
+        Hold time of one noise sample, seconds (the integrator step when drawn every step).
     authority : float
         Range rate the USV can oppose to the noise, m/s (> 0).
-    p_fail : float, default 1e-6
-        Accepted probability that one excursion goes deeper than the margin.
-    z : float, default 3
+    p_fail : float, default 1e-4
+        Accepted probability that a run goes below ``D1``.
+    z : float, default 2
         Quantile for the unseen displacement of one held sample.
-    floor : float, default 0.25
+    floor : float, default 0.1
         Smallest margin, metres (the integrator's and the chattering headings' own error).
+    gamma : float, default 1
+        Barrier gain, 1/s.
+    exposure : float, default 500
+        Seconds the run may spend at the barrier (the mission's planned time ``K T``).
 
     Returns
     -------
@@ -76,17 +117,28 @@ def tube_margin(
     if sigma2 <= 0:
         return 0.0
     a = max(authority, 1e-3)
+    g = max(gamma, 1e-6)
     q_w = sigma2 * tau
-    return max(floor, q_w / (2.0 * a) * math.log(1.0 / p_fail) + z * math.sqrt(sigma2) * tau)
+    s = math.sqrt(q_w / (2.0 * g))
+    m = _ou_quantile(p_fail / (g * max(exposure, 1e-9))) * s
+    if g * m > a:
+        n = max(1.0, exposure / max(tau, 1.0 / g))
+        m = a / g + q_w / (2.0 * a) * math.log(n / p_fail)
+    return max(floor, m + z * math.sqrt(sigma2) * tau)
 
 
-def risk_reserve(sigma2: float, tau: float, gain: float, d_low: float, t_rem: float, z: float = 3.0) -> float:
+def risk_reserve(
+    sigma2: float, tau: float, gain: float, d_low: float, t_rem: float, z: float = 3.0, rate_cap: float = math.inf
+) -> float:
     """Risk kept back from a window's budget for the tracking error the noise leaves (s/m units of C).
 
-    With the distance feedback of gain ``k`` the error ``d - D`` is an Ornstein-Uhlenbeck
-    process of stationary std ``s_e = sqrt(q_w / (2 k))``; the realised risk differs from the
-    plan's by ``integral C'(D) (d - D) dt``, whose std over ``t_rem`` is at most
-    ``|C'(d_low)| s_e sqrt(2 t_rem / k)`` for ``C = 1/d`` (``|C'| = 1/d**2``), plus the
+    With the distance feedback of gain ``k`` the error ``e = d - D`` is an Ornstein-Uhlenbeck
+    process of stationary std ``s_e = sqrt(q_w / (2 k))``, ``q_w = sigma2 tau``. The feedback's
+    correction is capped at ``rate_cap`` (m/s): past ``rate_cap / k`` it no longer grows, so
+    when ``z s_e`` exceeds that the gain is taken as ``k_eff = rate_cap / (z s_e)``. The
+    realised risk differs from the plan's by ``integral C'(D) e dt``, whose std over ``t_rem``
+    is at most ``|C'(d_low)|`` times ``min(sqrt(q_w t)/k_eff, sqrt(q_w t^3 / 3))`` (the OU
+    limit and the uncorrected random walk) for ``C = 1/d`` (``|C'| = 1/d**2``), plus the
     second-order bias ``C''(d_low) s_e**2 t_rem / 2``.
 
     Parameters
@@ -101,6 +153,8 @@ def risk_reserve(sigma2: float, tau: float, gain: float, d_low: float, t_rem: fl
         Time left in the window, seconds.
     z : float, default 3
         Quantile.
+    rate_cap : float, default inf
+        Largest correction of the rate the feedback may ask for, m/s.
 
     Returns
     -------
@@ -110,9 +164,13 @@ def risk_reserve(sigma2: float, tau: float, gain: float, d_low: float, t_rem: fl
     if sigma2 <= 0 or t_rem <= 0:
         return 0.0
     k = max(gain, 1e-3)
-    s_e = math.sqrt(sigma2 * tau / (2.0 * k))
+    q_w = sigma2 * tau
+    s_e = math.sqrt(q_w / (2.0 * k))
+    k_eff = min(k, rate_cap / (z * s_e)) if z * s_e > 0 else k
+    spread = min(math.sqrt(q_w * t_rem) / max(k_eff, 1e-6), math.sqrt(q_w * t_rem**3 / 3.0))
+    s_b = min(s_e, math.sqrt(q_w * t_rem))
     c1, c2 = 1.0 / d_low**2, 2.0 / d_low**3
-    return z * c1 * s_e * math.sqrt(2.0 * t_rem / k) + 0.5 * c2 * s_e * s_e * t_rem
+    return z * c1 * spread + 0.5 * c2 * s_b * s_b * t_rem
 
 
 def barrier_speed_bounds(

@@ -402,8 +402,9 @@ class _Run:
             reserve = 0.0 if self.loop is None else self.loop.replanner.reserve(cfg.T, d)
             eps_plan = max(eps - reserve, r_min * (1 + 1e-9))
             plan, eps_used, note = self._solve(base.replace(eps=eps_plan))
-            eps_used = max(eps, eps_used)
-            info["eps_planned"] = eps_plan
+            # closed loop: the window commits to at least the retreat's risk plus the noise reserve
+            eps_used = max(eps, eps_used, eps_plan + reserve)
+            info.update(eps_planned=eps_plan, reserve=reserve)
             plan.verify()
             D_arr = np.interp(local, plan.knot_times, plan.knot_values)
             info.update(

@@ -60,11 +60,15 @@ class ClosedLoopConfig:
     barrier_gain : float
         ``gamma`` of the barrier, 1/s.
     p_fail : float
-        Failure probability per excursion the tube is sized for.
+        Probability that a run goes below ``D1`` the tube is sized for (per run, not per
+        excursion: :func:`optnav.navigation.safety.tube_margin`).
     margin : float or None
         Fixed margin ``D_safe - D1`` (m) instead of the tube's.
     risk_z : float
         Quantile of the risk reserve.
+    governor_slack : float
+        The risk governor opens the distance at full authority once the budget left is within
+        ``governor_slack (r_max - r_min)`` of the least achievable risk ``r_min``.
     observer_tau : float or None
         Time constant (s) of the range-rate disturbance observer; ``None`` = ``3 dt`` when the
         noise is held, off when it is drawn every step (white noise is not predictable);
@@ -87,6 +91,7 @@ class ClosedLoopConfig:
     p_fail: float = 1e-4
     margin: float | None = None
     risk_z: float = 3.0
+    governor_slack: float = 0.0
     observer_tau: float | None = None
     estimation: bool = False
     position_std: float = 1.0
@@ -94,7 +99,7 @@ class ClosedLoopConfig:
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
-        for name in ("replan_tolerance", "feedback_gain", "cross_ref", "risk_z"):
+        for name in ("replan_tolerance", "feedback_gain", "cross_ref", "risk_z", "governor_slack"):
             lo = None if name == "cross_ref" else 0.0
             set_(self, name, real(name, getattr(self, name), lo=lo))
         for name in ("max_angle", "barrier_gain", "position_std", "range_std"):
@@ -126,8 +131,10 @@ def safety_margin(cfg: Any, extra_var: float = 0.0) -> float:
     lo, hi = cfg.usv.speed_range
     ahead = cfg.usv_ahead
     authority = (hi - cfg.auv_speed if ahead else cfg.auv_speed - lo) - cfg.wave_amplitude
-    p = 1e-4 if cl is None else cl.p_fail
-    return tube_margin(sigma2, cfg.noise_hold, authority, p_fail=p, z=2.0, floor=0.1)
+    p, gamma = (1e-4, 1.0) if cl is None else (cl.p_fail, cl.barrier_gain)
+    return tube_margin(
+        sigma2, cfg.noise_hold, authority, p_fail=p, z=2.0, floor=0.1, gamma=gamma, exposure=cfg.K * cfg.T
+    )
 
 
 class Replanner:
@@ -153,6 +160,10 @@ class Replanner:
         self.solves = 0
         self.seconds = 0.0
         self.shortcuts = 0
+        #: Whether the last re-plan found the budget left at or below the least achievable risk:
+        #: the USV then opens the distance at its full speed authority (the risk governor).
+        self.retreating = False
+        self.governor_replans = 0
 
     def reserve(self, t_rem: float, d0: float) -> float:
         """Risk kept back for the noise over the ``t_rem`` seconds left from ``d0`` (m).
@@ -161,7 +172,9 @@ class Replanner:
         """
         cl = self.cfg.closed_loop
         d_low = max(self.d_safe, d0 - self.cfg.h * t_rem)
-        return risk_reserve(self.sigma2, self.tau, cl.feedback_gain, d_low, t_rem, cl.risk_z)
+        return risk_reserve(
+            self.sigma2, self.tau, cl.feedback_gain, d_low, t_rem, cl.risk_z, rate_cap=2.0 * self.cfg.h
+        )
 
     def problem(self, d0: float, t_rem: float, n_rem: int) -> DistanceProblem:
         """The window's remainder as a problem (``eps`` still to be set)."""
@@ -178,15 +191,22 @@ class Replanner:
 
         Below ``D_safe`` or with a budget under the least achievable risk: the full-rate
         retreat; with a budget above the most any profile needs: the lowest admissible path
-        (no solve needed); otherwise :func:`optnav.solve`.
+        (no solve needed); otherwise :func:`optnav.solve`. Below ``D_safe`` or out of budget
+        :attr:`retreating` is set: the risk governor then drives the USV at its full opening
+        speed until a later re-plan finds budget again.
         """
         h, tp = self.cfg.h, 0.0
+        self.retreating = False
         if d0 < self.d_safe or n_rem < 1:
+            self.retreating = n_rem >= 1
             return np.array([[0.0, t_rem], [d0, d0 + h * t_rem]])
         base = self.problem(d0, t_rem, n_rem)
         r_min, r_max = risk_range(base)
         d0 = base.d0
-        if eps_rem <= r_min * (1 + 1e-9):
+        slack = self.cfg.closed_loop.governor_slack * (r_max - r_min)
+        if eps_rem <= r_min * (1 + 1e-9) + slack:
+            self.retreating = True
+            self.governor_replans += 1
             return np.array([[0.0, t_rem], [d0, d0 + h * t_rem]])
         if eps_rem >= r_max:
             self.shortcuts += 1

@@ -117,6 +117,9 @@ class ClosedLoop:
         eps_w = math.inf if eps_w != eps_w else eps_w
         spent, sat_steps, bar_steps, replans = 0.0, 0, 0, 0
         free = (-math.inf, math.inf)
+        rp = self.replanner
+        w0 = run.windows[-1]
+        rp.retreating = w0.get("eps_planned", math.inf) <= w0.get("r_min", -math.inf) * (1 + 1e-9)
         for k in range(b - a):
             i = a + k
             j = i - win.start
@@ -131,7 +134,7 @@ class ClosedLoop:
             if est is not None:
                 d_safe += EST_Z * est.radial_std(rx / d_m, ry / d_m)
             if replan_due(j, self.replan_steps) and (
-                cl.replan_tolerance == 0.0 or abs(d_m - D_l[j]) > cl.replan_tolerance
+                cl.replan_tolerance == 0.0 or rp.retreating or abs(d_m - D_l[j]) > cl.replan_tolerance
             ):
                 self._replan(win, j, d_m, eps_w - spent)
                 replans += 1
@@ -141,7 +144,10 @@ class ClosedLoop:
             tha = tha_l[k] if est is None else est.theta
             ca, sa = math.cos(tha), math.sin(tha)
             q, qa = (rx * cs + ry * ss) / d_m, (rx * ca + ry * sa) / d_m
-            v_nom = nl2_speed_heading(rx, ry, d_m, v, ca, sa, cs, ss, e_cmd, w_r)
+            if rp.retreating:  # the risk governor: open at full authority
+                v_nom = V_hi if q > 0.0 else V_lo
+            else:
+                v_nom = nl2_speed_heading(rx, ry, d_m, v, ca, sa, cs, ss, e_cmd, w_r)
             lo, hi = barrier_speed_bounds(q, qa, v, d_m, d_safe, gamma, w_r) if cl.safety else free
             v_f, active = filter_speed(v_nom, lo, hi, V_lo, V_hi)
             vs_eff = v_f + dv_l[k]
