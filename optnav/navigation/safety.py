@@ -8,13 +8,14 @@ The barrier is ``b = d - D_safe`` with ``D_safe = D1 + margin``. The filter keep
 satisfies the bound, so the filter is inactive far from ``D1``.
 
 The margin is the *tube* the noise can push ``d`` below the barrier while the filter pushes
-back at its full authority ``a`` (m/s): for a range rate disturbed by white noise of
+back with the USV's speed authority ``a`` (m/s). The range rate is disturbed by white noise of
 intensity ``q_w = sigma_r**2 * tau`` (m^2/s; ``sigma_r**2`` the variance of the range-rate
-disturbance, ``tau`` the time over which one noise sample is held: the integrator step when it
-is drawn every step, ``noise_period`` when it is held), the filter's restoring rate is ``gamma |b|`` (an Ornstein-Uhlenbeck process) until it reaches ``a``, then
-``a`` (a Brownian motion with drift). :func:`tube_margin` sizes the margin for a failure
-probability per *run* (not per excursion: a run at the barrier makes hundreds of them), and
-adds the displacement of one held sample that the filter cannot see coming, ``z sigma_r tau``.
+disturbance, ``tau`` the time one noise sample is held: the integrator step when it is drawn
+every step, ``noise_period`` when it is held). Below the barrier the filter restores at the
+rate ``gamma |b|`` (an Ornstein-Uhlenbeck process) until that reaches ``a``, then at ``a`` (a
+Brownian motion with drift). :func:`tube_margin` sizes the margin for a failure probability
+per *run* (not per excursion: a run at the barrier makes hundreds of them), and adds the
+displacement of one held sample that the filter cannot see coming, ``z sigma_r tau``.
 """
 
 from __future__ import annotations
@@ -128,7 +129,13 @@ def tube_margin(
 
 
 def risk_reserve(
-    sigma2: float, tau: float, gain: float, d_low: float, t_rem: float, z: float = 3.0, rate_cap: float = math.inf
+    sigma2: float,
+    tau: float,
+    gain: float,
+    d_low: float,
+    t_rem: float,
+    z: float = 3.0,
+    rate_cap: float = math.inf,
 ) -> float:
     """Risk kept back from a window's budget for the tracking error the noise leaves (s/m units of C).
 
