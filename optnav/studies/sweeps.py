@@ -524,9 +524,10 @@ def run_tasks(
         else:
             how = _run_dask(dist, todo, scheduler, n_workers, state, retries, timeout,
                             float(no_worker_timeout))
-    except NoWorkersError as exc:
-        raise NoWorkersError(str(exc), rows=_ordered(tasks, done), failures=state.failures,
-                             journal=_where(journal)) from None
+    except SweepError as exc:  # no worker, or the scheduler went away: say what is kept
+        kept = f"; the {len(done)} finished tasks are kept in {journal.path}" if journal is not None else ""
+        raise type(exc)(f"{exc}{kept}", rows=_ordered(tasks, done), failures=state.failures,
+                        journal=_where(journal)) from exc
     finally:
         bar.close()
     if state.failures:
@@ -596,6 +597,8 @@ def _run_dask(dist: Any, tasks: Sequence[Task], scheduler: str | None, n_workers
                                               return_when="FIRST_COMPLETED")
             except TimeoutError:
                 finished = set()
+            except Exception as exc:  # the connection to the scheduler broke
+                raise SweepError(f"lost the Dask scheduler {how} ({type(exc).__name__}: {exc})") from exc
             for future in finished:
                 _collect(future, by_key[str(future.key)], state)
             idle_since = _check_workers(client, idle_since, no_worker_timeout, how)
