@@ -27,7 +27,14 @@ holds); ``cpu_seconds`` is the process CPU time, fairer than wall time on a shar
 ``continuous_fit.json`` (fitted time exponent of optnav from 1e3 up), ``continuous.md`` and
 ``continuous_time.png`` (log-log time against N, all methods).
 
-Usage: ``python -m benchmarks.continuous [--quick | --full] [--out DIR]``.
+MPC re-solve (``mpc_resolve``, also alone with ``--mpc-only``): the paper window (N = 50)
+re-solved with ``start=`` a previous plan after a change of ``d0`` by U(-0.5, 0.5) m and of
+``eps`` by U(-1 %, 0); ``from-base`` starts every re-solve from the base plan, ``chain``
+from the previous re-solve (as a closed loop would). The cold solve of each perturbed
+window runs in the same process as the baseline. Writes ``continuous_mpc.csv/.json/.md``
+and ``continuous_mpc.png`` (time histogram).
+
+Usage: ``python -m benchmarks.continuous [--quick | --full | --mpc-only] [--out DIR]``.
 """
 
 from __future__ import annotations
@@ -322,6 +329,102 @@ def _plot(rows: list[dict[str, Any]], path: Path) -> None:
     plt.close(fig)
 
 
+def _mpc_problems(repeats: int, seed: int = 0) -> list[Any]:
+    """The perturbed paper windows: ``d0 + U(-0.5, 0.5)`` m, ``eps * U(0.99, 1)``."""
+    import dataclasses
+
+    import optnav
+
+    base = optnav.paper_problem()
+    rng = np.random.default_rng(seed)
+    return [dataclasses.replace(base, d0=base.d0 + float(rng.uniform(-0.5, 0.5)),
+                                eps=base.eps * float(rng.uniform(0.99, 1.0)))
+            for _ in range(repeats)]
+
+
+def mpc_resolve(out: Path = DEFAULT_OUT, repeats: int = 100) -> list[dict[str, Any]]:
+    """Time warm re-solves of the paper window against cold solves in the same process.
+
+    Returns one row per protocol (``from-base``, ``chain``): medians and 90th percentiles
+    of the wall times (ms), the cold median, their ratio, the statuses and the largest gap.
+    """
+    import os
+
+    import optnav
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    base_plan = optnav.solve(optnav.paper_problem(), method="continuous")
+    problems = _mpc_problems(repeats)
+    optnav.solve(problems[0], method="continuous", start=base_plan)  # JIT and caches
+    load0 = os.getloadavg()[0]
+    cold_t: list[float] = []
+    warm: dict[str, list[Any]] = {"from-base": [], "chain": []}
+    prev = base_plan
+    for q in problems:
+        t = time.perf_counter()
+        cold = optnav.solve(q, method="continuous")
+        cold_t.append(time.perf_counter() - t)
+        for proto in ("from-base", "chain"):
+            t = time.perf_counter()
+            plan = optnav.solve(q, method="continuous", start=base_plan if proto == "from-base" else prev)
+            dt = time.perf_counter() - t
+            warm[proto].append((dt, plan, cold))
+            if proto == "chain":
+                prev = plan
+    load = 0.5 * (load0 + os.getloadavg()[0])
+    rows = []
+    cold_med = float(np.median(cold_t))
+    for proto, res in warm.items():
+        ts = np.array([r[0] for r in res])
+        gaps = [(r[1].upper_bound - r[1].value) / r[1].value for r in res]
+        rows.append({
+            "protocol": proto, "repeats": repeats, "median_ms": 1e3 * float(np.median(ts)),
+            "p90_ms": 1e3 * float(np.percentile(ts, 90)), "max_ms": 1e3 * float(ts.max()),
+            "cold_median_ms": 1e3 * cold_med, "cold_over_warm": cold_med / float(np.median(ts)),
+            "optimal": sum(str(r[1].status) == "optimal" for r in res),
+            "warm_converged": sum(str(r[1].info.get("warm", "")).startswith("warm-newton:converged")
+                                  for r in res),
+            "max_gap": float(max(gaps)),
+            "max_value_diff_vs_cold": float(max(abs(r[1].value - r[2].value) / r[2].value
+                                                for r in res)),
+            "load_average": load,
+        })
+    _write_mpc(out, rows, warm, cold_t)
+    return rows
+
+
+def _write_mpc(out: Path, rows: list[dict[str, Any]], warm: dict[str, list[Any]],
+               cold_t: list[float]) -> None:
+    """The MPC tables (CSV/JSON/Markdown) and the histogram of the wall times."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import pandas as pd
+
+    from optnav.io import atomic_write
+
+    write_rows(out, "continuous_mpc", rows, meta={"instance": "paper_problem() perturbed"})
+    with atomic_write(out / "continuous_mpc.md") as fh:
+        fh.write(markdown_table(pd.DataFrame(rows), digits=4) +
+                 "\n![MPC re-solve times](continuous_mpc.png)\n")
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    bins = np.logspace(-4, 0, 60)
+    for proto, res in warm.items():
+        ax.hist([r[0] for r in res], bins=bins, alpha=0.6, label=f"warm ({proto})")
+    ax.hist(cold_t, bins=bins, alpha=0.6, label="cold")
+    ax.axvline(2e-3, color="k", ls="--", lw=1, label="2 ms target")
+    ax.set_xscale("log")
+    ax.set_xlabel("wall time per solve (s)")
+    ax.set_ylabel("solves")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    with atomic_write(out / "continuous_mpc.png", "wb") as fh:
+        fig.savefig(fh, format="png", dpi=110)
+    plt.close(fig)
+
+
 def run(out: Path = DEFAULT_OUT, quick: bool = False,
         methods: tuple[str, ...] | None = None) -> list[dict[str, Any]]:
     """Run the benchmark and write its files into ``out``; returns the rows.
@@ -382,8 +485,16 @@ def main(argv: list[str] | None = None) -> int:
     mode = ap.add_mutually_exclusive_group()
     mode.add_argument("--quick", action="store_true", help="tiny sizes, seconds (CI)")
     mode.add_argument("--full", action="store_true", help="N up to 1e6 (default)")
+    mode.add_argument("--mpc-only", action="store_true", help="only the MPC re-solve rows")
     ap.add_argument("--out", type=Path, default=DEFAULT_OUT, help="results folder")
     args = ap.parse_args(argv)
+    if args.mpc_only or not args.quick:
+        for r in mpc_resolve(args.out, repeats=20 if args.quick else 100):
+            print(f"mpc {r['protocol']:<10} median {r['median_ms']:.3f} ms (cold "
+                  f"{r['cold_median_ms']:.2f} ms, x{r['cold_over_warm']:.1f}), "
+                  f"optimal {r['optimal']}/{r['repeats']}, max gap {r['max_gap']:.1e}")
+        if args.mpc_only:
+            return 0
     rows = run(args.out, quick=args.quick)
     for r in rows:
         print(f"N={r['N']:>8} {r['method']:<16} {r['seconds']:9.3f} s value={r['value']:.10g} "

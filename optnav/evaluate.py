@@ -201,9 +201,9 @@ def evaluate_path(
         violations.append(f"D(0)={v[0]:.12g} differs from d0={problem.d0:.12g}")
     if min_d < problem.D1 * (1 - tol):
         violations.append(f"min D={min_d:.12g} < D1={problem.D1:.12g}")
-    if max_rate > problem.h * (1 + 1e-9):
+    if max_rate > problem.h * (1 + tol):
         violations.append(f"max |dD/dt|={max_rate:.12g} > h={problem.h:.12g}")
-    if risk > problem.eps * (1 + 1e-9):
+    if risk > problem.eps * (1 + tol):
         violations.append(f"risk={risk:.12g} > eps={problem.eps:.12g}")
     if problem.rate_bound is not None:
         ok = np.asarray(problem.rate_bound.admissible(v[:-1], v[1:], slopes), dtype=bool)

@@ -23,6 +23,12 @@ from optnav.plan import Plan, Status
 from optnav.problem import DistanceProblem
 from optnav.solvers._checks import time_limit_seconds
 from optnav.solvers.continuous.backends.result import LocalResult
+from optnav.solvers.continuous.backends.warm import (
+    estimate_multiplier,
+    pull_to_budget,
+    shift_start,
+    solve_warm,
+)
 from optnav.solvers.continuous.certificate import certify
 from optnav.solvers.continuous.certificate.band import HAVE_NUMBA as HAVE_BAND
 from optnav.solvers.continuous.certificate.band import dp_start
@@ -94,20 +100,60 @@ def _auto_backend(problem: DistanceProblem) -> str:
     return "newton"
 
 
-def _as_samples(problem: DistanceProblem, start: Any) -> FloatArray | None:
-    """The ``start`` option as admissible samples (N+1,), metres, or ``None``."""
+def _as_samples(problem: DistanceProblem, start: Any) -> tuple[FloatArray | None, float]:
+    """The ``start`` option as samples (N+1,), metres, or ``None``, and its multiplier.
+
+    The samples are checked for shape and finiteness only: a start from a neighbouring
+    window (another ``d0`` or ``eps``) is moved onto this one later (shift and repair). The
+    multiplier is the plan's ``info["multiplier"]`` when ``start`` is a Plan (``nan`` if it
+    has none, or for plain samples).
+    """
     if start is None:
-        return None
+        return None, math.nan
+    lam = math.nan
     if isinstance(start, Plan):
         x = np.asarray(start.distance, dtype=float)
+        lam_info = start.info.get("multiplier") if isinstance(start.info, dict) else None
+        if isinstance(lam_info, (int, float)) and math.isfinite(lam_info) and lam_info > 0:
+            lam = float(lam_info)
     else:
         x = np.asarray(start, dtype=float)
     if x.shape != (problem.N + 1,) or not np.all(np.isfinite(x)):
         raise InvalidParameterError("start", start, f"must be a Plan or {problem.N + 1} finite samples")
+    return x, lam
+
+
+def _admissible_start(problem: DistanceProblem, x: FloatArray, info: dict[str, Any]) -> FloatArray:
+    """``x`` (N+1,) itself when admissible, else shifted to ``d0`` and repaired (noted in
+    ``info["start"]``)."""
     ev = evaluate_path(problem, *path_knots(problem, x))
-    if not ev.feasible:
-        raise InvalidParameterError("start", "profile", "must be admissible: " + "; ".join(ev.violations))
-    return x
+    if ev.feasible:
+        return x
+    info["start"] = "given start shifted to d0 and repaired: " + "; ".join(ev.violations)
+    return repair(problem, shift_start(problem, x))
+
+
+def _warm_route(p: DistanceProblem, x: FloatArray, lam: float, inner_tol: float,
+                deadline: float, info: dict[str, Any]) -> tuple[FloatArray, float, int] | None:
+    """Primal-dual Newton from a nearby plan (:func:`solve_warm`): admissible samples
+    (N+1,), the multiplier and the Newton steps; ``None`` when it did not converge."""
+    x0 = shift_start(p, x)
+    if not (math.isfinite(lam) and lam > 0):
+        lam = estimate_multiplier(p, x0)
+        if not (math.isfinite(lam) and lam > 0):
+            info["warm"] = "no multiplier estimate"
+            return None
+    res = solve_warm(p, x0, lam, tol=inner_tol, deadline=deadline)
+    info["warm"] = res.message
+    if not res.success:
+        return None
+    ret = retreat_profile(p)
+    y = pull_to_budget(p, res.x, res.risk, ret, total_risk(p, ret))
+    if y is None:
+        return None
+    info["start"] = "warm start: the given plan shifted to d0"
+    info["backends"].append({"backend": "warm-newton", "status": res.message})
+    return y, res.lam, res.nit
 
 
 def _discrete_start(problem: DistanceProblem) -> tuple[FloatArray | None, str]:
@@ -334,16 +380,25 @@ def _solve_continuous(
     closed = _closed_form(p, t0, info)
     if closed is not None:
         return closed
-    x_start = _as_samples(p, start)
+    x_given, lam_given = _as_samples(p, start)
     name = _auto_backend(p) if backend == "auto" else backend
     inner_tol = min(1e-6, max(1e-12, 1e-2 * tol))
     dp: tuple[FloatArray, float | None, int] | None = None
-    if x_start is None and backend == "auto" and HAVE_BAND and p.N <= 20_000:
+    warm = None
+    lam: float | None = None
+    errors: list[str] = []
+    x_start: FloatArray | None = None
+    if x_given is not None and backend == "auto":
+        warm = _warm_route(p, x_given, lam_given, inner_tol, deadline, info)
+        if warm is not None:
+            x, lam, iterations = warm
+    elif x_given is not None:
+        x_start = _admissible_start(p, x_given, info)
+    if warm is None and x_start is None and backend == "auto" and HAVE_BAND and p.N <= 20_000:
         dp = _dp_route(p, inner_tol, max_iterations, deadline, info)
         if dp[1] is not None:  # Newton polished the DP start: done
             x, lam, iterations = dp
-            errors: list[str] = []
-    if dp is None or dp[1] is None:
+    if warm is None and (dp is None or dp[1] is None):
         if x_start is None and name != "newton" and p.N <= 20_000:
             x_start, info["start"] = _discrete_start(p)
         x, lam, iterations, errors = _local_solve(p, name, x_start, inner_tol, max_iterations,
