@@ -192,6 +192,13 @@ CONVERGENCE_ROWS: list[Row] = [
     ("converge N_e float", lambda: _convergence(N_e_values=(2.5,)), _IPE, "N_e"),
     ("converge method unknown", lambda: _convergence(method="magic"), _IPE, "method"),
     ("converge time limit nan", lambda: _convergence(time_limit_per_cell=NAN), _IPE, "time"),
+    ("converge max candidates zero", lambda: _convergence(max_candidates=0), _IPE, "max_candidates"),
+    ("converge max candidates str", lambda: _convergence(max_candidates="9"), _IPE, "max_candidates"),
+    ("fit_rates None", lambda: fit_rates(None), _IPE, "DataFrame"),
+    ("fit_rates no columns", lambda: fit_rates(pd.DataFrame()), _IPE, "lacks the columns"),
+    ("check_nesting list", lambda: check_nesting([1, 2]), _IPE, "DataFrame"),
+    ("to_markdown int", lambda: to_markdown(3), _IPE, "DataFrame"),
+    ("to_markdown partial", lambda: to_markdown(pd.DataFrame({"n_e": [1]})), _IPE, "lacks the columns"),
     ("converge tol negative", lambda: _convergence(continuous_tol=-1.0), _IPE, "tol"),
 ]
 

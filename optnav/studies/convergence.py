@@ -96,6 +96,17 @@ def _as_class_values(name: str, values: Sequence[int]) -> tuple[int, ...]:
     return tuple(sorted(int(v) for v in out))
 
 
+def _check_table(name: str, table: Any, columns: Sequence[str]) -> pd.DataFrame:
+    """``table`` if it is a DataFrame with ``columns``, else a typed error naming ``name``."""
+    if not isinstance(table, pd.DataFrame):
+        raise InvalidParameterError(name, type(table).__name__, "must be a pandas DataFrame of study cells")
+    missing = [c for c in columns if c not in table.columns]
+    if missing:
+        raise InvalidParameterError(name, f"DataFrame with columns {list(table.columns)}",
+                                    f"lacks the columns {missing}")
+    return table
+
+
 def _pick_method(method: str) -> str:
     discrete = [name for name, entry in METHODS.items() if entry.family == "discrete"]
     if method == "auto":
@@ -232,6 +243,7 @@ def check_nesting(table: pd.DataFrame) -> pd.DataFrame:
     DataFrame
         A copy with the two ``monotone_*`` columns set.
     """
+    _check_table("table", table, ("n_e", "N_e", "status", "V_lower", "V_upper"))
     out = table.copy()
     cells = {(int(r.n_e), int(r.N_e)): r for _, r in out.iterrows()}
     for axis in ("n_e", "N_e"):
@@ -272,6 +284,7 @@ def nested_lower_bounds(table: pd.DataFrame) -> pd.Series:
     Series
         Aligned with ``table``; ``nan`` when no sub-class has a feasible plan.
     """
+    _check_table("table", table, ("n_e", "N_e", "V_lower"))
     cells = list(zip(table["n_e"].astype(int), table["N_e"].astype(int), table["V_lower"],
                      strict=True))
     out = []
@@ -300,6 +313,7 @@ def fit_rates(table: pd.DataFrame) -> pd.DataFrame:
     DataFrame
         Columns :data:`RATE_COLUMNS`, one row per fitted line.
     """
+    _check_table("table", table, ("instance", "n_e", "N_e", "gap", "gap_resolved"))
     rows: list[dict[str, Any]] = []
     usable = table[table["gap_resolved"].astype(bool)]
     for instance, sub in usable.groupby("instance", sort=False):
@@ -409,7 +423,10 @@ def _cell_limits(
     time_limit: float | None, max_labels: int | None, max_candidates: int
 ) -> dict[str, Any]:
     """The per-cell work limits as solver options (validated; unset ones left out)."""
-    limits: dict[str, Any] = {"max_candidates": max_candidates}
+    integral = isinstance(max_candidates, (int, np.integer)) and not isinstance(max_candidates, bool)
+    if not integral or max_candidates < 1:
+        raise InvalidParameterError("max_candidates", max_candidates, "must be a positive integer")
+    limits: dict[str, Any] = {"max_candidates": int(max_candidates)}
     if time_limit is not None and time_limit != math.inf:  # inf: no limit, as None
         limits["time_limit"] = real("time_limit_per_cell", time_limit, lo=0.0, lo_open=True)
     if max_labels is not None:
@@ -482,6 +499,7 @@ def to_markdown(table: pd.DataFrame, *, digits: int = 6) -> str:
     digits : int
         Significant digits shown.
     """
+    _check_table("table", table, CELL_COLUMNS)
     def num(x: float) -> str:
         if x is None or (isinstance(x, float) and math.isnan(x)):
             return "–"
