@@ -13,6 +13,7 @@ from typed_errors import NAN, Row, assert_typed_error
 import optnav
 from optnav.cli import main as cli_main
 from optnav.errors import InvalidParameterError as _IPE
+from optnav.io import OutputError
 from optnav.studies.convergence import (
     CELL_COLUMNS,
     RATE_COLUMNS,
@@ -187,6 +188,12 @@ def _convergence(**kw: Any) -> Any:
     return optnav.convergence_study(P(), **args)
 
 
+def _figures(out: str = "/tmp", prefix: str = "p") -> Any:
+    from optnav.plotting.convergence import save_convergence_figures
+
+    return save_convergence_figures(pd.DataFrame(), out, prefix=prefix)  # refused before drawing
+
+
 CONVERGENCE_ROWS: list[Row] = [
     ("converge n_e zero", lambda: _convergence(n_e_values=(0,)), _IPE, "n_e"),
     ("converge N_e float", lambda: _convergence(N_e_values=(2.5,)), _IPE, "N_e"),
@@ -199,6 +206,8 @@ CONVERGENCE_ROWS: list[Row] = [
     ("check_nesting list", lambda: check_nesting([1, 2]), _IPE, "DataFrame"),
     ("to_markdown int", lambda: to_markdown(3), _IPE, "DataFrame"),
     ("to_markdown partial", lambda: to_markdown(pd.DataFrame({"n_e": [1]})), _IPE, "lacks the columns"),
+    ("figures prefix escapes", lambda: _figures(prefix="../x"), _IPE, "prefix"),
+    ("figures out a file", lambda: _figures(out="/dev/null"), OutputError, "not a folder"),
     ("converge tol negative", lambda: _convergence(continuous_tol=-1.0), _IPE, "tol"),
 ]
 

@@ -136,12 +136,25 @@ def save_convergence_figures(
 ) -> list[Path]:
     """Write ``<prefix>_loglog.png`` and ``<prefix>_heatmap.png`` into ``out``.
 
+    ``out`` and ``prefix`` are checked before any figure is drawn: ``out`` must be a usable
+    folder and ``prefix`` a plain name (no separators or ``..``), so the files stay in ``out``.
+
     Returns
     -------
     list of Path
         The files written.
+
+    Raises
+    ------
+    InvalidParameterError
+        For a prefix that is not a plain name.
+    OutputError
+        If ``out`` cannot be a writable folder.
     """
-    folder = Path(out)
+    from optnav.io import check_output_folder, safe_name
+
+    folder = check_output_folder(out, "out")
+    safe_name(prefix, "prefix")
     written: list[Path] = []
     for name, fn in (("loglog", plot_gap_loglog), ("heatmap", plot_gap_heatmap)):
         fig = fn(table, title=title)
