@@ -6,6 +6,10 @@ ratio, and checks that both gave the same rows. ``--full`` is the issue's target
 runs of Scenario III (target: at most 5 minutes on the 2-core machine). The serial baseline is
 timed on a subset (``baseline_runs``) and its per-run cost compared with the cluster's.
 
+A third row runs the serial baseline in two parts, half its tasks journalled and the rest
+with ``resume=True`` (what ``optnav sweep --resume`` does after a failure), and checks that the
+resumed table is the one-piece table.
+
 Usage: ``python -m benchmarks.sweep [--quick | --full] [--out DIR] [--runs N]``.
 """
 
@@ -65,10 +69,38 @@ def run(out: Path, quick: bool, *, runs: int | None = None, baseline_runs: int |
          "cpu_seconds_per_run_median": float(dask["cpu_seconds"].median()),
          "cpu_seconds_total": float(dask["cpu_seconds"].sum()), "load_1min_after": load},
     ]
+    rows.append(_resume_row(Path(out), serial, overrides, base_n, batch, load))
     write_rows(out, "sweep", rows, meta={"scenario": 3, "quick": quick, "n_workers": n_workers,
                                           "overrides": overrides, "includes_cluster_start": True})
     _plot(pd.DataFrame(rows), Path(out) / "sweep.png")
     return rows
+
+
+def _resume_row(out: Path, serial: pd.DataFrame, overrides: dict[str, Any], runs: int, batch: int,
+                load: float) -> dict[str, Any]:
+    """The serial sweep run in two parts: half the tasks journalled, then ``resume=True``.
+
+    The resumed table must equal the one-piece serial table (the timing columns aside).
+    """
+    from optnav.studies.sweeps import Journal, _fingerprint, run_tasks, scenario_tasks
+
+    target = out / "sweep_resume_check.csv"
+    tasks = scenario_tasks((3,), runs, batch_size=batch, overrides=overrides)
+    t0 = time.perf_counter()
+    journal = Journal(target.with_name(target.name + ".partial.jsonl"), _fingerprint("scenario", tasks),
+                      resume=False)
+    run_tasks(tasks[: max(1, len(tasks) // 2)], scheduler="serial", progress=False, journal=journal)
+    journal.close(remove=False)
+    resumed = sweep("scenario", scenarios=(3,), seeds=runs, batch_size=batch, scheduler="serial",
+                    overrides=overrides, progress=False, out=target, resume=True)
+    seconds = time.perf_counter() - t0
+    same = resumed.drop(columns=list(VOLATILE)).equals(serial.drop(columns=list(VOLATILE)))
+    return {"how": f"serial, resumed after {resumed.attrs['resumed']} of {len(tasks)} tasks", "runs": runs,
+            "seconds": seconds, "seconds_per_run": seconds / runs,
+            "speedup_vs_serial": (serial["seconds"].sum() / runs) / (seconds / runs),
+            "identical_rows": bool(same), "batch_size": batch,
+            "cpu_seconds_per_run_median": float(resumed["cpu_seconds"].median()),
+            "cpu_seconds_total": float(resumed["cpu_seconds"].sum()), "load_1min_after": load}
 
 
 def _plot(frame: pd.DataFrame, path: Path) -> None:
@@ -80,7 +112,8 @@ def _plot(frame: pd.DataFrame, path: Path) -> None:
     fig = Figure(figsize=(5, 3.2), layout="constrained")
     FigureCanvasAgg(fig)
     ax = fig.subplots()
-    ax.bar(frame["how"] + "\n(" + frame["runs"].astype(str) + " runs)", frame["seconds_per_run"])
+    ax.bar(frame["how"].str.split(",").str[0] + "\n(" + frame["runs"].astype(str) + " runs)",
+           frame["seconds_per_run"])
     ax.set_ylabel("wall-clock seconds per run")
     ax.set_title("Scenario III Monte Carlo: per-run cost")
     with atomic_write(path, "wb") as fh:
