@@ -326,8 +326,11 @@ def _run_method(
         rec.update(outcome="timeout", detail=str(exc))
     except InfeasibleError as exc:
         rec.update(outcome="typed_error:InfeasibleError", detail=str(exc)[:200])
+        witness = _feasible_witness(problem)
         if not exc.min_risk > problem.eps * (1 - 1e-9):
             rec["outcome"] = "infeasible_inconsistent"
+        elif witness:
+            rec.update(outcome="infeasible_inconsistent", detail=f"{witness}; the solver said: {exc}"[:300])
         elif recheck and _is_discrete(method) and math.isfinite(exc.min_risk):
             rec.update(_recheck(problem, method, case, exc.min_risk, limit, max_labels))
     except OptnavError as exc:
@@ -337,6 +340,22 @@ def _run_method(
     rec["seconds"] = time.perf_counter() - t0
     rec["cpu_seconds"] = time.process_time() - c0
     return rec, plan
+
+
+def _feasible_witness(problem: Any) -> str:
+    """A constant-rate profile (hold ``d0``, or retreat at ``h``) that meets the budget, if any.
+
+    Both lie in every discrete class and in the continuous problem, so an InfeasibleError is
+    wrong when one of them is feasible with a margin (checked by the independent evaluator).
+    """
+    for rate, what in ((0.0, "holding d0"), (problem.h, "retreating at the full rate h")):
+        try:
+            ev = optnav.evaluate_rates(problem, [rate])
+        except Exception:  # the evaluator's own refusal: no witness
+            continue
+        if ev.feasible and ev.risk <= problem.eps * (1 - 1e-9):
+            return f"{what} has risk {ev.risk!r} <= eps={problem.eps!r}"
+    return ""
 
 
 def run_case(
