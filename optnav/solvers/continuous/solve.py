@@ -148,7 +148,9 @@ def _warm_route(p: DistanceProblem, x: FloatArray, lam: float, inner_tol: float,
     if not res.success:
         return None
     ret = retreat_profile(p)
-    y = pull_to_budget(p, res.x, res.risk, ret, total_risk(p, ret))
+    # a relative margin of 1e-10 below eps (worth ~1e-10 of the value) so that the plan's
+    # knots, where tiny tents become chords, stay within the evaluator's tolerance 1e-12
+    y = pull_to_budget(p, res.x, res.risk, ret, total_risk(p, ret), target=p.eps * (1 - 1e-10))
     if y is None:
         return None
     info["start"] = "warm start: the given plan shifted to d0"

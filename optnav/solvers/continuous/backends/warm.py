@@ -227,12 +227,27 @@ class _Point(NamedTuple):
     F2: float
 
 
-def _fraction(s: FloatArray, ds: FloatArray, tau: float = 0.995) -> float:
+def _fraction_np(s: FloatArray, ds: FloatArray, tau: float = 0.995) -> float:
     """Largest step (at most 1) keeping ``s + alpha*ds > 0`` (fraction ``tau`` of the boundary)."""
     neg = ds < 0
     if not neg.any():
         return 1.0
     return min(1.0, tau * float(np.min(-s[neg] / ds[neg])))
+
+
+@_jit
+def _fraction_jit(s: FloatArray, ds: FloatArray, tau: float = 0.995) -> float:
+    """:func:`_fraction_np` as one compiled loop."""
+    alpha = 1.0
+    for i in range(s.size):
+        if ds[i] < 0.0:
+            a = -tau * s[i] / ds[i]
+            if a < alpha:
+                alpha = a
+    return alpha
+
+
+_fraction = _fraction_jit if HAVE_NUMBA else _fraction_np
 
 
 def solve_warm(
@@ -321,7 +336,8 @@ def solve_warm(
 
 
 def pull_to_budget(problem: DistanceProblem, x: FloatArray, risk: float,
-                   retreat: FloatArray, retreat_risk: float) -> FloatArray | None:
+                   retreat: FloatArray, retreat_risk: float,
+                   target: float | None = None) -> FloatArray | None:
     """Samples moved toward the retreat profile just enough to meet the budget.
 
     For a convex risk ``C`` the tent risk of each piece is convex in its two samples, so
@@ -338,13 +354,16 @@ def pull_to_budget(problem: DistanceProblem, x: FloatArray, risk: float,
         Tent risk of ``x``.
     retreat, retreat_risk : (N+1,) ndarray, float
         The least-risk (retreat) profile and its risk (``<= eps``).
+    target : float, optional
+        The risk to meet (default ``eps``; a little below it leaves room for the chords
+        that replace tiny tents in the plan's knots).
 
     Returns
     -------
     (N+1,) ndarray or None
-        ``x`` itself when it meets the budget; ``None`` if no fraction up to 1 did.
+        ``x`` itself when it meets the target; ``None`` if no fraction up to 1 did.
     """
-    eps = problem.eps
+    eps = problem.eps if target is None else max(target, retreat_risk)
     if risk <= eps:
         return x
     room = max(risk - retreat_risk, 1e-300)
