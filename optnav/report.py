@@ -97,6 +97,7 @@ def reproduce(
     figures: bool = True,
     extensions: bool = True,
     seeds: int = 100,
+    open_seeds: int = 30,
     workers: int = 2,
     progress: Callable[[str], None] | None = None,
     **overrides: Any,
@@ -115,8 +116,11 @@ def reproduce(
     extensions : bool, default True
         Also run the speed-feasible planning and acceleration-limited tracking comparisons.
     seeds : int, default 100
-        Monte Carlo seeds per noisy scenario (closed and open loop) over which every claim is
-        judged (0 = the single seed only).
+        Monte Carlo seeds per noisy scenario over which every claim is judged for the closed
+        loop (the default system; 0 = the single seed only).
+    open_seeds : int, default 30
+        Seeds of the paper's open loop in the same Monte Carlo (the first ``open_seeds`` of the
+        same seeds; fewer by default to keep ``optnav reproduce`` near 2-3 minutes on 2 cores).
     workers : int, default 2
         Processes for the Monte Carlo runs.
     progress : callable, optional
@@ -147,7 +151,14 @@ def reproduce(
         say(f"writing {name}")
         write_outputs(res, out / name, figures=figures and _has_figures(name))
         summaries[name] = res.summary()
-    mc = monte_carlo(seeds, planner, workers, say, overrides) if seeds > 0 else {}
+    if figures and extensions:
+        from optnav.plotting.simulation import plot_compare, save_figure
+
+        for k in (2, 3):
+            say(f"writing compare_scenario{k}.png")
+            fig = plot_compare(runs[f"scenario{k}"], runs[f"scenario{k}_open_loop"])
+            save_figure(fig, out / f"compare_scenario{k}.png")
+    mc = monte_carlo(seeds, planner, workers, say, overrides, open_seeds) if seeds > 0 else {}
     seconds = time.perf_counter() - start
     text = _report_text(runs, summaries, seconds, figures, mc)
     with atomic_write(out / "report.md") as fh:
@@ -182,14 +193,21 @@ def _mc_one(args: tuple[int, bool, int, str, dict[str, Any]]) -> dict[str, Any]:
         "min_d": r["min_distance"], "ahead": r["nl2_ahead"], "risk": r["risk_ratio_max"],
         "rate": r["max_abs_rate"], "rate_1s": r["max_abs_rate_1s"], "decreasing": decreasing,
         "msgs": r["messages_expected_nl1_nl2"], "msgs1": r["messages_expected_nl1"],
-        "sat": r["time_saturated"],
+        "sat": r["time_saturated"], "over": r["windows_over_eps"], "seconds": r["seconds"],
     }
 
 
 def monte_carlo(
-    seeds: int, planner: str, workers: int, say: Callable[[str], None], overrides: dict[str, Any]
+    seeds: int,
+    planner: str,
+    workers: int,
+    say: Callable[[str], None],
+    overrides: dict[str, Any],
+    open_seeds: int | None = None,
 ) -> dict[str, list[dict[str, Any]]]:
-    """Scenarios II and III, closed and open loop, over ``seeds`` seeds (in ``workers`` processes).
+    """Scenarios II and III, closed loop over ``seeds`` seeds and open loop over ``open_seeds``.
+
+    Runs in ``workers`` processes; ``open_seeds=None`` runs the open loop on all ``seeds``.
 
     Returns
     -------
@@ -203,8 +221,11 @@ def monte_carlo(
         for k in (2, 3):
             for closed in (True, False):
                 key = f"{k}_{'closed' if closed else 'open'}"
-                say(f"Monte Carlo {key}: {seeds} seeds")
-                jobs = [(k, closed, SEED0 + i, planner, overrides) for i in range(seeds)]
+                n = seeds if closed or open_seeds is None else min(seeds, open_seeds)
+                if n <= 0:
+                    continue
+                say(f"Monte Carlo {key}: {n} seeds")
+                jobs = [(k, closed, SEED0 + i, planner, overrides) for i in range(n)]
                 out[key] = list(pool.map(_mc_one, jobs, chunksize=5))
     return out
 
@@ -213,7 +234,7 @@ def _mc_section(mc: dict[str, list[dict[str, Any]]], cfg: ScenarioConfig) -> lis
     """Every claim judged over the Monte Carlo runs: fraction that holds and worst case."""
     if not mc:
         return []
-    n = len(next(iter(mc.values())))
+    n = max(len(v) for v in mc.values())
     lines = [
         "",
         f"## The claims over {n} seeds per noisy scenario (seeds {SEED0}..{SEED0 + n - 1})",
@@ -221,11 +242,13 @@ def _mc_section(mc: dict[str, list[dict[str, Any]]], cfg: ScenarioConfig) -> lis
         "Strict criteria: d >= D1 at every integrator step; abs(dd/dt) <= h with no tolerance (at the",
         "integrator step, and over the sampling interval of 1 s); the separation decreases in every",
         "window (or is within 1 m of D1); every window's realised risk, from the true distance, within",
-        "its eps. `closed` is optnav's closed loop (the default), `open` the paper's open-loop law.",
+        "its eps. `closed` is optnav's closed loop (the default), `open` the paper's open-loop law (on",
+        "the first seeds of the same list, `--open-seeds`). Noise drawn at every step (the default).",
         "",
-        "| scenario | loop | d >= D1 | worst min d (m) | NL1+NL2 > NL1 | risk <= eps | worst risk/eps "
-        "| abs(dd/dt) <= h (step / 1 s) | worst (1 s) | separation decreases | mean messages |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| scenario | loop | runs | d >= D1 | worst min d (m) | NL1+NL2 > NL1 | risk <= eps in every window "
+        "| windows over eps | worst risk/eps | abs(dd/dt) <= h (step / 1 s) | worst (1 s) "
+        "| separation decreases | mean messages | median s/run |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for key, rows in mc.items():
         k, loop = key.split("_")
@@ -234,16 +257,36 @@ def _mc_section(mc: dict[str, list[dict[str, Any]]], cfg: ScenarioConfig) -> lis
         def count(flags: list[bool], m: int = m) -> str:
             return f"{sum(flags)}/{m}"
 
+        secs = sorted(r["seconds"] for r in rows)
         lines.append(
-            f"| {k} | {loop} | {count([r['min_d'] >= cfg.D1 for r in rows])} | "
+            f"| {k} | {loop} | {m} | {count([r['min_d'] >= cfg.D1 for r in rows])} | "
             f"{_f(min(r['min_d'] for r in rows), 2)} | {count([bool(r['ahead']) for r in rows])} | "
-            f"{count([r['risk'] <= 1.0 for r in rows])} | {_f(max(r['risk'] for r in rows), 3)} | "
+            f"{count([r['risk'] <= 1.0 for r in rows])} | {sum(r['over'] for r in rows)} | "
+            f"{_f(max(r['risk'] for r in rows), 3)} | "
             f"{count([r['rate'] <= cfg.h for r in rows])} / {count([r['rate_1s'] <= cfg.h for r in rows])} | "
             f"{_f(max(r['rate_1s'] for r in rows), 2)} | {count([bool(r['decreasing']) for r in rows])} | "
-            f"{_f(sum(r['msgs'] for r in rows) / m, 2)} |"
+            f"{_f(sum(r['msgs'] for r in rows) / m, 2)} | {_f(secs[m // 2], 2)} |"
         )
-    lines.append("")
+    lines += ["", *_mc_common_seeds(mc), ""]
     return lines
+
+
+def _mc_common_seeds(mc: dict[str, list[dict[str, Any]]]) -> list[str]:
+    """Closed against open loop on the seeds both ran: messages, and the price of safety."""
+    out = []
+    for k in (2, 3):
+        closed, open_ = mc.get(f"{k}_closed", []), mc.get(f"{k}_open", [])
+        m = min(len(closed), len(open_))
+        if m == 0:
+            continue
+        mc_, mo = (sum(r["msgs"] for r in x[:m]) / m for x in (closed, open_))
+        below = sum(r["min_d"] < 10.0 for r in open_[:m])
+        out.append(
+            f"Scenario {k}, the same {m} seeds: closed loop {mc_:.2f} expected messages against the open "
+            f"loop's {mo:.2f} ({100 * (mc_ / mo - 1):+.1f} %); the open loop breaks D1 in {below}/{m} runs "
+            "and its extra messages come from those distances below the barrier."
+        )
+    return out
 
 
 def _paper_runs(run: Runner, overrides: dict[str, Any]) -> dict[str, SimulationResult]:
@@ -544,7 +587,7 @@ FIGURE_CAPTIONS = {
     "speeds": "speeds",
     "e": "planned rate e(t)",
     "distance": "d(t) with D(t), D1, D2",
-    "eps": "eps per window",
+    "eps": "eps per window, realised risk against eps",
     "messages": "cumulative messages, NL1 vs NL1+NL2",
     "trajectories": "3-D trajectories",
 }
@@ -558,6 +601,10 @@ FIGURE_RUNS = ("scenario1", "scenario2", "scenario3", "scenario2_open_loop", "sc
 def _figures_section(runs: dict[str, SimulationResult]) -> list[str]:
     """Links to every figure written: the paper's scenarios, the open loop, the offset comparison."""
     lines = ["## Figures", ""]
+    if "scenario2_open_loop" in runs:
+        lines += ["### Closed loop against the paper's open loop (same seed)", ""]
+        lines += [f"![Scenario {k}: closed against open loop](compare_scenario{k}.png)" for k in (2, 3)]
+        lines.append("")
     for key in FIGURE_RUNS:
         if key not in runs:
             continue

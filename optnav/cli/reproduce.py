@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from optnav.cli import check_method, run_folder
+from optnav.cli import check_method, progress_enabled, run_folder
 from optnav.cli.simulate import add_run_arguments, overrides_from_args
 
 
@@ -22,7 +22,13 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg,
     )
     p.add_argument("--seeds", type=int, default=100,
                    help="Monte Carlo seeds per noisy scenario for the claims (default 100; 0 = off)")
+    p.add_argument("--open-seeds", type=int, default=30,
+                   help="of those seeds, how many also run the paper's open loop for comparison (default 30)")
     p.set_defaults(func=run)
+
+
+def _say(msg: str) -> None:
+    print(f"optnav reproduce: {msg}", file=sys.stderr, flush=True)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -42,7 +48,8 @@ def run(args: argparse.Namespace) -> int:
             figures=not args.no_figures,
             extensions=not args.no_extensions,
             seeds=args.seeds,
-            progress=lambda msg: print(f"optnav reproduce: {msg}", file=sys.stderr, flush=True),
+            open_seeds=args.open_seeds,
+            progress=_say if progress_enabled(args) else None,
             **overrides_from_args(args),
         )
     report = Path(args.out) / "report.md"

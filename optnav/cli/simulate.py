@@ -7,7 +7,7 @@ import json
 import sys
 from typing import Any
 
-from optnav.cli import add_method_argument, check_method, provenance, run_folder
+from optnav.cli import add_method_argument, check_method, progress_enabled, provenance, run_folder
 from optnav.solvers.registry import METHODS
 
 #: Flags overriding scenario fields (flag dest -> field, type).
@@ -89,7 +89,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg,
         dest="noise_period",
         type=float,
         default=None,
-        help="hold each white-noise sample this many seconds (default: drawn every step; see docs/simulation.md)",
+        help="hold each white-noise sample this many seconds (default: drawn every step; docs/simulation.md)",
     )
     p.add_argument(
         "--distance-feedback",
@@ -100,6 +100,21 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg,
     )
     p.add_argument("--no-figures", action="store_true", help="skip the PNGs")
     p.set_defaults(func=run, T=None, t0=None)
+
+
+#: Runs with more integrator steps than this report their progress (on a terminal).
+PROGRESS_STEPS = 200_000
+
+
+def _progress(args: argparse.Namespace, config: Any) -> Any:
+    """A progress printer for long runs on a terminal (``None`` otherwise, or with ``-q``)."""
+    if config.duration / config.dt <= PROGRESS_STEPS or not progress_enabled(args):
+        return None
+
+    def say(fraction: float) -> None:
+        print(f"optnav simulate: {100 * fraction:5.1f} %", file=sys.stderr, flush=True)
+
+    return say
 
 
 def run(args: argparse.Namespace) -> int:
@@ -117,7 +132,8 @@ def run(args: argparse.Namespace) -> int:
     check_method(args.method)
     config = scenario(args.scenario, **overrides)
     with run_folder(args) as staged:
-        result = simulate(config, args.seed, planner=args.method, n_e=args.n_e, N_e=args.N_e)
+        say = _progress(args, config)
+        result = simulate(config, args.seed, planner=args.method, n_e=args.n_e, N_e=args.N_e, progress=say)
         written = write_outputs(result, staged.path, figures=not args.no_figures)
     s = result.summary()
     brief = {

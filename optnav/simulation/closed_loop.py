@@ -30,6 +30,8 @@ import dataclasses
 import math
 import os
 import time
+import warnings
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -49,10 +51,11 @@ from optnav.plan import Plan
 from optnav.problem import DistanceProblem
 from optnav.simulation.budget import risk_range
 from optnav.simulation.inloop import ClosedLoop
+from optnav.simulation.noise import RunNoise
 from optnav.simulation.scenarios import ScenarioConfig
 from optnav.solvers import METHODS, solve
 
-__all__ = ["COLUMNS", "SimulationResult", "simulate"]
+__all__ = ["COLUMNS", "LargeOutputWarning", "SimulationResult", "simulate"]
 
 
 #: Columns of :meth:`SimulationResult.to_frame`, in order.
@@ -85,6 +88,18 @@ COLUMNS = (
     "d_nl1",
 )
 
+#: Estimated bytes of one value in the CSV, and the size above which to_csv warns.
+CSV_BYTES_PER_VALUE = 12
+CSV_WARN_BYTES = 10**9
+
+
+class LargeOutputWarning(UserWarning):
+    """An output file is about to be very large (see :meth:`SimulationResult.to_csv`)."""
+
+
+#: Largest number of steps the full-resolution traces keep; longer runs keep every n-th step.
+TRACE_STEPS = 1_000_001
+
 #: Heading tolerance for the settling times of the summary, degrees.
 HEADING_TOL_DEG = 1.0
 
@@ -108,10 +123,12 @@ class SimulationResult:
         Full-resolution statistics (see :meth:`summary`).
     notes : list of str
         Fallbacks and other remarks.
-    traces : dict of str to (n_steps + 1,) ndarray
+    traces : dict of str to ndarray
         Full-resolution traces at every integrator step: ``t``, ``theta_auv``, ``theta_usv``
         (rad), ``d``, ``D_plan`` (m). The recorded table can alias the sign law's two-step
-        chattering; these cannot.
+        chattering; these cannot. Runs longer than :data:`TRACE_STEPS` steps keep every
+        ``stats["trace_stride"]``-th step (the summary's statistics are still computed at
+        every step, as the run goes), so memory stays bounded by the recorded rows.
     """
 
     config: ScenarioConfig
@@ -133,8 +150,21 @@ class SimulationResult:
         return frame
 
     def to_csv(self, path: str | os.PathLike[str]) -> None:
-        """Write :meth:`to_frame` as CSV, atomically."""
+        """Write :meth:`to_frame` as CSV, atomically.
+
+        Warns (:class:`LargeOutputWarning`) before writing a table estimated above
+        :data:`CSV_WARN_BYTES`.
+        """
         from optnav.io import atomic_write
+
+        rows = int(self.columns["t"].size)
+        size = rows * len(COLUMNS) * CSV_BYTES_PER_VALUE
+        if size > CSV_WARN_BYTES:
+            warnings.warn(
+                f"writing a CSV of about {size / 1e9:.1f} GB ({rows} rows); raise record_dt to shrink it",
+                LargeOutputWarning,
+                stacklevel=2,
+            )
 
         with atomic_write(path, newline="") as fh:
             self.to_frame().to_csv(fh, index=False, float_format="%.10g")
@@ -182,60 +212,6 @@ def _check_planner(planner: Any) -> str:
     if not isinstance(planner, str) or planner not in METHODS:
         raise InvalidParameterError("planner", planner, f"must be one of {list(METHODS)}")
     return planner
-
-
-def _noise(
-    rng: np.random.Generator, var: tuple[float, ...] | float, n_hold: int, hold: int, n_steps: int
-) -> list[list[float]] | None:
-    """Zero-order-hold white noise: ``n_hold`` N(0, var) samples, each held ``hold`` steps.
-
-    Returns one list of ``n_steps`` values per component of ``var`` (``None`` if all are 0).
-    """
-    v = np.atleast_1d(np.asarray(var, dtype=float))
-    if not np.any(v > 0):
-        return None
-    samples = rng.standard_normal((n_hold, v.size)) * np.sqrt(v)
-    per_step = np.repeat(samples, hold, axis=0)[:n_steps]
-    return [per_step[:, j].tolist() for j in range(v.size)]
-
-
-@dataclasses.dataclass(frozen=True)
-class _Noise:
-    """The random numbers of one run, drawn before it starts (the draw order is part of the seed).
-
-    Attributes
-    ----------
-    auv : list of 4 lists of (n_steps,) floats, or None
-        Noise on the AUV's ``[dx/dt, dy/dt, dtheta/dt, dz/dt]`` (m/s, m/s, rad/s, m/s).
-    usv : list of 4 lists of (n_steps,) floats, or None
-        Noise on the USV's ``[dx/dt, dy/dt, dtheta/dt, v_s]`` (shared by the NL1 baseline).
-    speed : list of (n_steps,) floats, or None
-        The extra speed noise ``M(t)``, m/s.
-    u_tx, u_rx : (K*N + 1,) ndarray
-        Uniform numbers deciding transmission and reception at each sample instant.
-    """
-
-    auv: list[list[float]] | None
-    usv: list[list[float]] | None
-    speed: list[float] | None
-    u_tx: FloatArray
-    u_rx: FloatArray
-
-    @classmethod
-    def draw(cls, cfg: ScenarioConfig, seed: int, n_steps: int) -> _Noise:
-        """Draw every random number of a run from ``seed`` (two independent streams)."""
-        noise_seq, msg_seq = np.random.SeedSequence(int(seed)).spawn(2)  # (estimation: child 2)
-        noise_rng = np.random.default_rng(noise_seq)
-        msg_rng = np.random.default_rng(msg_seq)
-        hold = max(1, round(cfg.noise_hold / cfg.dt))
-        n_hold = n_steps // hold + 2
-        wa = _noise(noise_rng, cfg.auv_noise_var, n_hold, hold, n_steps)
-        wu = _noise(noise_rng, cfg.usv_noise_var, n_hold, hold, n_steps)
-        wm = _noise(noise_rng, cfg.usv_speed_noise_var, n_hold, hold, n_steps)
-        n_samples = cfg.K * cfg.N + 1
-        u_tx = msg_rng.random(n_samples)
-        u_rx = msg_rng.random(n_samples)
-        return cls(wa, wu, None if wm is None else wm[0], u_tx, u_rx)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -300,6 +276,40 @@ class _Vehicles:
     w_r: float = 0.0
 
 
+class _WindowStats:
+    """Running statistics of ``d`` over steps ``lo .. hi`` (the windows), fed segment by segment.
+
+    Minimum, maximum, first and last ``d`` (m), the largest ``|dd/dt|`` between consecutive
+    steps (m/s), and the largest and summed squared ``|d - D|`` (m, m^2) with their count.
+    """
+
+    def __init__(self, lo: int, hi: int, dt: float) -> None:
+        self.lo, self.hi, self.dt = lo, hi, dt
+        self.d_min, self.d_max = math.inf, -math.inf
+        self.d_first = self.d_last = math.nan
+        self.rate_max = 0.0
+        self.trk_max, self.trk_sq, self.count = 0.0, 0.0, 0
+
+    def add(self, a: int, d: FloatArray, D: FloatArray) -> None:
+        """Steps ``a .. a + len(d) - 1`` of the run: distances ``d`` and plan ``D`` (m)."""
+        i0, i1 = max(a, self.lo), min(a + d.size - 1, self.hi)
+        if i1 < i0:
+            return
+        dw, Dw = d[i0 - a : i1 - a + 1], D[i0 - a : i1 - a + 1]
+        prev = [] if self.count == 0 else [self.d_last]
+        steps = np.diff(np.concatenate([prev, dw])) if dw.size + len(prev) > 1 else np.zeros(0)
+        if steps.size:
+            self.rate_max = max(self.rate_max, float(np.max(np.abs(steps / self.dt))))
+        if self.count == 0:
+            self.d_first = float(dw[0])
+        self.d_min, self.d_max = min(self.d_min, float(dw.min())), max(self.d_max, float(dw.max()))
+        trk = np.abs(dw - Dw)
+        self.trk_max = max(self.trk_max, float(np.max(trk)))
+        self.trk_sq += float(np.dot(trk, trk))
+        self.count += dw.size
+        self.d_last = float(dw[-1])
+
+
 class _Run:
     """One closed-loop simulation: constants, state and outputs shared by its phases."""
 
@@ -320,7 +330,7 @@ class _Run:
         self.c0, self.s0 = math.cos(self.theta0), math.sin(self.theta0)
         self.v = cfg.auv_speed
         self.V_lo, self.V_hi = cfg.usv.speed_range
-        self.noise = _Noise.draw(cfg, seed, n)
+        self.noise = RunNoise(cfg, seed)
         xs, ys, self.zs = cfg.usv_position
         v_start = self.v if cfg.usv_speed is None else cfg.usv_speed
         self.v_align = v_start
@@ -337,9 +347,16 @@ class _Run:
         self.rec = {k: np.full(n_rec, np.nan) for k in COLUMNS}
         self.rec["t"] = np.arange(n_rec) * self.rec_every * dt
         self.rec["v_auv"][:] = self.v
+        #: traces keep every ``trace_stride``-th step (every step up to TRACE_STEPS steps)
+        self.trace_stride = stride = max(1, -(-(n + 1) // TRACE_STEPS))
         self.traces: dict[str, FloatArray] = {
-            k: np.full(n + 1, np.nan) for k in ("theta_auv", "theta_usv", "d", "D_plan", "d_nl1")
+            k: np.full(n // stride + 1, np.nan) for k in ("theta_auv", "theta_usv", "d", "D_plan", "d_nl1")
         }
+        self.sample_steps = self.i_t0 + self.delta_steps * np.arange(cfg.K * cfg.N + 1)
+        self.sample_steps = self.sample_steps[self.sample_steps <= n]
+        self.d_at = np.full(self.sample_steps.size, np.nan)  # d and d_nl1 at the sample instants
+        self.db_at = np.full(self.sample_steps.size, np.nan)
+        self.win_stats = _WindowStats(self.i_t0, self.i_t0 + cfg.K * self.win_steps, dt)
         self.windows: list[dict[str, Any]] = []
         self.spent: list[float] = []
         self.notes: list[str] = []
@@ -478,7 +495,7 @@ class _Run:
         W_a, W_s = cfg.auv.W_max, cfg.usv.W_max
         Zlo, Zhi = -cfg.auv.Z_max, -cfg.auv.Z_min
         wave_a, wave_w, wave_p = cfg.wave_amplitude, cfg.wave_frequency, cfg.wave_phase
-        wa, wu, wm = self.noise.auv, self.noise.usv, self.noise.speed
+        wa, wu, wm = self.noise.segment(a, b)
         vb_cmd = self.v_align if a < self.i_t0 else v  # segments never straddle t0
         xa, ya, za, tha, ths, xb, yb = st.xa, st.ya, st.za, st.tha, st.ths, st.xb, st.yb
         out: dict[str, list[float]] = {
@@ -488,13 +505,14 @@ class _Run:
         cs_l, ss_l, dv_l = out["cos"], out["sin"], out["dv"]
         xb_l, yb_l, vb_l, db_l = out["xb"], out["yb"], out["vb"], out["db"]
         for i in range(a, b):
+            k = i - a
             cs, ss = math.cos(ths), math.sin(ths)
             t = i * dt
             dv = wave_a * math.sin(wave_w * t + wave_p) if wave_a > 0 else 0.0
             if wu is not None and i < n:
-                dv += wu[3][i]
+                dv += wu[3][k]
             if wm is not None and i < n:
-                dv += wm[i]
+                dv += wm[k]
             vb_eff = vb_cmd + dv
             bx, by, rz = xb - xa, yb - ya, zs - za
             tha_l.append(tha)
@@ -515,18 +533,18 @@ class _Run:
             om_s = heading_rate(ths, theta0, W_s, phi)
             ca, sa = math.cos(tha), math.sin(tha)
             if wa is not None:
-                xa += (v * ca + wa[0][i]) * dt
-                ya += (v * sa + wa[1][i]) * dt
-                tha += (om_a + wa[2][i]) * dt
-                za = min(max(za - wa[3][i] * dt, Zlo), Zhi)  # depth noise; eq. (2) kept by depth holding
+                xa += (v * ca + wa[0][k]) * dt
+                ya += (v * sa + wa[1][k]) * dt
+                tha += (om_a + wa[2][k]) * dt
+                za = min(max(za - wa[3][k] * dt, Zlo), Zhi)  # depth noise; eq. (2) kept by depth holding
             else:
                 xa += v * ca * dt
                 ya += v * sa * dt
                 tha += om_a * dt
             if wu is not None:
-                xb += (vb_eff * cs + wu[0][i]) * dt
-                yb += (vb_eff * ss + wu[1][i]) * dt
-                ths += (om_s + wu[2][i]) * dt
+                xb += (vb_eff * cs + wu[0][k]) * dt
+                yb += (vb_eff * ss + wu[1][k]) * dt
+                ths += (om_s + wu[2][k]) * dt
             else:
                 xb += vb_eff * cs * dt
                 yb += vb_eff * ss * dt
@@ -570,7 +588,7 @@ class _Run:
         v_coast = self.v_align if win is None else v
         D_l, e_l = (win.D_list, win.e_list) if win is not None else ([], [])
         side = win.side if win is not None else 1.0
-        wu = self.noise.usv
+        wu = self.noise.segment(a, b)[1]
         wu0, wu1 = (wu[0], wu[1]) if wu is not None else ([], [])
         xa_l, ya_l, za_l, cs_l, ss_l, dv_l = (ol[k] for k in ("xa", "ya", "za", "cos", "sin", "dv"))
         out: dict[str, list[Any]] = {k: [] for k in ("d", "xs", "ys", "v_usv", "v_cmd", "sat", "d_next")}
@@ -605,8 +623,8 @@ class _Run:
             if i == n:
                 break
             if wu is not None:
-                xs += (vs_eff * cs_l[k] + wu0[i]) * dt
-                ys += (vs_eff * ss_l[k] + wu1[i]) * dt
+                xs += (vs_eff * cs_l[k] + wu0[k]) * dt
+                ys += (vs_eff * ss_l[k] + wu1[k]) * dt
             else:
                 xs += vs_eff * cs_l[k] * dt
                 ys += vs_eff * ss_l[k] * dt
@@ -632,13 +650,21 @@ class _Run:
         else:  # after the window's end: the plan's final value, and its last rate in the table
             D_seg = win.D[np.minimum(np.arange(a, a + m) - win.start, W)]
             e_seg = np.full(m, win.e[-1])
-        tr = self.traces
-        tr["theta_auv"][a : a + m] = ol["tha"][:m]
         ths = us.get("ths", ol["ths"])
-        tr["theta_usv"][a : a + m] = ths[:m]
-        tr["d"][a : a + m] = us["d"]
-        tr["d_nl1"][a : a + m] = ol["db"][:m]
-        tr["D_plan"][a : a + m] = D_seg
+        d_seg, db_seg = np.asarray(us["d"], dtype=float), np.asarray(ol["db"][:m], dtype=float)
+        self.win_stats.add(a, d_seg, np.asarray(D_seg, dtype=float))
+        pick = (self.sample_steps >= a) & (self.sample_steps < a + m)
+        self.d_at[pick] = d_seg[self.sample_steps[pick] - a]
+        self.db_at[pick] = db_seg[self.sample_steps[pick] - a]
+        tr, st = self.traces, self.trace_stride
+        o = (-a) % st
+        tsl, t0 = slice(o, m, st), (a + o) // st
+        t1 = t0 + len(range(o, m, st))
+        tr["theta_auv"][t0:t1] = np.asarray(ol["tha"][:m])[tsl]
+        tr["theta_usv"][t0:t1] = np.asarray(ths[:m])[tsl]
+        tr["d"][t0:t1] = d_seg[tsl]
+        tr["d_nl1"][t0:t1] = db_seg[tsl]
+        tr["D_plan"][t0:t1] = np.asarray(D_seg)[tsl]
         re = self.rec_every
         off = (-a) % re
         sl = slice(off, m, re)
@@ -668,15 +694,14 @@ class _Run:
         Fills the table's running counts and returns the expected and the realised numbers of
         received messages, NL1+NL2 then NL1 alone.
         """
-        cfg, P, p = self.cfg, self.cfg.reception, self.cfg.p
-        steps = self.i_t0 + self.delta_steps * np.arange(cfg.K * cfg.N + 1)
-        steps = steps[steps <= self.n_steps]
+        P, p = self.cfg.reception, self.cfg.p
+        steps = self.sample_steps
         u_tx, u_rx = self.noise.u_tx, self.noise.u_rx
         exp2 = exp1 = 0.0
         got2 = got1 = 0
         running: list[tuple[float, float, int, int]] = [(exp2, exp1, got2, got1)]
-        d_at = self.traces["d"][steps].tolist()
-        db_at = self.traces["d_nl1"][steps].tolist()
+        d_at = self.d_at.tolist()
+        db_at = self.db_at.tolist()
         for k, (d, d_b) in enumerate(zip(d_at, db_at, strict=True)):
             p_nl2 = float(P(d)) if d > 0 else 1.0
             p_nl1 = float(P(d_b)) if d_b > 0 else 1.0
@@ -697,10 +722,7 @@ class _Run:
         """Full-resolution statistics of the run (the keys of :meth:`SimulationResult.summary`)."""
         cfg, dt, rec, theta0 = self.cfg, self.dt, self.rec, self.theta0
         exp2, exp1, got2, got1 = messages
-        lo, hi = self.i_t0, self.i_t0 + cfg.K * self.win_steps
-        dw = self.traces["d"][lo : hi + 1]
-        rate = np.diff(dw) / dt
-        trk = np.abs(dw - self.traces["D_plan"][lo : hi + 1])
+        ws = self.win_stats
         tcol = rec["t"]
 
         def settle(theta: FloatArray) -> float:
@@ -718,16 +740,16 @@ class _Run:
             "messages_received_nl1_nl2": int(got2),
             "messages_received_nl1": int(got1),
             "message_gain": exp2 / exp1 - 1.0 if exp1 > 0 else math.nan,
-            "min_distance": float(dw.min()),
-            "max_distance": float(dw.max()),
+            "min_distance": ws.d_min,
+            "max_distance": ws.d_max,
             "min_distance_nl1": float(np.nanmin(rec["d_nl1"][tcol >= cfg.t0])),
-            "d_start": float(dw[0]),
-            "d_end": float(dw[-1]),
-            "max_abs_rate": float(np.max(np.abs(rate))) if rate.size else 0.0,
+            "d_start": ws.d_first,
+            "d_end": ws.d_last,
+            "max_abs_rate": ws.rate_max,
             "time_saturated": self.sat_steps * dt,
             "time_saturated_nl1": (self.window_steps if nl1_saturated else 0) * dt,
-            "tracking_error_max": float(np.max(trk)),
-            "tracking_error_rms": float(np.sqrt(np.mean(trk * trk))),
+            "tracking_error_max": ws.trk_max,
+            "tracking_error_rms": math.sqrt(ws.trk_sq / max(ws.count, 1)),
             "heading_settle_auv": settle(rec["theta_auv"]),
             "heading_settle_usv": settle(rec["theta_usv"]),
             "heading_error_max_auv": max_err(rec["theta_auv"]),
@@ -736,6 +758,8 @@ class _Run:
             "depth_max": float(-np.nanmin(rec["z_auv"])),
             "planning_seconds": self.plan_seconds,
             "n_steps": self.n_steps,
+            "trace_stride": self.trace_stride,
+            "recorded_rows": int(rec["t"].size),
             "dt": dt,
             "finite": bool(
                 all(
@@ -744,12 +768,12 @@ class _Run:
                 )
             ),
         }
-        stats.update(self._closed_loop_stats(rate))
+        stats.update(self._closed_loop_stats())
         if self.tracker is not None:
             stats["tracking_qp"] = self.tracker.stats()
         return stats
 
-    def _closed_loop_stats(self, rate: FloatArray) -> dict[str, Any]:
+    def _closed_loop_stats(self) -> dict[str, Any]:
         """Safety, budget and closed-loop numbers of the run (scalars, for sweeps and the report).
 
         ``risk_ratio_max``: the largest ``risk_realised / eps_used`` over the planned windows
@@ -764,8 +788,7 @@ class _Run:
             w["risk_realised"] / w["eps_used"] for w in self.windows
             if math.isfinite(w.get("eps_used", math.nan)) and w["eps_used"] > 0
         ]
-        lo, hi = self.i_t0, self.i_t0 + cfg.K * self.win_steps
-        d_s = self.traces["d"][lo : hi + 1 : self.delta_steps]
+        d_s = self.d_at
         after = rec["t"] >= cfg.t0
         rx = rec["x_usv"][after] - rec["x_auv"][after]
         ry = rec["y_usv"][after] - rec["y_auv"][after]
@@ -776,7 +799,7 @@ class _Run:
         return {
             "risk_ratio_max": max(ratios) if ratios else math.nan,
             "windows_over_eps": int(sum(r > 1.0 for r in ratios)),
-            "below_D1": bool(np.min(self.traces["d"][lo : hi + 1]) < cfg.D1),
+            "below_D1": bool(self.win_stats.d_min < cfg.D1),
             "max_abs_rate_1s": rate_1s,
             "rho_max": float(np.max(np.hypot(cross, rz))) if cross.size else math.nan,
             "d_safe": cfg.D1 if loop is None else loop.d_safe,
@@ -800,8 +823,11 @@ class _Run:
         out.append((min(i_t0 + K * W, n), n + 1, out[-1][2], False))
         return out
 
-    def run(self) -> None:
-        """Integrate every segment in time order, planning each window at its first step."""
+    def run(self, progress: Callable[[float], None] | None = None) -> None:
+        """Integrate every segment in time order, planning each window at its first step.
+
+        ``progress`` is called with the fraction of the steps done after each segment.
+        """
         win: _Window | None = None
         for a, b, k, planned in self.segments():
             ol = self.steer(a, b)
@@ -814,6 +840,8 @@ class _Run:
             if planned:
                 self.window_steps += b - a
                 self.close_window(us["d"], us["d_next"])
+            if progress is not None:
+                progress(min(1.0, b / (self.n_steps + 1)))
 
 
 def simulate(
@@ -824,6 +852,7 @@ def simulate(
     n_e: int = 5,
     N_e: int = 5,
     planner_options: dict[str, Any] | None = None,
+    progress: Callable[[float], None] | None = None,
 ) -> SimulationResult:
     """Simulate the AUV under NL1 and the USV under NL2 (and the NL1-only baseline).
 
@@ -841,6 +870,9 @@ def simulate(
         The discrete class (eqs. 11-12), passed to methods of the ``"discrete"`` family only.
     planner_options : dict, optional
         Further options of the method (e.g. ``{"tol": 1e-6}`` for ``"continuous"``).
+    progress : callable, optional
+        Called with the fraction of the run done (0-1) after each segment (the alignment
+        phase, each window, the final instant): progress for long runs.
 
     Returns
     -------
@@ -860,10 +892,11 @@ def simulate(
         raise InvalidParameterError("seed", seed, "must be a non-negative integer")
     wall0 = time.perf_counter()
     run = _Run(config, int(seed), _check_planner(planner), n_e, N_e, dict(planner_options or {}))
-    run.run()
+    run.run(progress)
     stats = run.summarise(run.count_messages())
     stats["seconds"] = time.perf_counter() - wall0
-    traces: dict[str, FloatArray] = {"t": np.arange(run.n_steps + 1, dtype=float) * run.dt}
+    t_tr = np.arange(0, run.n_steps + 1, run.trace_stride, dtype=float) * run.dt
+    traces: dict[str, FloatArray] = {"t": t_tr}
     traces.update((k, run.traces[k]) for k in ("theta_auv", "theta_usv", "d", "D_plan"))
     return SimulationResult(
         config=config,

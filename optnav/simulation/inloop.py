@@ -107,7 +107,7 @@ class ClosedLoop:
         V_lo, V_hi, W_s, phi = run.V_lo, run.V_hi, cfg.usv.W_max, cfg.boundary_layer
         kfb, gamma, beta, L = cl.feedback_gain, cl.barrier_gain, self.beta, cl.lookahead
         D_l, e_l, est = win.D_list, win.e_list, self.est
-        wu = run.noise.usv
+        wu = run.noise.segment(a, b)[1]
         xa_l, ya_l, za_l, tha_l, dv_l = (ol[k] for k in ("xa", "ya", "za", "tha", "dv"))
         keys = ("d", "xs", "ys", "v_usv", "v_cmd", "sat", "d_next", "ths")
         out: dict[str, list[Any]] = {k: [] for k in keys}
@@ -162,9 +162,9 @@ class ClosedLoop:
                 break
             om = heading_rate(ths2, psi, W_s, phi)
             if wu is not None:
-                xs += (vs_eff * cs + wu[0][i]) * dt
-                ys += (vs_eff * ss + wu[1][i]) * dt
-                ths2 += (om + wu[2][i]) * dt
+                xs += (vs_eff * cs + wu[0][k]) * dt
+                ys += (vs_eff * ss + wu[1][k]) * dt
+                ths2 += (om + wu[2][k]) * dt
             else:
                 xs += vs_eff * cs * dt
                 ys += vs_eff * ss * dt

@@ -22,8 +22,13 @@ from optnav.navigation.tracking import TrackingConfig
 from optnav.simulation.budget import DEFAULT_POLICY, EpsPolicy, policy_from_spec
 from optnav.simulation.feedback import ClosedLoopConfig
 
-#: Largest number of fixed integration steps a scenario may ask for (memory for the traces).
+#: Largest number of fixed integration steps a scenario may ask for (run time; memory no longer
+#: grows with the steps: the noise is drawn per segment, the traces thinned past 1e6 steps).
 MAX_STEPS = 2 * 10**7
+
+#: Largest number of rows of the recorded table (26 float columns, about 200 bytes per row in
+#: memory and 250 in the CSV): 1e7 rows are about 2 GB.
+MAX_ROWS = 10**7
 
 __all__ = ["ScenarioConfig", "scenario"]
 
@@ -201,6 +206,12 @@ class ScenarioConfig:
             raise ProblemTooLargeError(
                 "integrator steps", n_steps, MAX_STEPS,
                 f"increase dt (got dt={self.dt!r}) or shorten the mission (t0 + K*T = {self.duration!r} s)",
+            )
+        rows = self.duration / self.record_dt + 1
+        if rows > MAX_ROWS:
+            raise ProblemTooLargeError(
+                "recorded rows", rows, MAX_ROWS,
+                f"increase record_dt (got record_dt={self.record_dt!r}) or shorten the mission",
             )
         steps = self.record_dt / self.dt
         if abs(steps - round(steps)) > 1e-9 * steps or round(steps) < 1:

@@ -1,0 +1,92 @@
+"""The closed loop's safety sizing, the risk governor and the simulation's bounded memory."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import optnav
+from optnav.errors import ProblemTooLargeError
+from optnav.navigation.safety import risk_reserve, tube_margin
+from optnav.simulation import closed_loop
+from optnav.simulation.noise import RunNoise
+
+
+def test_tube_margin_per_run_grows_with_exposure_and_confidence() -> None:
+    base = tube_margin(4.1, 0.01, 1.04)
+    assert 0.7 < base < 1.0  # Scenario II, noise drawn every step: the OU regime
+    assert tube_margin(4.1, 0.01, 1.04, exposure=5000.0) > base
+    assert tube_margin(4.1, 0.01, 1.04, p_fail=1e-6) > base
+    assert tube_margin(4.1, 0.01, 1.04, gamma=3.0) < base  # a stiffer barrier, a thinner tube
+    held = tube_margin(4.1, 1.0, 1.04)  # the saturated regime: the authority is below the noise
+    assert held > 20.0
+    assert tube_margin(0.0, 1.0, 1.04) == 0.0
+
+
+def test_risk_reserve_accounts_for_the_capped_feedback() -> None:
+    free = risk_reserve(4.1, 1.0, 0.3, 40.0, 50.0)
+    capped = risk_reserve(4.1, 1.0, 0.3, 40.0, 50.0, rate_cap=0.6)
+    assert capped > free > 0
+    # per-step noise: the cap never binds, same reserve
+    assert risk_reserve(4.1, 0.01, 0.3, 11.0, 50.0, rate_cap=0.6) == pytest.approx(
+        risk_reserve(4.1, 0.01, 0.3, 11.0, 50.0)
+    )
+    assert risk_reserve(4.1, 1.0, 0.3, 40.0, 0.0) == 0.0
+
+
+@pytest.mark.parametrize("period", [None, 0.3])
+def test_noise_by_segments_equals_one_draw(period: float | None) -> None:
+    cfg = optnav.scenario(3, noise_period=period, K=1)
+    whole = RunNoise(cfg, 7).segment(0, 3000)
+    parts = RunNoise(cfg, 7)
+    pieces = [parts.segment(a, b) for a, b in ((0, 1015), (1015, 2000), (2000, 3000))]
+    for src in range(2):
+        for comp in range(4):
+            joined = sum((p[src][comp] for p in pieces), [])  # type: ignore[index]
+            assert joined == whole[src][comp]  # type: ignore[index]
+    assert sum((p[2] for p in pieces), []) == whole[2]  # type: ignore[arg-type]
+
+
+def test_thinned_traces_keep_the_statistics(monkeypatch: pytest.MonkeyPatch) -> None:
+    cfg = optnav.scenario(2, K=2, dt=0.02, record_dt=0.1)
+    full = optnav.simulate(cfg, seed=11)
+    monkeypatch.setattr(closed_loop, "TRACE_STEPS", 1001)
+    thin = optnav.simulate(cfg, seed=11)
+    assert thin.stats["trace_stride"] > 1 and full.stats["trace_stride"] == 1
+    assert thin.traces["d"].size < full.traces["d"].size / 2
+    assert thin.traces["t"].size == thin.traces["d"].size
+    for key in ("min_distance", "max_abs_rate", "messages_expected_nl1_nl2", "risk_ratio_max"):
+        assert thin.stats[key] == full.stats[key]
+    assert thin.stats["tracking_error_rms"] == pytest.approx(full.stats["tracking_error_rms"], rel=1e-12)
+    np.testing.assert_array_equal(thin.traces["d"], full.traces["d"][:: thin.stats["trace_stride"]])
+
+
+def test_too_many_rows_refused_and_large_csv_warned(monkeypatch: pytest.MonkeyPatch, tmp_path) -> None:
+    with pytest.raises(ProblemTooLargeError, match="recorded rows"):
+        optnav.scenario(1, dt=5e-5, record_dt=5e-5)
+    res = optnav.simulate(optnav.scenario(1, K=1), seed=0)
+    monkeypatch.setattr(closed_loop, "CSV_WARN_BYTES", 1000)
+    with pytest.warns(closed_loop.LargeOutputWarning, match="GB"):
+        res.to_csv(tmp_path / "t.csv")
+
+
+def test_progress_reports_fractions_up_to_one() -> None:
+    seen: list[float] = []
+    optnav.simulate(optnav.scenario(1, K=2), seed=0, progress=seen.append)
+    assert seen == sorted(seen) and seen[-1] == 1.0 and len(seen) >= 3
+
+
+@pytest.mark.parametrize("k", [2, 3])
+def test_held_noise_keeps_d1_and_every_budget(k: int) -> None:
+    # the held reading: tube in the saturated regime, risk governor; a short mission, fixed seeds
+    for seed in (21, 22):
+        s = optnav.simulate(optnav.scenario(k, noise_period=1.0, K=3), seed=seed).summary()
+        assert s["min_distance"] >= 10.0
+        assert s["windows_over_eps"] == 0
+        assert s["d_safe"] > 30.0
+        assert all(
+            w["risk_realised"] <= w["eps_used"] for w in s["windows"] if w["eps_used"] is not None
+        )
+        assert math.isfinite(s["risk_ratio_max"])
