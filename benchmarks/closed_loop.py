@@ -12,7 +12,12 @@ Rows of ``closed_loop.csv`` (one per configuration): runs, runs with ``min d < D
 messages (closed and open loop on the same seeds), runs where NL1+NL2 is not ahead of NL1,
 median seconds per run and the sweep's wall time, and the targets met.
 
-Usage: ``python -m benchmarks.closed_loop [--quick | --runs N] [--out DIR]``.
+``--quick`` (what the harness runs in CI): 2 seeds per configuration, one window each, on the
+serial scheduler: seconds, a smoke test of the pipeline, not a measurement. The published
+numbers come from ``--runs N`` (default 1000) and go to ``benchmarks/results/closed_loop/``
+(``closed_loop.csv``/``.json``, the per-run table ``closed_loop_runs.csv`` and ``closed_loop.png``).
+
+Usage: ``python -m benchmarks.closed_loop [--quick | --full | --runs N] [--out DIR]``.
 """
 
 from __future__ import annotations
@@ -23,6 +28,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pandas as pd
 
 from benchmarks import DEFAULT_OUT, write_rows
@@ -31,6 +37,9 @@ from benchmarks import DEFAULT_OUT, write_rows
 SEED_START = 100_000
 #: Seeds per configuration of the full run.
 RUNS = 1000
+#: Seeds per configuration and the scenario fields of ``--quick`` (one window: seconds).
+QUICK_RUNS = 2
+QUICK_OVERRIDES: dict[str, Any] = {"K": 1}
 #: The noise readings: drawn every step, held one second.
 READINGS: dict[str, float | None] = {"step": None, "hold_1s": 1.0}
 
@@ -39,7 +48,10 @@ def _sweep(scenarios: tuple[int, ...], runs: int, overrides: dict[str, Any], qui
     from optnav.studies.sweeps import sweep
 
     seeds = range(SEED_START, SEED_START + runs)
-    return sweep("scenario", scenarios=scenarios, seeds=seeds, batch_size=10 if quick else 25,
+    if quick:
+        return sweep("scenario", scenarios=scenarios, seeds=seeds, batch_size=2,
+                     overrides={**overrides, **QUICK_OVERRIDES}, scheduler="serial", progress=False)
+    return sweep("scenario", scenarios=scenarios, seeds=seeds, batch_size=25,
                  overrides=overrides, n_workers=2, progress=False)
 
 
@@ -76,15 +88,22 @@ def _row(name: str, closed: pd.DataFrame, open_: pd.DataFrame | None, wall: floa
 
 
 def run(out: Path, quick: bool = False, runs: int | None = None) -> list[dict[str, Any]]:
-    """Run every configuration and write ``closed_loop.csv``/``.json`` into ``out``."""
-    n = runs if runs is not None else (20 if quick else RUNS)
+    """Run every configuration; write ``closed_loop.csv``/``.json``, the per-run table and the plot.
+
+    Results go to ``out / "closed_loop"`` (``out / "closed_loop_quick"`` with ``quick``).
+    """
+    n = runs if runs is not None else (QUICK_RUNS if quick else RUNS)
+    folder = out / ("closed_loop_quick" if quick else "closed_loop")
     rows: list[dict[str, Any]] = []
+    tables: list[pd.DataFrame] = []
     for reading, period in READINGS.items():
         for k in (2, 3):
             closed = _sweep((k,), n, {"noise_period": period}, quick)
             open_ = _sweep((k,), n, {"noise_period": period, "closed_loop": None}, quick)
             wall = closed.attrs.get("seconds", 0.0)
             rows.append(_row(f"scenario {k}, noise {reading}", closed, open_, wall))
+            tables += [closed.assign(config=f"{k} {reading}", loop="closed"),
+                       open_.assign(config=f"{k} {reading}", loop="open")]
             print(rows[-1], file=sys.stderr)
     from optnav.simulation.feedback import ClosedLoopConfig
 
@@ -92,14 +111,50 @@ def run(out: Path, quick: bool = False, runs: int | None = None) -> list[dict[st
     row = _row("scenario 1, closed loop", s1, None, s1.attrs.get("seconds", 0.0))
     row["scenario_1_target_25_5"] = row["messages_mean"] >= 25.5
     rows.append(row)
-    write_rows(out, "closed_loop", rows, meta={"seed_start": SEED_START, "runs": n})
+    folder.mkdir(parents=True, exist_ok=True)
+    write_rows(folder, "closed_loop", rows, meta={"seed_start": SEED_START, "runs": n, "quick": quick})
+    keep = ["config", "loop", "seed", "min_distance", "risk_ratio_max", "windows_over_eps",
+            "messages_expected_nl1_nl2", "messages_expected_nl1", "d_safe", "seconds"]
+    per_run = pd.concat(tables, ignore_index=True)
+    per_run[[c for c in keep if c in per_run.columns]].to_csv(folder / "closed_loop_runs.csv", index=False)
+    _plot(per_run, folder / "closed_loop.png")
     return rows
+
+
+def _plot(per_run: pd.DataFrame, path: Path) -> None:
+    """Min distance and worst risk/eps per run, closed against open loop, for every configuration."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(11.0, 4.5), dpi=110, layout="constrained")
+    FigureCanvasAgg(fig)
+    ax_d, ax_r = fig.subplots(1, 2)
+    configs = list(dict.fromkeys(per_run["config"]))
+    for j, cfg in enumerate(configs):
+        for off, loop, colour in ((-0.15, "closed", "C0"), (0.15, "open", "C3")):
+            sel = per_run[(per_run["config"] == cfg) & (per_run["loop"] == loop)]
+            x = j + off + 0.08 * (np.random.default_rng(j).random(len(sel)) - 0.5)
+            label = f"{loop} loop" if j == 0 else None
+            ax_d.scatter(x, sel["min_distance"], s=4, color=colour, alpha=0.5, label=label)
+            ax_r.scatter(x, sel["risk_ratio_max"], s=4, color=colour, alpha=0.5, label=label)
+    ax_d.axhline(10.0, color="r", lw=0.8, ls="--", label="$D_1$")
+    ax_r.axhline(1.0, color="r", lw=0.8, ls="--", label="budget")
+    for ax, what in ((ax_d, "min d over the run (m)"), (ax_r, "worst realised risk / eps of a window")):
+        ax.set_xticks(range(len(configs)), [f"scenario {c}" for c in configs], fontsize=8)
+        ax.set_ylabel(what)
+        ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0), frameon=False)
+    ax_d.set_yscale("log")
+    n = per_run['seed'].nunique()
+    fig.suptitle(f"Closed loop against the paper's open loop, {n} seeds per configuration")
+    with path.open("wb") as fh:
+        fig.savefig(fh, format="png")
 
 
 def main(argv: list[str] | None = None) -> int:
     """Command line: ``python -m benchmarks.closed_loop [--quick | --runs N] [--out DIR]``."""
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--quick", action="store_true", help="20 seeds per configuration")
+    p.add_argument("--quick", action="store_true", help="2 seeds per configuration, one window (seconds)")
+    p.add_argument("--full", action="store_true", help="the published run (default)")
     p.add_argument("--runs", type=int, default=None, help="seeds per configuration (default 1000)")
     p.add_argument("--out", type=Path, default=DEFAULT_OUT)
     args = p.parse_args(argv)
