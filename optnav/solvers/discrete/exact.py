@@ -279,7 +279,8 @@ class _Search:
         """Replace the labels of layer ``i + 1`` by their pruned extensions back to layer ``i``."""
         self._extend(side, forward=False)
 
-    def _sorted_edges(self, i: int, forward: bool) -> tuple[IntArray, FloatArray, IntArray]:
+    def _sorted_edges(self, i: int, forward: bool, levels: IntArray
+                      ) -> tuple[IntArray, FloatArray, IntArray]:
         """Edges of interval ``i`` per label level, sorted by their lead-multiplier bound term.
 
         For a label at level ``m`` (value ``V``, risk ``R``) and an edge ``k``, the bound of
@@ -287,25 +288,29 @@ class _Search:
         ``c = value - lam*risk + (completion or prefix bound of the edge's far end)``. Sorting
         each row of ``c`` in decreasing order makes the edges that can pass the bound test a
         prefix of the row, found by binary search: candidates are generated only for them.
+        Only the rows of ``levels`` (U,), the distinct levels of the labels, are computed.
 
         Returns
         -------
-        order : (M, K) int ndarray
+        order : (U, K) int ndarray
             Rate indices of each row by decreasing ``c``.
-        c_sorted : (M, K) ndarray
+        c_sorted : (U, K) ndarray
             ``c`` in that order (``-inf`` for inadmissible edges).
         start : (M, K) int ndarray
             Start level of each edge (the label's level forward, the predecessor backward).
         """
         st, lam = self.st, self.lams[self.lead]
-        w = st.value(i) - lam * st.risk0  # (M, K) by start level, -inf where inadmissible
         if forward:
-            c = w + self.G[i + 1, :, self.lead][st.dest]
-            start = np.broadcast_to(np.arange(st.n_levels)[:, None], c.shape)
+            # (U, K) by start level, -inf where inadmissible
+            w = st.value(i)[levels] - lam * st.risk0[levels]
+            c = w + self.G[i + 1, :, self.lead][st.dest[levels]]
+            start = np.broadcast_to(np.arange(st.n_levels)[:, None], (st.n_levels, st.n_rates))
         else:
             pred, valid = self.predecessors
             kidx = np.arange(st.n_rates)[None, :]
-            c = np.where(valid, w[pred, kidx] + self.F[i, :, self.lead][pred], -np.inf)
+            pu = pred[levels]
+            w = st.value(i)[pu, kidx] - lam * st.risk0[pu, kidx]
+            c = np.where(valid[levels], w + self.F[i, :, self.lead][pu], -np.inf)
             start = pred
         c = np.where(np.isnan(c), -np.inf, c)
         order = np.argsort(-c, axis=1, kind="stable")
@@ -325,12 +330,13 @@ class _Search:
         if n == 0:
             self._finish_layer(side, new_layer, parts)
             return
-        order, cs, start = self._sorted_edges(i, forward)
+        levels, row = np.unique(side.level, return_inverse=True)
+        order, cs, start = self._sorted_edges(i, forward, levels)
         lam = self.lams[self.lead]
         # edges with c >= thr can pass the lead-multiplier bound (thr loosened by a pad, so
         # the prefilter never drops what the exact test below would keep)
         thr = (self.incumbent - self.margin - self.pad) - side.value - lam * (self.eps - side.risk)
-        rows = cs[side.level]  # (n, K), decreasing along each row
+        rows = cs[row]  # (n, K), decreasing along each row
         lo = np.zeros(n, dtype=np.int64)
         hi = np.full(n, K, dtype=np.int64)
         for _ in range(int(np.ceil(np.log2(K + 1))) + 1):
@@ -352,7 +358,7 @@ class _Search:
             first = np.cumsum(cnt) - cnt
             rank = np.arange(src.size) - np.repeat(first, cnt)
             m_lab = side.level[src]
-            kk = order[m_lab, rank]
+            kk = order[row[src], rank]
             m = start[m_lab, kk]  # edge start level
             lev = st.dest[m, kk] if forward else m  # the new label's level
             rsk = side.risk[src] + st.risk[m, kk]

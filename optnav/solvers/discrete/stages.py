@@ -28,6 +28,14 @@ from optnav.errors import ProblemTooLargeError
 from optnav.evaluate import piece_risk
 from optnav.problem import DistanceProblem
 from optnav.solvers.discrete.common import DISTANCE_SLACK, rate_grid, sample_layout
+from optnav.solvers.discrete.kernels import (
+    HAVE_NUMBA,
+    lagrangian_backward_kernel,
+    lagrangian_forward_kernel,
+    lagrangian_path_kernel,
+    min_risk_backward_kernel,
+    min_risk_forward_kernel,
+)
 
 ChoiceArray = NDArray[np.integer[Any]]
 
@@ -142,6 +150,12 @@ class StageTables:
             lo, hi = max(lo, self.bands[layer].start), min(hi, self.bands[layer].stop)
         return slice(lo, max(lo, hi))
 
+    def band_limits(self) -> tuple[IntArray, IntArray]:
+        """:meth:`band` of every layer as arrays of starts and stops, each (N_e + 1,)."""
+        bands = [self.band(i) for i in range(self.N_e + 1)]
+        return (np.array([b.start for b in bands], dtype=np.int64),
+                np.array([b.stop for b in bands], dtype=np.int64))
+
     def restrict(self, useful: NDArray[np.bool_]) -> StageTables:
         """A copy whose Lagrangian programmes only visit the levels marked useful.
 
@@ -193,6 +207,11 @@ class StageTables:
         Gr = np.zeros((nl, N_e + 1, M))
         choice = np.zeros((nl, N_e, M), dtype=np.int16)
         G[:, N_e, :] = 0.0
+        if HAVE_NUMBA:
+            lo, hi = self.band_limits()
+            lagrangian_backward_kernel(self.patterns, self.pattern, self.risk0, self.dest, lams,
+                                       lo, hi, G, Gv, Gr, choice)
+            return LagrangianTable(score=G, value=Gv, risk=Gr, choice=choice)
         rows = np.arange(M)[None, :]
         lidx = np.arange(nl)[:, None]
         weights = self.pattern_weights(lams)
@@ -236,6 +255,11 @@ class StageTables:
         F[:, 0, self.start] = 0.0
         finite_risk = self.risk0
         pred, valid = self.predecessors
+        if HAVE_NUMBA:
+            lo, hi = self.band_limits()
+            lagrangian_forward_kernel(self.patterns, self.pattern, self.risk0, pred, valid, lams,
+                                      lo, hi, F, Fv, Fr, choice)
+            return LagrangianTable(score=F, value=Fv, risk=Fr, choice=choice)
         kidx = np.broadcast_to(np.arange(self.n_rates)[None, :], pred.shape)
         rows = np.arange(M)[None, :]
         lidx = np.arange(nl)[:, None]
@@ -273,6 +297,11 @@ class StageTables:
     def lagrangian_path(self, lam: float) -> tuple[IntArray, float, float]:
         """A path maximising ``sum(value - lam*risk)``: its rate indices, value and risk."""
         M, N_e = self.n_levels, self.N_e
+        if HAVE_NUMBA:
+            lo, hi = self.band_limits()
+            choice = lagrangian_path_kernel(self.patterns, self.pattern, self.risk0, self.dest,
+                                            float(lam), lo, hi)
+            return self._trace(choice)
         G = np.zeros(M)
         choice = np.zeros((N_e, M), dtype=np.int16)
         weights = [w[0] for w in self.pattern_weights(np.array([lam]))]
@@ -283,9 +312,14 @@ class StageTables:
             Gn = np.full(M, -np.inf)
             Gn[b] = np.take_along_axis(w, choice[i, b][:, None], axis=1)[:, 0]
             G = Gn
-        ks = np.empty(N_e, dtype=np.int64)
+        return self._trace(choice)
+
+    def _trace(self, choice: ChoiceArray) -> tuple[IntArray, float, float]:
+        """The path from ``d0`` following the first rates ``choice`` (N_e, M): rate indices
+        (N_e,), value and risk."""
+        ks = np.empty(self.N_e, dtype=np.int64)
         m = self.start
-        for i in range(N_e):
+        for i in range(self.N_e):
             ks[i] = choice[i, m]
             m = int(self.dest[m, ks[i]])
         v, r, _ = self.path_totals(ks)
@@ -302,6 +336,9 @@ class StageTables:
             Rate index of a minimising first edge.
         """
         M, N_e = self.n_levels, self.N_e
+        if HAVE_NUMBA:
+            Rk, ck = min_risk_backward_kernel(self.risk, self.dest, N_e)
+            return Rk, ck
         R = np.full((N_e + 1, M), np.inf)
         R[N_e] = 0.0
         choice = np.zeros((N_e, M), dtype=np.int16)
@@ -323,6 +360,8 @@ class StageTables:
         R[0, self.start] = 0.0
         pred, valid = self.predecessors
         edge = np.where(valid, self.risk[pred, np.arange(self.n_rates)[None, :]], np.inf)
+        if HAVE_NUMBA:
+            return np.asarray(min_risk_forward_kernel(edge, pred, self.start, N_e))
         for i in range(N_e):
             R[i + 1] = np.min(R[i][pred] + edge, axis=1)
         return R

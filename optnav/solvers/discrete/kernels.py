@@ -1,0 +1,178 @@
+"""Compiled (numba) loops of the Lagrangian dynamic programmes of :mod:`.stages`.
+
+Each kernel performs the same floating-point operations in the same order as the vectorised
+numpy code it replaces (``(value - lam*risk) + completion`` and ``prefix + (value -
+lam*risk)``, the first maximising rate on ties), so its tables are identical; it only avoids
+the ``(multipliers, levels, rates)`` temporaries. Without numba, :data:`HAVE_NUMBA` is False
+and :mod:`.stages` keeps its numpy code.
+
+Shapes: ``M`` levels, ``K`` rates, ``N_e`` intervals, ``nl`` multipliers; ``patterns`` (P, M, K)
+sums of ``P`` (``-inf`` where inadmissible), ``pattern`` (N_e,) the pattern of each interval,
+``risk0`` (M, K) edge risks (0 where inadmissible), ``dest`` (M, K) end levels, ``pred``/``valid``
+(M, K) start levels of the edges ending at a level and whether they exist, ``lo``/``hi``
+(N_e + 1,) the band of levels of each layer.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from optnav._types import FloatArray, IntArray
+
+__all__ = ["HAVE_NUMBA", "lagrangian_backward_kernel", "lagrangian_forward_kernel",
+           "lagrangian_path_kernel", "min_risk_backward_kernel", "min_risk_forward_kernel"]
+
+try:  # numba is the optional extra 'fast'
+    import numba
+
+    HAVE_NUMBA = True
+except ImportError:  # pragma: no cover - exercised only without the extra
+    numba = None  # type: ignore[assignment]
+    HAVE_NUMBA = False
+
+
+def _jit(fn: Callable[..., Any]) -> Callable[..., Any]:
+    """``numba.njit(cache=True)`` when numba is installed, the Python function otherwise."""
+    if HAVE_NUMBA:
+        return numba.njit(cache=True, nogil=True)(fn)
+    return fn
+
+
+@_jit
+def lagrangian_path_kernel(patterns: FloatArray, pattern: IntArray, risk0: FloatArray,
+                           dest: IntArray, lam: float, lo: IntArray, hi: IntArray
+                           ) -> np.ndarray:
+    """Backward programme of ``sum(value - lam*risk)`` for one multiplier.
+
+    Returns the maximising first rate index of every (interval, level), shape (N_e, M),
+    int16 (0 outside the bands), as ``StageTables.lagrangian_path`` computes it.
+    """
+    N_e = pattern.size
+    M, K = risk0.shape
+    G = np.zeros(M)
+    Gn = np.empty(M)
+    choice = np.zeros((N_e, M), dtype=np.int16)
+    for i in range(N_e - 1, -1, -1):
+        pat = patterns[pattern[i]]
+        Gn[:] = -np.inf
+        for m in range(lo[i], hi[i]):
+            best = (pat[m, 0] - lam * risk0[m, 0]) + G[dest[m, 0]]
+            bk = 0
+            for k in range(1, K):
+                w = (pat[m, k] - lam * risk0[m, k]) + G[dest[m, k]]
+                if w > best:
+                    best = w
+                    bk = k
+            choice[i, m] = bk
+            Gn[m] = best
+        G, Gn = Gn, G
+    return choice
+
+
+@_jit
+def lagrangian_backward_kernel(patterns: FloatArray, pattern: IntArray, risk0: FloatArray,
+                               dest: IntArray, lams: FloatArray, lo: IntArray, hi: IntArray,
+                               G: FloatArray, Gv: FloatArray, Gr: FloatArray,
+                               choice: np.ndarray) -> None:
+    """Fill the backward tables ``G``, ``Gv``, ``Gr`` (nl, N_e + 1, M) and ``choice``
+    (nl, N_e, M) in place (initialised by the caller as ``StageTables.lagrangian_backward``
+    does: ``G`` -inf with a zero last layer, ``Gv``, ``Gr``, ``choice`` zero)."""
+    N_e = pattern.size
+    M, K = risk0.shape
+    for li in range(lams.size):
+        lam = lams[li]
+        for i in range(N_e - 1, -1, -1):
+            pat = patterns[pattern[i]]
+            for m in range(lo[i], hi[i]):
+                best = (pat[m, 0] - lam * risk0[m, 0]) + G[li, i + 1, dest[m, 0]]
+                bk = 0
+                for k in range(1, K):
+                    w = (pat[m, k] - lam * risk0[m, k]) + G[li, i + 1, dest[m, k]]
+                    if w > best:
+                        best = w
+                        bk = k
+                choice[li, i, m] = bk
+                G[li, i, m] = best
+                nxt = dest[m, bk]
+                Gv[li, i, m] = pat[m, bk] + Gv[li, i + 1, nxt]
+                Gr[li, i, m] = risk0[m, bk] + Gr[li, i + 1, nxt]
+
+
+@_jit
+def lagrangian_forward_kernel(patterns: FloatArray, pattern: IntArray, risk0: FloatArray,
+                              pred: IntArray, valid: np.ndarray, lams: FloatArray,
+                              lo: IntArray, hi: IntArray, F: FloatArray, Fv: FloatArray,
+                              Fr: FloatArray, choice: np.ndarray) -> None:
+    """Fill the forward tables ``F``, ``Fv``, ``Fr`` (nl, N_e + 1, M) and ``choice``
+    (nl, N_e, M) in place (initialised as ``StageTables.lagrangian_forward`` does); the band
+    of layer ``i + 1`` is ``lo[i + 1]:hi[i + 1]``."""
+    N_e = pattern.size
+    M, K = risk0.shape
+    for li in range(lams.size):
+        lam = lams[li]
+        for i in range(N_e):
+            pat = patterns[pattern[i]]
+            for m in range(lo[i + 1], hi[i + 1]):
+                best = -np.inf
+                bk = 0
+                for k in range(K):
+                    if valid[m, k]:
+                        s = pred[m, k]
+                        c = F[li, i, s] + (pat[s, k] - lam * risk0[s, k])
+                    else:
+                        c = F[li, i, pred[m, k]] + -np.inf
+                    if k == 0 or c > best:
+                        best = c
+                        bk = k
+                choice[li, i, m] = bk
+                F[li, i + 1, m] = best
+                src = pred[m, bk]
+                Fv[li, i + 1, m] = Fv[li, i, src] + pat[src, bk]
+                Fr[li, i + 1, m] = Fr[li, i, src] + risk0[src, bk]
+
+
+@_jit
+def min_risk_backward_kernel(risk: FloatArray, dest: IntArray, N_e: int
+                             ) -> tuple[FloatArray, np.ndarray]:
+    """Least risk to the end from every (layer, level), (N_e + 1, M), and the first rate of a
+    minimising completion, (N_e, M) int16 (the first minimiser on ties), as
+    ``StageTables.min_risk_backward`` computes them."""
+    M, K = risk.shape
+    R = np.full((N_e + 1, M), np.inf)
+    R[N_e, :] = 0.0
+    choice = np.zeros((N_e, M), dtype=np.int16)
+    for i in range(N_e - 1, -1, -1):
+        for m in range(M):
+            best = risk[m, 0] + R[i + 1, dest[m, 0]]
+            bk = 0
+            for k in range(1, K):
+                w = risk[m, k] + R[i + 1, dest[m, k]]
+                if w < best:
+                    best = w
+                    bk = k
+            choice[i, m] = bk
+            R[i, m] = best
+    return R, choice
+
+
+@_jit
+def min_risk_forward_kernel(edge: FloatArray, pred: IntArray, start: int, N_e: int
+                            ) -> FloatArray:
+    """Least risk from ``d0`` to every (layer, level), (N_e + 1, M); ``edge`` (M, K) is the
+    risk of the edge ending at a level (``inf`` where none), as
+    ``StageTables.min_risk_forward`` computes it."""
+    M, K = edge.shape
+    R = np.full((N_e + 1, M), np.inf)
+    R[0, start] = 0.0
+    for i in range(N_e):
+        for m in range(M):
+            best = R[i, pred[m, 0]] + edge[m, 0]
+            for k in range(1, K):
+                w = R[i, pred[m, k]] + edge[m, k]
+                if w < best:
+                    best = w
+            R[i + 1, m] = best
+    return R
