@@ -81,7 +81,7 @@ def lagrangian_backward_kernel(patterns: FloatArray, pattern: IntArray, risk0: F
     (nl, N_e, M) in place (initialised by the caller as ``StageTables.lagrangian_backward``
     does: ``G`` -inf with a zero last layer, ``Gv``, ``Gr``, ``choice`` zero)."""
     N_e = pattern.size
-    M, K = risk0.shape
+    K = risk0.shape[1]
     for li in range(lams.size):
         lam = lams[li]
         for i in range(N_e - 1, -1, -1):
@@ -110,7 +110,7 @@ def lagrangian_forward_kernel(patterns: FloatArray, pattern: IntArray, risk0: Fl
     (nl, N_e, M) in place (initialised as ``StageTables.lagrangian_forward`` does); the band
     of layer ``i + 1`` is ``lo[i + 1]:hi[i + 1]``."""
     N_e = pattern.size
-    M, K = risk0.shape
+    K = risk0.shape[1]
     for li in range(lams.size):
         lam = lams[li]
         for i in range(N_e):
