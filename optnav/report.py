@@ -188,7 +188,8 @@ def _mc_one(args: tuple[int, bool, int, str, dict[str, Any]]) -> dict[str, Any]:
     w = r["windows"]
     ends = [x["d0"] for x in w[1:]] + [r["d_end"]]
     starts = [x["d0"] for x in w]
-    decreasing = all(b < a or b <= cfg.D1 + 1.0 for a, b in zip(starts, ends, strict=True))
+    floor = r["d_safe"] if r.get("d_safe") is not None else cfg.D1  # the planning floor (D_safe)
+    decreasing = all(b < a or b <= floor + 1.0 for a, b in zip(starts, ends, strict=True))
     return {
         "min_d": r["min_distance"], "ahead": r["nl2_ahead"], "risk": r["risk_ratio_max"],
         "rate": r["max_abs_rate"], "rate_1s": r["max_abs_rate_1s"], "decreasing": decreasing,
@@ -241,9 +242,10 @@ def _mc_section(mc: dict[str, list[dict[str, Any]]], cfg: ScenarioConfig) -> lis
         "",
         "Strict criteria: d >= D1 at every integrator step; abs(dd/dt) <= h with no tolerance (at the",
         "integrator step, and over the sampling interval of 1 s); the separation decreases in every",
-        "window (or is within 1 m of D1); every window's realised risk, from the true distance, within",
-        "its eps. `closed` is optnav's closed loop (the default), `open` the paper's open-loop law (on",
-        "the first seeds of the same list, `--open-seeds`). Noise drawn at every step (the default).",
+        "window (or is within 1 m of the planning floor D_safe); every window's realised risk, from",
+        "the true distance, within its eps. `closed` is optnav's closed loop (the default), `open`",
+        "the paper's open-loop law (on the first seeds of the same list, `--open-seeds`). Noise drawn",
+        "at every step (the default).",
         "",
         "| scenario | loop | runs | d >= D1 | worst min d (m) | NL1+NL2 > NL1 | risk <= eps in every window "
         "| windows over eps | worst risk/eps | abs(dd/dt) <= h (step / 1 s) | worst (1 s) "
@@ -283,8 +285,8 @@ def _mc_common_seeds(mc: dict[str, list[dict[str, Any]]]) -> list[str]:
         below = sum(r["min_d"] < 10.0 for r in open_[:m])
         out.append(
             f"Scenario {k}, the same {m} seeds: closed loop {mc_:.2f} expected messages against the open "
-            f"loop's {mo:.2f} ({100 * (mc_ / mo - 1):+.1f} %); the open loop breaks D1 in {below}/{m} runs "
-            "and its extra messages come from those distances below the barrier."
+            f"loop's {mo:.2f} ({100 * (mc_ / mo - 1):+.1f} %), which breaks D1 in {below}/{m} of these runs: "
+            "the closed loop trades those messages for the margin D_safe - D1 and the risk reserve."
         )
     return out
 
@@ -416,9 +418,11 @@ def _messages_row(k: int, r: dict[str, Any]) -> str:
 
 def _separation_row(k: int, r: dict[str, Any]) -> str:
     d0s = [w["d0"] for w in r["windows"]] + [r["d_end"]]
-    ok = all(b < a or b <= 11.0 for a, b in itertools.pairwise(d0s))
+    floor = r["d_safe"] if r.get("d_safe") is not None else 10.0
+    ok = all(b < a or b <= floor + 1.0 for a, b in itertools.pairwise(d0s))
     return (
-        f"| separation decreases in every window (or stays within 1 m of D1) (Figs. 5, 9, 18) | {k} | "
+        f"| separation decreases in every window (or stays within 1 m of the floor D_safe = {floor:.2f} m) "
+        f"(Figs. 5, 9, 18) | {k} | "
         f"d at window starts: {', '.join(_f(x, 1) for x in d0s[:-1])}; end {_f(r['d_end'], 1)} m "
         f"| {_ok(ok)} |"
     )

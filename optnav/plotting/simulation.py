@@ -139,9 +139,14 @@ def plot_speeds(result: SimulationResult) -> Figure:
     ax = fig.subplots()
     t, vu = c["t"], c["v_usv"]
     ok = np.isfinite(vu)
-    ax.plot(t, vu, lw=0.4, alpha=0.45, color="C0", label="USV (NL1+NL2), raw")
-    ax.plot(t[ok], _smooth(t[ok], vu[ok], 5.0), lw=1.3, color="C0", label="USV (NL1+NL2), 5 s average")
-    ax.plot(t, c["v_usv_nl1"], lw=0.4, alpha=0.35, color="C2", label="USV (NL1 only), raw")
+    noisy = cfg.noisy or cfg.wave_amplitude > 0
+    if noisy:
+        ax.plot(t, vu, lw=0.4, alpha=0.45, color="C0", label="USV (NL1+NL2), raw")
+        ax.plot(t[ok], _smooth(t[ok], vu[ok], 5.0), lw=1.3, color="C0", label="USV (NL1+NL2), 5 s average")
+    else:
+        ax.plot(t, vu, lw=1.0, color="C0", label="USV (NL1+NL2)")
+    ax.plot(t, c["v_usv_nl1"], lw=0.6 if noisy else 1.0, ls="-" if noisy else "--",
+            alpha=0.35 if noisy else 0.9, color="C2", label="USV (NL1 only)" + (", raw" if noisy else ""))
     ax.plot(t, c["v_auv"], lw=1.2, color="C1", label="AUV")
     if cfg.wave_amplitude > 0:
         wave = cfg.auv_speed + cfg.wave_amplitude * np.sin(cfg.wave_frequency * t + cfg.wave_phase)
@@ -245,7 +250,8 @@ def plot_eps(result: SimulationResult) -> Figure:
     rat.bar(mids, [0.0 if not math.isfinite(r) else r for r in ratio], width=0.8 * cfg.T, color=colours)
     rat.axhline(1.0, color="r", lw=0.8, ls="--")
     finite = [r for r in ratio if math.isfinite(r)]
-    rat.set_ylim(0.0, max(1.15, 1.05 * max(finite)) if finite else 1.15)
+    lo = min(0.8, 0.95 * min(finite)) if finite else 0.0
+    rat.set_ylim(lo, max(1.1, 1.03 * max(finite)) if finite else 1.1)
     rat.set_ylabel("realised / eps")
     rat.set_xlabel("t (s) (windows without a bar: retreat, no budget)")
     return fig
