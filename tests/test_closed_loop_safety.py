@@ -44,9 +44,9 @@ def test_noise_by_segments_equals_one_draw(period: float | None) -> None:
     pieces = [parts.segment(a, b) for a, b in ((0, 1015), (1015, 2000), (2000, 3000))]
     for src in range(2):
         for comp in range(4):
-            joined = sum((p[src][comp] for p in pieces), [])  # type: ignore[index]
+            joined = [x for p in pieces for x in p[src][comp]]  # type: ignore[index]
             assert joined == whole[src][comp]  # type: ignore[index]
-    assert sum((p[2] for p in pieces), []) == whole[2]  # type: ignore[arg-type]
+    assert [x for p in pieces for x in p[2]] == whole[2]  # type: ignore[union-attr]
 
 
 def test_thinned_traces_keep_the_statistics(monkeypatch: pytest.MonkeyPatch) -> None:
