@@ -16,6 +16,7 @@ this module recomputes every number from the returned knots.
 from __future__ import annotations
 
 import dataclasses
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -34,8 +35,9 @@ __all__ = [
 ]
 
 
-#: Relative tolerance on ``risk <= eps`` and ``|rate| <= h`` shared by all solvers and the
-#: evaluator, so that every method agrees on which profiles are feasible.
+#: Relative tolerance on ``risk <= eps``, ``|rate| <= h`` and ``D >= D1`` shared by all solvers
+#: and the evaluator, so that every method agrees on which profiles are feasible; it is the
+#: documented feasibility tolerance of every returned plan (docs/continuous.md).
 FEASIBILITY_RTOL = 1e-12
 
 _GL_SHORT = np.polynomial.legendre.leggauss(12)
@@ -117,13 +119,30 @@ def piece_risk(problem: DistanceProblem, a: ArrayLike, b: ArrayLike, duration: A
             if (~short).any():
                 integ[~short] = model.integral(l_[~short], t_[~short])
             if short.any():
-                nodes, weights = _GL_SHORT
-                half = 0.5 * (t_[short] - l_[short])
-                pts = l_[short][:, None] + half[:, None] * (nodes + 1.0)
-                integ[short] = half * np.sum(weights * model(pts), axis=1)
+                integ[short] = _short_integral(model, l_[short], t_[short])
         res[slope] = tau_a[slope] / w_ * integ
     out[active] = res
     return out
+
+
+def _short_integral(model: Any, lo: FloatArray, hi: FloatArray) -> FloatArray:
+    """``integral_lo^hi C`` on short intervals (n,) by 12-point Gauss-Legendre, split at the
+    model's declared breakpoints inside them (so a kink or jump there is integrated exactly
+    to the rule's accuracy on each smooth side)."""
+    nodes, weights = _GL_SHORT
+    breaks = np.asarray([b for b in model.breakpoints()], dtype=float)
+    inside = (breaks[None, :] > lo[:, None]) & (breaks[None, :] < hi[:, None]) if breaks.size else None
+    if inside is None or not inside.any():
+        half = 0.5 * (hi - lo)
+        pts = lo[:, None] + half[:, None] * (nodes + 1.0)
+        return np.asarray(half * np.sum(weights * model(pts), axis=1), dtype=float)
+    # cut points per interval: lo, the breakpoints clipped into [lo, hi], hi (sorted)
+    cuts = np.concatenate([lo[:, None], np.clip(breaks[None, :], lo[:, None], hi[:, None]),
+                           hi[:, None]], axis=1)
+    a, b = cuts[:, :-1], cuts[:, 1:]
+    half = 0.5 * (b - a)
+    pts = a[..., None] + half[..., None] * (nodes + 1.0)
+    return np.asarray(np.sum(half * np.sum(weights * model(pts), axis=-1), axis=1), dtype=float)
 
 
 def rates_to_knots(problem: DistanceProblem, rates: ArrayLike) -> tuple[FloatArray, FloatArray]:

@@ -178,3 +178,21 @@ EVAL_ROWS: list[Row] = [
 @pytest.mark.parametrize("call, exc, match", [pytest.param(*r[1:], id=r[0]) for r in EVAL_ROWS])
 def test_bad_values_raise_typed_errors(call, exc, match):
     assert_typed_error(call, exc, match)
+
+
+def test_short_pieces_split_at_declared_breakpoints() -> None:
+    import optnav
+    from optnav.evaluate import piece_risk
+    from optnav.models.callable import CallableRisk
+
+    def step(d: np.ndarray) -> np.ndarray:
+        return np.where(d < 30.0, 0.05, 0.01)
+
+    a = np.array([29.9995, 29.0, 25.0])
+    b = np.array([30.0004, 31.0, 35.0])
+    tau = np.array([0.003, 0.1, 1.0])
+    exact = tau / (b - a) * (0.05 * (30.0 - a) + 0.01 * (b - 30.0))
+    declared = optnav.paper_problem().replace(risk=CallableRisk(step, breakpoints=[30.0]))
+    assert np.allclose(piece_risk(declared, a, b, tau), exact, rtol=1e-12, atol=0.0)
+    undeclared = optnav.paper_problem().replace(risk=CallableRisk(step))
+    assert abs(piece_risk(undeclared, a[:1], b[:1], tau[:1])[0] / exact[0] - 1) > 1e-3

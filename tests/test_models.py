@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 from typed_errors import INF, NAN, Row, assert_typed_error
 
@@ -98,3 +99,28 @@ MODEL_ROWS: list[Row] = [
 @pytest.mark.parametrize("call, exc, match", [pytest.param(*r[1:], id=r[0]) for r in MODEL_ROWS])
 def test_bad_values_raise_typed_errors(call, exc, match):
     assert_typed_error(call, exc, match)
+
+
+def test_callable_breakpoints_are_declared_and_validated() -> None:
+    import pytest
+
+    from optnav import InvalidParameterError
+    from optnav.models.callable import CallableReception, CallableRisk
+
+    C = CallableRisk(lambda d: np.where(d < 30.0, 0.05, 0.01), breakpoints=[40.0, 30.0, 30.0])
+    assert C.breakpoints() == (30.0, 40.0)
+    assert CallableReception(lambda d: 1.0 / (1.0 + d)).breakpoints() == ()
+    with pytest.raises(InvalidParameterError):
+        CallableRisk(lambda d: 1.0 / d, breakpoints=[float("nan")])
+    with pytest.raises(InvalidParameterError):
+        CallableRisk(lambda d: 1.0 / d, breakpoints=["x"])
+
+
+def test_callable_step_risk_integrates_exactly_across_declared_jump() -> None:
+    from optnav.models.callable import CallableRisk
+
+    C = CallableRisk(lambda d: np.where(d < 30.0, 0.05, 0.01), breakpoints=[30.0])
+    a, b = np.array([12.0, 29.5, 31.0]), np.array([45.0, 30.25, 33.0])
+    exact = 0.05 * (np.minimum(b, 30.0) - np.minimum(a, 30.0)) + 0.01 * (
+        np.maximum(b, 30.0) - np.maximum(a, 30.0))
+    assert np.allclose(C.integral(a, b), exact, rtol=1e-12, atol=0.0)

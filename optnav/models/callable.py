@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import math
+from collections.abc import Callable, Iterable
 from typing import ClassVar
 
 import numpy as np
@@ -24,9 +25,11 @@ class _CallableMixin:
         convex: bool | None = None,
         concave: bool | None = None,
         name: str | None = None,
+        breakpoints: Iterable[float] | None = None,
     ) -> None:
         if not callable(func):
             raise InvalidParameterError(type(self).role, func, "must be callable")
+        self._breaks = _check_breakpoints(str(getattr(self, "role", "model")), breakpoints)
         self._func = func
         self._derivative = derivative
         self.convex = convex
@@ -45,8 +48,25 @@ class _CallableMixin:
             return Model.derivative(self, d)  # type: ignore[arg-type]
         return np.asarray(self._derivative(_as_float_array(d)), dtype=np.float64)
 
+    def breakpoints(self) -> tuple[float, ...]:
+        """The declared distances (metres, increasing) of kinks and jumps of ``func``."""
+        return self._breaks
+
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self.name})"
+
+
+def _check_breakpoints(role: str, breakpoints: Iterable[float] | None) -> tuple[float, ...]:
+    """Declared breakpoints as an increasing tuple of distinct finite positive floats."""
+    if breakpoints is None:
+        return ()
+    try:
+        values = [float(b) for b in breakpoints]
+    except (TypeError, ValueError) as exc:
+        raise InvalidParameterError(role, breakpoints, "breakpoints must be numbers (metres)") from exc
+    if not all(math.isfinite(b) and b > 0 for b in values):
+        raise InvalidParameterError(role, breakpoints, "breakpoints must be finite and positive (metres)")
+    return tuple(sorted(set(values)))
 
 
 class CallableReception(_CallableMixin, ReceptionModel):
@@ -62,6 +82,11 @@ class CallableReception(_CallableMixin, ReceptionModel):
         What is known of the shape; ``None`` (unknown) makes solvers use shape-free methods.
     name : str, optional
         A label for messages.
+    breakpoints : iterable of float, optional
+        Distances (metres) where ``func`` has a kink or a jump. Quadrature splits there, so
+        integrals of a piecewise-smooth ``func`` are exact to the quadrature's accuracy
+        (1e-12 relative) across the declared points; an undeclared jump is integrated only
+        as accurately as adaptive refinement around it allows.
 
     Notes
     -----

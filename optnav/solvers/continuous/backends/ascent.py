@@ -35,8 +35,14 @@ class Ascent:
         self.lam = math.nan
         self.converged = False
 
-    def offer(self, x_new: FloatArray, lam_new: float, tol: float) -> bool:
+    def offer(self, x_new: FloatArray, lam_new: float, tol: float, solved: bool = True) -> bool:
         """Consider a subproblem's solution; return True when the loop should stop.
+
+        The loop has *converged* only when the objective test is met on a subproblem the
+        conic solver reports fully solved. An inaccurately solved one (Clarabel's
+        ``AlmostSolved``, cvxpy's ``optimal_inaccurate``) may still supply an improving
+        admissible iterate (checked here on the exact risk), but never convergence: when it
+        does not improve, the loop stops *not* converged.
 
         Parameters
         ----------
@@ -46,6 +52,8 @@ class Ascent:
             The subproblem's multiplier of the risk constraint.
         tol : float
             Stop when the relative improvement of ``sum P`` is below it.
+        solved : bool, default True
+            The subproblem was solved to the conic solver's full accuracy.
         """
         p = self.problem
         x_new = _clean(p, x_new)
@@ -53,12 +61,12 @@ class Ascent:
         if v_new <= self.value or math.fsum(tent_risk(p, x_new[:-1], x_new[1:])) > p.eps:
             if math.isnan(self.lam):
                 self.lam = lam_new  # the multiplier at the (unchanged) current point
-            self.converged = True
+            self.converged = solved
             return True
         improvement = (v_new - self.value) / abs(self.value)
         self.x, self.value, self.lam = x_new, v_new, lam_new
         self.values.append(v_new)
-        if improvement < tol:
+        if improvement < tol and solved:
             self.converged = True
             return True
         return False

@@ -208,7 +208,9 @@ def ccp_clarabel(
     InvalidParameterError
         When the risk model has no ``reciprocal_scale``.
     SolverError
-        With Clarabel's status when a subproblem is not solved.
+        With Clarabel's status when a subproblem is neither ``Solved`` nor ``AlmostSolved``
+        (an ``AlmostSolved`` subproblem never counts toward convergence: see
+        :meth:`~optnav.solvers.continuous.backends.ascent.Ascent.offer`).
     """
     p = problem
     s = p.risk.reciprocal_scale
@@ -235,10 +237,11 @@ def ccp_clarabel(
         sol = solver.solve()
         status = str(sol.status)
         statuses.append(status)
-        if "Solved" not in status:
+        if status not in ("Solved", "AlmostSolved"):
             raise SolverError("clarabel", status, "convex-concave subproblem not solved")
         v = np.asarray(sol.x, dtype=float)
         lam_new = float(np.asarray(sol.z)[form.risk_row])
-        if ascent.offer(v[:n], lam_new, tol) or time.perf_counter() > deadline:
+        if (ascent.offer(v[:n], lam_new, tol, solved=status == "Solved")
+                or time.perf_counter() > deadline):
             break
     return ascent.result("clarabel", its, statuses)

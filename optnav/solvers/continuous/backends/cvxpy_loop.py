@@ -115,11 +115,13 @@ def ccp(
         risk_major = (lin_const + 2.0 * (Cm @ m_expr) + w @ negG) / h
         grad = p.reception.derivative(ascent.x)
         prob = cp.Problem(cp.Maximize(grad @ x), [*base, risk_major <= p.eps])
-        statuses.append(_solve(prob, solver))
+        status = _solve(prob, solver)
+        statuses.append(status)
         x_new = np.asarray(x.value, dtype=float)
         dual = prob.constraints[-1].dual_value
         lam_new = float(np.asarray(dual).item()) if dual is not None else math.nan
-        if ascent.offer(x_new, lam_new, tol) or time.perf_counter() > deadline:
+        if (ascent.offer(x_new, lam_new, tol, solved=status == cp.OPTIMAL)
+                or time.perf_counter() > deadline):
             break
     return ascent.result(f"cvxpy-{solver.lower()}", its, statuses)
 
