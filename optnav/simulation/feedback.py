@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from statistics import NormalDist
 from typing import Any
 
 import numpy as np
@@ -64,8 +65,9 @@ class ClosedLoopConfig:
         excursion: :func:`optnav.navigation.safety.tube_margin`).
     margin : float or None
         Fixed margin ``D_safe - D1`` (m) instead of the tube's.
-    risk_z : float
-        Quantile of the risk reserve.
+    risk_z : float or None
+        Quantile of the risk reserve; ``None`` = the normal quantile of a per-window failure
+        probability ``p_fail / K`` (4.26 for ``p_fail = 1e-4``, ``K = 10``).
     governor_slack : float
         The risk governor opens the distance at full authority once the budget left is within
         ``governor_slack (r_max - r_min)`` of the least achievable risk ``r_min``.
@@ -90,7 +92,7 @@ class ClosedLoopConfig:
     barrier_gain: float = 1.0
     p_fail: float = 1e-4
     margin: float | None = None
-    risk_z: float = 3.0
+    risk_z: float | None = None
     governor_slack: float = 0.0
     observer_tau: float | None = None
     estimation: bool = False
@@ -99,7 +101,7 @@ class ClosedLoopConfig:
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
-        for name in ("replan_tolerance", "feedback_gain", "cross_ref", "risk_z", "governor_slack"):
+        for name in ("replan_tolerance", "feedback_gain", "cross_ref", "governor_slack"):
             lo = None if name == "cross_ref" else 0.0
             set_(self, name, real(name, getattr(self, name), lo=lo))
         for name in ("max_angle", "barrier_gain", "position_std", "range_std"):
@@ -108,7 +110,7 @@ class ClosedLoopConfig:
         for name in ("replan_period", "lookahead"):
             if getattr(self, name) is not None:
                 set_(self, name, real(name, getattr(self, name), lo=0.0, lo_open=True))
-        for name in ("margin", "observer_tau"):
+        for name in ("margin", "observer_tau", "risk_z"):
             if getattr(self, name) is not None:
                 set_(self, name, real(name, getattr(self, name), lo=0.0))
 
@@ -157,6 +159,9 @@ class Replanner:
         self.discrete = METHODS[planner].family == "discrete"
         self.sigma2 = range_rate_variance(cfg.auv_noise_var, cfg.usv_noise_var, cfg.usv_speed_noise_var)
         self.tau = cfg.noise_hold
+        cl = cfg.closed_loop
+        #: quantile of the risk reserve (per window, so that a run of K windows fails with p_fail)
+        self.risk_z = cl.risk_z if cl.risk_z is not None else NormalDist().inv_cdf(1.0 - cl.p_fail / cfg.K)
         self.solves = 0
         self.seconds = 0.0
         self.shortcuts = 0
@@ -173,7 +178,7 @@ class Replanner:
         cl = self.cfg.closed_loop
         d_low = max(self.d_safe, d0 - self.cfg.h * t_rem)
         return risk_reserve(
-            self.sigma2, self.tau, cl.feedback_gain, d_low, t_rem, cl.risk_z, rate_cap=2.0 * self.cfg.h
+            self.sigma2, self.tau, cl.feedback_gain, d_low, t_rem, self.risk_z, rate_cap=2.0 * self.cfg.h
         )
 
     def problem(self, d0: float, t_rem: float, n_rem: int) -> DistanceProblem:
