@@ -59,6 +59,7 @@ from optnav.plan import Plan, Status
 from optnav.problem import DistanceProblem
 from optnav.solvers._checks import time_limit_seconds
 from optnav.solvers.discrete.common import RISK_SLACK, check_class, plan_from_rates
+from optnav.solvers.discrete.kernels import HAVE_NUMBA, extend_block, prefilter_counts
 from optnav.solvers.discrete.stages import ChoiceArray, StageTables, build_stages
 
 __all__ = ["DEFAULT_MAX_LABELS", "LAMBDA_FACTORS", "DualBound", "solve_exact"]
@@ -136,6 +137,26 @@ def _runs(keys: IntArray) -> list[tuple[int, int]]:
     cuts = np.flatnonzero(np.diff(keys)) + 1
     bounds = np.concatenate([[0], cuts, [keys.size]])
     return [(int(a), int(b)) for a, b in itertools.pairwise(bounds)]
+
+
+def _prefilter(cs: FloatArray, row: IntArray, thr: FloatArray) -> IntArray:
+    """Per label: the number of leading entries of its non-increasing row ``cs[row]`` that are
+    ``>= thr`` (a binary search; compiled with numba, else vectorised over the labels)."""
+    if HAVE_NUMBA:
+        return np.asarray(prefilter_counts(cs, row, thr))
+    n, K = row.size, cs.shape[1]
+    rows = cs[row]  # (n, K), decreasing along each row
+    lo = np.zeros(n, dtype=np.int64)
+    hi = np.full(n, K, dtype=np.int64)
+    for _ in range(int(np.ceil(np.log2(K + 1))) + 1):
+        active = lo < hi
+        if not active.any():
+            break
+        mid = (lo + hi) // 2
+        go = rows[np.arange(n), np.minimum(mid, K - 1)] >= thr
+        lo = np.where(active & go, mid + 1, lo)
+        hi = np.where(active & ~go, mid, hi)
+    return lo
 
 
 class _Search:
@@ -316,6 +337,21 @@ class _Search:
         order = np.argsort(-c, axis=1, kind="stable")
         return order, np.take_along_axis(c, order, axis=1), np.asarray(start)
 
+    def _block(self, side: _Side, forward: bool, c_lo: int, c_hi: int, counts: IntArray,
+               row: IntArray, order: IntArray, start: IntArray, i: int, new_layer: int,
+               rest: FloatArray, budget: float) -> tuple[Any, ...]:
+        """The candidates of labels ``c_lo:c_hi`` by the compiled loop (the same candidates,
+        in the same order, as the numpy block of :meth:`_extend`)."""
+        st = self.st
+        table = self.G if forward else self.F
+        lev, val, rsk, ub, src, kk, n_feas, n_bound = extend_block(
+            c_lo, c_hi, counts, row, order, start, st.dest, forward, side.level, side.value,
+            side.risk, st.risk, st.value(i), rest, table[new_layer], self.lams, self.eps,
+            budget, self.margin, self.incumbent)
+        self.pruned_feasibility += int(n_feas)
+        self.pruned_bound += int(n_bound)
+        return lev, val, rsk, ub, src, kk.astype(self.choice_dtype)
+
     def _extend(self, side: _Side, forward: bool) -> None:
         """Extend ``side`` by one interval, pruning by feasibility, bound and dominance."""
         st = self.st
@@ -336,23 +372,19 @@ class _Search:
         # edges with c >= thr can pass the lead-multiplier bound (thr loosened by a pad, so
         # the prefilter never drops what the exact test below would keep)
         thr = (self.incumbent - self.margin - self.pad) - side.value - lam * (self.eps - side.risk)
-        rows = cs[row]  # (n, K), decreasing along each row
-        lo = np.zeros(n, dtype=np.int64)
-        hi = np.full(n, K, dtype=np.int64)
-        for _ in range(int(np.ceil(np.log2(K + 1))) + 1):
-            active = lo < hi
-            if not active.any():
-                break
-            mid = (lo + hi) // 2
-            go = rows[np.arange(n), np.minimum(mid, K - 1)] >= thr
-            lo = np.where(active & go, mid + 1, lo)
-            hi = np.where(active & ~go, mid, hi)
-        counts = lo
+        counts = _prefilter(cs, row, thr)
         self.pruned_bound += int(n * K - counts.sum())
         ends = np.cumsum(counts)
         chunk_id = ends // _BLOCK
         for c_lo, c_hi in _runs(chunk_id):
             self._check_limits(sum(p[0].size for p in parts))
+            if HAVE_NUMBA:
+                parts.append(self._block(side, forward, c_lo, c_hi, counts, row, order, start,
+                                         i, new_layer, rest, budget))
+                if sum(p[0].size for p in parts) > _COMPACT:  # bound the memory of a layer
+                    self._check_limits(0)
+                    parts = [self._compact(parts)]
+                continue
             cnt = counts[c_lo:c_hi]
             src = np.repeat(np.arange(c_lo, c_hi), cnt)
             first = np.cumsum(cnt) - cnt

@@ -22,8 +22,16 @@ import numpy as np
 
 from optnav._types import FloatArray, IntArray
 
-__all__ = ["HAVE_NUMBA", "lagrangian_backward_kernel", "lagrangian_forward_kernel",
-           "lagrangian_path_kernel", "min_risk_backward_kernel", "min_risk_forward_kernel"]
+__all__ = [
+    "HAVE_NUMBA",
+    "extend_block",
+    "lagrangian_backward_kernel",
+    "lagrangian_forward_kernel",
+    "lagrangian_path_kernel",
+    "min_risk_backward_kernel",
+    "min_risk_forward_kernel",
+    "prefilter_counts",
+]
 
 try:  # numba is the optional extra 'fast'
     import numba
@@ -176,3 +184,89 @@ def min_risk_forward_kernel(edge: FloatArray, pred: IntArray, start: int, N_e: i
                     best = w
             R[i + 1, m] = best
     return R
+
+
+@_jit
+def prefilter_counts(cs: FloatArray, row: IntArray, thr: FloatArray) -> IntArray:
+    """Per label ``j``: how many leading entries of the non-increasing row ``cs[row[j]]``
+    (U, K) are ``>= thr[j]`` (n,) (a binary search, as the numpy prefilter of the label
+    search computes it); int64 (n,)."""
+    n = row.size
+    K = cs.shape[1]
+    out = np.empty(n, dtype=np.int64)
+    for j in range(n):
+        r = row[j]
+        t = thr[j]
+        lo = 0
+        hi = K
+        while lo < hi:
+            mid = (lo + hi) // 2
+            if cs[r, mid] >= t:
+                lo = mid + 1
+            else:
+                hi = mid
+        out[j] = lo
+    return out
+
+
+@_jit
+def extend_block(c_lo: int, c_hi: int, counts: IntArray, row: IntArray, order: IntArray,
+                 start: IntArray, dest: IntArray, forward: bool, level: IntArray,
+                 value: FloatArray, risk: FloatArray, edge_risk: FloatArray,
+                 edge_value: FloatArray, rest: FloatArray, bound_rows: FloatArray,
+                 lams: FloatArray, eps: float, budget: float, margin: float,
+                 incumbent: float) -> tuple[IntArray, FloatArray, FloatArray, FloatArray, IntArray, IntArray,
+                            int, int]:
+    """The extensions of labels ``c_lo:c_hi`` that pass the feasibility and bound tests.
+
+    For each label ``j`` (level ``level[j]``, value, risk) and each of its first
+    ``counts[j]`` edges in the order ``order[row[j]]``: the edge start ``m = start[level, k]``,
+    the new level (``dest[m, k]`` forward, ``m`` backward), the risk ``risk[j] +
+    edge_risk[m, k]`` (kept when ``+ rest[new level] <= budget``), the value ``value[j] +
+    edge_value[m, k]`` and the bound ``min_l (value + (eps - risk)*lams[l]) +
+    bound_rows[new level, l]`` (kept when ``bound + margin >= incumbent``), in the order the numpy code
+    generates them. Returns the new levels, values, risks, bounds, source labels and rate
+    indices of the kept candidates, and the counts pruned by feasibility and by bound.
+    """
+    total = 0
+    for j in range(c_lo, c_hi):
+        total += counts[j]
+    lev_o = np.empty(total, dtype=np.int64)
+    val_o = np.empty(total)
+    rsk_o = np.empty(total)
+    ub_o = np.empty(total)
+    src_o = np.empty(total, dtype=np.int64)
+    kk_o = np.empty(total, dtype=np.int64)
+    nl = lams.size
+    n_out = 0
+    n_feas = 0
+    n_bound = 0
+    for j in range(c_lo, c_hi):
+        lj = level[j]
+        rj = row[j]
+        for rank in range(counts[j]):
+            k = order[rj, rank]
+            m = start[lj, k]
+            lev = dest[m, k] if forward else m
+            rs = risk[j] + edge_risk[m, k]
+            if not rs + rest[lev] <= budget:
+                n_feas += 1
+                continue
+            v = value[j] + edge_value[m, k]
+            ub = (v + (eps - rs) * lams[0]) + bound_rows[lev, 0]
+            for li in range(1, nl):
+                u = (v + (eps - rs) * lams[li]) + bound_rows[lev, li]
+                if u < ub:
+                    ub = u
+            if not ub + margin >= incumbent:
+                n_bound += 1
+                continue
+            lev_o[n_out] = lev
+            val_o[n_out] = v
+            rsk_o[n_out] = rs
+            ub_o[n_out] = ub
+            src_o[n_out] = j
+            kk_o[n_out] = k
+            n_out += 1
+    return (lev_o[:n_out], val_o[:n_out], rsk_o[:n_out], ub_o[:n_out], src_o[:n_out],
+            kk_o[:n_out], n_feas, n_bound)
