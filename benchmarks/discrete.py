@@ -16,7 +16,13 @@ candidates, method, seconds, value, status, upper_bound, gap, labels, repeats``)
 ``discrete_ratios.csv/.json`` (brute/exact per size), ``discrete.md`` (the tables) and
 ``discrete_time.png`` (time against ``(2 n_e + 1) ** N_e``, log-log).
 
-Usage: ``python -m benchmarks.discrete [--quick | --full] [--out DIR] [--time-limit S]``.
+``--targets`` runs only the issue's large targets (no time limit, one solve each: the paper's
+window at (50, 50) and (100, 100), ``d2_matters`` at (50, 50)) and writes
+``discrete_targets.csv/.json/.md`` with wall and CPU seconds, labels, the dual gap and the
+machine's load average.
+
+Usage: ``python -m benchmarks.discrete [--quick | --full | --targets] [--out DIR]
+[--time-limit S]``.
 """
 
 from __future__ import annotations
@@ -252,6 +258,45 @@ def plot(frame: pd.DataFrame, path: Path) -> None:
     plt.close(fig)
 
 
+#: The large targets of ``--targets``: (instance, n_e, N_e).
+TARGETS = [("paper", 50, 50), ("paper", 100, 100), ("d2_matters", 50, 50)]
+
+
+def run_targets(out: Path) -> pd.DataFrame:
+    """Solve each of :data:`TARGETS` once without a time limit; write and return the rows."""
+    import os
+
+    from optnav.io import atomic_write
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    optnav.solve(optnav.paper_problem(), method="exact", n_e=4, N_e=4)  # JIT caches
+    rows = []
+    for name, n_e, N_e in TARGETS:
+        problem = optnav.paper_problem(**INSTANCES[name])
+        load0 = os.getloadavg()[0]
+        t0, c0 = time.perf_counter(), time.process_time()
+        plan = optnav.solve(problem, method="exact", n_e=n_e, N_e=N_e)
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+        plan.verify()
+        info = plan.info
+        rows.append({
+            "instance": name, "n_e": n_e, "N_e": N_e, "seconds": wall, "cpu_seconds": cpu,
+            "status": str(plan.status), "value": plan.value, "upper_bound": plan.upper_bound,
+            "labels": int(info.get("labels", 0)), "peak_labels": int(info.get("peak_labels", 0)),
+            "dual_gap": (info["dual_bound"] - plan.value) / plan.value,
+            "dual_steps": int(info.get("dual_steps", 0)), "levels": int(info.get("levels", 0)),
+            "load_average": 0.5 * (load0 + os.getloadavg()[0]),
+        })
+        print(_progress_line([{**rows[-1], "method": "exact", "candidates": 0,
+                               "gap": plan.gap}]), file=sys.stderr, flush=True)
+    frame = pd.DataFrame(rows)
+    write_rows(out, "discrete_targets", frame, meta={"targets": TARGETS})
+    with atomic_write(out / "discrete_targets.md") as fh:
+        fh.write(markdown_table(frame, digits=4) + "\n")
+    return frame
+
+
 def readme_block(out: Path) -> str:
     """The ``discrete`` block of benchmarks/README.md: the tables and the figure."""
     import os
@@ -267,11 +312,15 @@ def main(argv: list[str] | None = None) -> int:
     size = parser.add_mutually_exclusive_group()
     size.add_argument("--quick", action="store_true", help="a few small sizes (seconds)")
     size.add_argument("--full", action="store_true", help="the published grid (default)")
+    size.add_argument("--targets", action="store_true", help="only the large targets, no limit")
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help="results folder")
     parser.add_argument("--time-limit", type=float, default=None, help="seconds per exact solve")
     parser.add_argument("--brute-max", type=int, default=None, help="largest complete search")
     parser.add_argument("--instance", action="append", choices=sorted(INSTANCES), default=None)
     args = parser.parse_args(argv)
+    if args.targets:
+        print(markdown_table(run_targets(args.out), digits=4))
+        return 0
     run(args.out, args.quick, time_limit=args.time_limit, brute_max=args.brute_max,
         instances=tuple(args.instance) if args.instance else None)
     print((args.out / "discrete.md").read_text(encoding="utf-8"))
