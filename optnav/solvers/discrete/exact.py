@@ -30,10 +30,13 @@ same feasibility slacks. When a time or label limit stops the search, the best p
 returned as ``BRACKETED`` with a rigorous upper bound: the smaller of the Lagrangian dual bound
 and the largest completion bound over the last complete layer of labels, plus a rounding margin.
 
+The Lagrangian and least-risk programmes and the label extension are compiled with numba
+(:mod:`.kernels`, bitwise the same tables and labels as the numpy code used without numba).
+
 Reach (``benchmarks/discrete.py``, 2 shared cores): the paper's window is exact at (10, 10)
-(1.7e13 profiles) in a few hundredths of a second with about 1e4 labels, and up to (75, 75)
-within a minute; (100, 100) stops at the minute bracketed to about 5e-8. Two things end the
-reach: the level lattice (``2 n_e N_e + 1`` levels times ``2 n_e + 1`` rates per layer)
+(1.7e13 profiles) in a few hundredths of a second with about 1e4 labels, at (50, 50) in under a
+second and at (100, 100) in about 17 s (12 s CPU, 2.9e6 labels) under a load of 8; the
+window starting beyond ``D2`` at (50, 50) in about 40 s. Two things end the reach: the level lattice (``2 n_e N_e + 1`` levels times ``2 n_e + 1`` rates per layer)
 makes every dynamic programme cost ``O(n_e^2 N_e^2)``, and the labels that survive are those
 whose bound lies within the duality gap of the incumbent, so a larger gap means more labels.
 The Lagrangian programmes only visit levels some feasible profile can visit, which tightens
