@@ -36,13 +36,13 @@ The Lagrangian and least-risk programmes and the label extension are compiled wi
 Reach (``benchmarks/discrete.py``, 2 shared cores): the paper's window is exact at (10, 10)
 (1.7e13 profiles) in a few hundredths of a second with about 1e4 labels, at (50, 50) in under a
 second and at (100, 100) in about 17 s (12 s CPU, 2.9e6 labels) under a load of 8; the
-window starting beyond ``D2`` at (50, 50) in about 40 s. Two things end the reach: the level lattice (``2 n_e N_e + 1`` levels times ``2 n_e + 1`` rates per layer)
-makes every dynamic programme cost ``O(n_e^2 N_e^2)``, and the labels that survive are those
-whose bound lies within the duality gap of the incumbent, so a larger gap means more labels.
-The Lagrangian programmes only visit levels some feasible profile can visit, which tightens
-the dual: its gap is 7e-5 relative at (10, 10) and 5e-7 at (30, 30) on the paper's window,
-and 7e-4 to 7e-5 on a window starting beyond ``D2`` (where ``C`` jumps), whose exact reach
-in a minute is about (40, 40).
+window starting beyond ``D2`` at (50, 50) in about 40 s. Two things end the reach: the level
+lattice (``2 n_e N_e + 1`` levels times ``2 n_e + 1`` rates per layer) makes every dynamic
+programme cost ``O(n_e^2 N_e^2)``, and the labels that survive are those whose bound lies
+within the duality gap of the incumbent, so a larger gap means more labels. The Lagrangian
+programmes only visit levels some feasible profile can visit, which tightens the dual: its
+gap is 7e-5 relative at (10, 10), 5e-7 at (30, 30) and 5e-8 at (100, 100) on the paper's
+window, and 7e-4 to 8e-5 on a window starting beyond ``D2`` (where ``C`` jumps).
 """
 
 from __future__ import annotations

@@ -8,7 +8,9 @@ and :mod:`.stages` keeps its numpy code.
 
 Shapes: ``M`` levels, ``K`` rates, ``N_e`` intervals, ``nl`` multipliers; ``patterns`` (P, M, K)
 sums of ``P`` (``-inf`` where inadmissible), ``pattern`` (N_e,) the pattern of each interval,
-``risk0`` (M, K) edge risks (0 where inadmissible), ``dest`` (M, K) end levels, ``pred``/``valid``
+``risk0`` (M, K) edge risks (0 where inadmissible), ``dest`` (M, K) end levels (the
+backward kernels use its closed form ``clip(m + k - n_e, 0, M - 1)``, as
+:func:`~optnav.solvers.discrete.stages.build_stages` makes it), ``pred``/``valid``
 (M, K) start levels of the edges ending at a level and whether they exist, ``lo``/``hi``
 (N_e + 1,) the band of levels of each layer.
 """
@@ -50,8 +52,20 @@ def _jit(fn: Callable[..., Any]) -> Callable[..., Any]:
 
 
 @_jit
+def _dest(m: int, k: int, n_e: int, M: int) -> int:
+    """End level of the edge with rate index ``k`` from level ``m``: ``clip(m + k - n_e, 0,
+    M - 1)`` (``StageTables.dest``; the clipped edges are inadmissible)."""
+    d = m + k - n_e
+    if d < 0:
+        return 0
+    if d > M - 1:
+        return M - 1
+    return d
+
+
+@_jit
 def lagrangian_path_kernel(patterns: FloatArray, pattern: IntArray, risk0: FloatArray,
-                           dest: IntArray, lam: float, lo: IntArray, hi: IntArray
+                           n_e: int, lam: float, lo: IntArray, hi: IntArray
                            ) -> np.ndarray:
     """Backward programme of ``sum(value - lam*risk)`` for one multiplier.
 
@@ -67,11 +81,11 @@ def lagrangian_path_kernel(patterns: FloatArray, pattern: IntArray, risk0: Float
         pat = patterns[pattern[i]]
         Gn[:] = -np.inf
         for m in range(lo[i], hi[i]):
-            best = (pat[m, 0] - lam * risk0[m, 0]) + G[dest[m, 0]]
+            best = -np.inf
             bk = 0
-            for k in range(1, K):
-                w = (pat[m, k] - lam * risk0[m, k]) + G[dest[m, k]]
-                if w > best:
+            for k in range(K):
+                w = (pat[m, k] - lam * risk0[m, k]) + G[_dest(m, k, n_e, M)]
+                if k == 0 or w > best:
                     best = w
                     bk = k
             choice[i, m] = bk
@@ -82,29 +96,29 @@ def lagrangian_path_kernel(patterns: FloatArray, pattern: IntArray, risk0: Float
 
 @_jit
 def lagrangian_backward_kernel(patterns: FloatArray, pattern: IntArray, risk0: FloatArray,
-                               dest: IntArray, lams: FloatArray, lo: IntArray, hi: IntArray,
+                               n_e: int, lams: FloatArray, lo: IntArray, hi: IntArray,
                                G: FloatArray, Gv: FloatArray, Gr: FloatArray,
                                choice: np.ndarray) -> None:
     """Fill the backward tables ``G``, ``Gv``, ``Gr`` (nl, N_e + 1, M) and ``choice``
     (nl, N_e, M) in place (initialised by the caller as ``StageTables.lagrangian_backward``
     does: ``G`` -inf with a zero last layer, ``Gv``, ``Gr``, ``choice`` zero)."""
     N_e = pattern.size
-    K = risk0.shape[1]
+    M, K = risk0.shape
     for li in range(lams.size):
         lam = lams[li]
         for i in range(N_e - 1, -1, -1):
             pat = patterns[pattern[i]]
             for m in range(lo[i], hi[i]):
-                best = (pat[m, 0] - lam * risk0[m, 0]) + G[li, i + 1, dest[m, 0]]
+                best = -np.inf
                 bk = 0
-                for k in range(1, K):
-                    w = (pat[m, k] - lam * risk0[m, k]) + G[li, i + 1, dest[m, k]]
-                    if w > best:
+                for k in range(K):
+                    w = (pat[m, k] - lam * risk0[m, k]) + G[li, i + 1, _dest(m, k, n_e, M)]
+                    if k == 0 or w > best:
                         best = w
                         bk = k
                 choice[li, i, m] = bk
                 G[li, i, m] = best
-                nxt = dest[m, bk]
+                nxt = _dest(m, bk, n_e, M)
                 Gv[li, i, m] = pat[m, bk] + Gv[li, i + 1, nxt]
                 Gr[li, i, m] = risk0[m, bk] + Gr[li, i + 1, nxt]
 
@@ -143,7 +157,7 @@ def lagrangian_forward_kernel(patterns: FloatArray, pattern: IntArray, risk0: Fl
 
 
 @_jit
-def min_risk_backward_kernel(risk: FloatArray, dest: IntArray, N_e: int
+def min_risk_backward_kernel(risk: FloatArray, n_e: int, N_e: int
                              ) -> tuple[FloatArray, np.ndarray]:
     """Least risk to the end from every (layer, level), (N_e + 1, M), and the first rate of a
     minimising completion, (N_e, M) int16 (the first minimiser on ties), as
@@ -154,11 +168,11 @@ def min_risk_backward_kernel(risk: FloatArray, dest: IntArray, N_e: int
     choice = np.zeros((N_e, M), dtype=np.int16)
     for i in range(N_e - 1, -1, -1):
         for m in range(M):
-            best = risk[m, 0] + R[i + 1, dest[m, 0]]
+            best = np.inf
             bk = 0
-            for k in range(1, K):
-                w = risk[m, k] + R[i + 1, dest[m, k]]
-                if w < best:
+            for k in range(K):
+                w = risk[m, k] + R[i + 1, _dest(m, k, n_e, M)]
+                if k == 0 or w < best:
                     best = w
                     bk = k
             choice[i, m] = bk

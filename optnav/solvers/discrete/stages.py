@@ -209,7 +209,7 @@ class StageTables:
         G[:, N_e, :] = 0.0
         if HAVE_NUMBA:
             lo, hi = self.band_limits()
-            lagrangian_backward_kernel(self.patterns, self.pattern, self.risk0, self.dest, lams,
+            lagrangian_backward_kernel(self.patterns, self.pattern, self.risk0, self.n_e, lams,
                                        lo, hi, G, Gv, Gr, choice)
             return LagrangianTable(score=G, value=Gv, risk=Gr, choice=choice)
         rows = np.arange(M)[None, :]
@@ -299,7 +299,7 @@ class StageTables:
         M, N_e = self.n_levels, self.N_e
         if HAVE_NUMBA:
             lo, hi = self.band_limits()
-            choice = lagrangian_path_kernel(self.patterns, self.pattern, self.risk0, self.dest,
+            choice = lagrangian_path_kernel(self.patterns, self.pattern, self.risk0, self.n_e,
                                             float(lam), lo, hi)
             return self._trace(choice)
         G = np.zeros(M)
@@ -337,7 +337,7 @@ class StageTables:
         """
         M, N_e = self.n_levels, self.N_e
         if HAVE_NUMBA:
-            Rk, ck = min_risk_backward_kernel(self.risk, self.dest, N_e)
+            Rk, ck = min_risk_backward_kernel(self.risk, self.n_e, N_e)
             return Rk, ck
         R = np.full((N_e + 1, M), np.inf)
         R[N_e] = 0.0
