@@ -805,11 +805,14 @@ def _category(outcome: str) -> str | None:
 
 
 def wide_campaign(cases: int, seed: int = 0, *, methods: list[str] | None = None,
-                  progress: bool = False, units: bool = True) -> dict[str, Any]:
+                  progress: bool = False, units: bool = True,
+                  checkpoint: Any = None, every: int = 100) -> dict[str, Any]:
     """The wide fuzz: ``cases`` cases of :func:`random_wide_case` through ``methods``.
 
     Returns the outcome counts, the issue's defect categories (:data:`WIDE_CATEGORIES`) and up to
     five examples (with the case) per category, plus the unit-change records when ``units``.
+    ``checkpoint(result)`` is called every ``every`` cases with the counts so far (a long run
+    that is stopped still leaves its numbers).
     """
     rng = np.random.default_rng(seed)
     methods = methods or _methods()
@@ -832,8 +835,18 @@ def wide_campaign(cases: int, seed: int = 0, *, methods: list[str] | None = None
             _tally(rec, counts, examples, {"case_index": i, "case": _jsonable_case(case)})
         if bar is not None:
             bar.update(1)
+        if checkpoint is not None and (i + 1) % every == 0 and i + 1 < cases:
+            checkpoint(_wide_result(i + 1, seed, methods, t0, slowest, counts, examples))
     if bar is not None:
         bar.close()
+    return _wide_result(cases, seed, methods, t0, slowest, counts, examples)
+
+
+def _wide_result(
+    cases: int, seed: int, methods: list[str], t0: float, slowest: float,
+    counts: collections.Counter[str], examples: dict[str, list[dict[str, Any]]],
+) -> dict[str, Any]:
+    """The wide fuzz's summary after ``cases`` cases."""
     categories = {name: sum(v for o, v in counts.items() if _category(o.split(":", 1)[1]) == name)
                   for name in WIDE_CATEGORIES}
     return {"cases": cases, "seed": seed, "methods": methods, "seconds": time.perf_counter() - t0,
@@ -855,12 +868,15 @@ def run_wide(out: Path, cases: int, *, seed: int = 0, family: str | None = None,
     """Run :func:`wide_campaign` on one solver family (or all) and write ``fuzz_wide*.json|csv``."""
     from benchmarks import write_rows
 
-    methods = _methods(family)
-    result = wide_campaign(cases, seed, methods=methods, progress=progress)
-    rows = [{"category": k, "count": v} for k, v in result["categories"].items()]
-    rows += [{"category": f"outcome {k}", "count": v} for k, v in result["counts"].items()]
     name = "fuzz_wide" if family is None else f"fuzz_wide_{family}"
-    write_rows(Path(out), name, rows, meta={k: v for k, v in result.items() if k != "counts"})
+
+    def write(result: dict[str, Any]) -> None:
+        rows = [{"category": k, "count": v} for k, v in result["categories"].items()]
+        rows += [{"category": f"outcome {k}", "count": v} for k, v in result["counts"].items()]
+        write_rows(Path(out), name, rows, meta={k: v for k, v in result.items() if k != "counts"})
+
+    result = wide_campaign(cases, seed, methods=_methods(family), progress=progress, checkpoint=write)
+    write(result)
     return result
 
 
