@@ -875,7 +875,8 @@ def run_wide(out: Path, cases: int, *, seed: int = 0, family: str | None = None,
         rows += [{"category": f"outcome {k}", "count": v} for k, v in result["counts"].items()]
         write_rows(Path(out), name, rows, meta={k: v for k, v in result.items() if k != "counts"})
 
-    result = wide_campaign(cases, seed, methods=_methods(family), progress=progress, checkpoint=write)
+    result = wide_campaign(cases, seed, methods=_methods(family), progress=progress, checkpoint=write,
+                           every=25)
     write(result)
     return result
 
