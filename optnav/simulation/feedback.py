@@ -84,7 +84,7 @@ class ClosedLoopConfig:
 
     replan_period: float | None = 1.0
     replan_tolerance: float = 0.5
-    feedback_gain: float = 0.3
+    feedback_gain: float = 1.0
     lookahead: float | None = 25.0
     cross_ref: float = 0.0
     max_angle: float = 0.5
