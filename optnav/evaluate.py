@@ -27,6 +27,7 @@ from optnav.problem import DistanceProblem
 
 __all__ = [
     "FEASIBILITY_RTOL",
+    "RATE_RTOL",
     "Evaluation",
     "evaluate_path",
     "evaluate_rates",
@@ -35,10 +36,14 @@ __all__ = [
 ]
 
 
-#: Relative tolerance on ``risk <= eps``, ``|rate| <= h`` and ``D >= D1`` shared by all solvers
-#: and the evaluator, so that every method agrees on which profiles are feasible; it is the
+#: Relative tolerance on ``risk <= eps`` and ``D >= D1`` shared by all solvers and the
+#: evaluator, so that every method agrees on which profiles are feasible; it is the
 #: documented feasibility tolerance of every returned plan (docs/continuous.md).
 FEASIBILITY_RTOL = 1e-12
+#: Relative tolerance on ``|dD/dt| <= h``: slopes of knots are differences of rounded knot
+#: values over short rounded durations (a tent apex may lie 5e-7 relative from a sample), so
+#: their rounding error reaches ~1e-10 relative on an exact-rate path; 1e-9 covers it.
+RATE_RTOL = 1e-9
 
 _GL_SHORT = np.polynomial.legendre.leggauss(12)
 
@@ -220,7 +225,7 @@ def evaluate_path(
         violations.append(f"D(0)={v[0]:.12g} differs from d0={problem.d0:.12g}")
     if min_d < problem.D1 * (1 - tol):
         violations.append(f"min D={min_d:.12g} < D1={problem.D1:.12g}")
-    if max_rate > problem.h * (1 + tol):
+    if max_rate > problem.h * (1 + RATE_RTOL):
         violations.append(f"max |dD/dt|={max_rate:.12g} > h={problem.h:.12g}")
     if risk > problem.eps * (1 + tol):
         violations.append(f"risk={risk:.12g} > eps={problem.eps:.12g}")

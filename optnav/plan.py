@@ -135,11 +135,12 @@ class Plan:
     def verify(self, *, rtol: float = 1e-9) -> Evaluation:
         """Re-check the plan; raise :class:`VerificationError` if anything is off.
 
-        Checks feasibility (``D >= D1``, ``|dD/dt| <= h``, risk ``<= eps``, rate bound, each
-        within the evaluator's ``FEASIBILITY_RTOL = 1e-12`` relative: the documented
-        feasibility tolerance of every plan), that the reported value and risk match the
-        evaluator's to ``rtol``, that the sampled distances match,
-        that discrete rates lie on the grid ``j*h/n_e``, and that ``upper_bound >= value``.
+        Checks feasibility (``D >= D1`` and risk ``<= eps`` within the evaluator's
+        ``FEASIBILITY_RTOL = 1e-12`` relative, ``|dD/dt| <= h`` within its ``RATE_RTOL =
+        1e-9``: the documented feasibility tolerances of every plan; the rate bound), that
+        the reported value and risk match the evaluator's to ``rtol``, that the sampled
+        distances match, that discrete rates lie on the grid ``j*h/n_e``, and that
+        ``upper_bound >= value``.
         """
         ev = self.evaluate()
         problems = list(ev.violations)

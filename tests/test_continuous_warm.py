@@ -90,3 +90,14 @@ def test_pull_to_budget_meets_eps() -> None:
     assert y is not None
     assert total_risk(p, y) <= p.eps
     assert math.isclose(y[0], p.d0)
+
+
+@pytest.mark.parametrize("N", [50, 200])
+def test_optimal_status_always_proved_by_the_returned_bound(N: int) -> None:
+    p = optnav.paper_problem(N=N)
+    plan = optnav.solve(p, method="continuous")
+    assert plan.status is Status.OPTIMAL
+    assert (plan.upper_bound - plan.value) / plan.value <= 1e-6
+    assert "pulled" not in plan.info or plan.value > 0.99 * plan.upper_bound
+    retreat = retreat_profile(p)
+    assert plan.value > float(np.sum(p.reception(retreat))) * 1.01  # not the retreat profile

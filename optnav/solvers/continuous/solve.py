@@ -426,13 +426,14 @@ def _solve_continuous(
     msg = "; ".join(str(e["status"]) for e in info["backends"])
     if errors:
         msg += " | fallback after: " + "; ".join(errors)
-    return _plan(p, cert.x, t0, status, upper, iterations, msg, info)
+    return _plan(p, cert.x, t0, status, upper, iterations, msg, info, tol)
 
 
 def _plan(p: DistanceProblem, x: FloatArray, t0: float, status: Status, upper: float,
-          iterations: int, message: str, info: dict[str, Any]) -> Plan:
+          iterations: int, message: str, info: dict[str, Any], tol: float = 1e-6) -> Plan:
     """The verified plan of the tent path through ``x`` (N+1,), pulled toward the retreat
-    profile if the evaluator's chord knots add risk beyond ``eps``."""
+    profile if the evaluator's chord knots add risk beyond ``eps``. A pull lowers the value:
+    ``OPTIMAL`` is then kept only if ``upper`` still proves the relative gap ``<= tol``."""
     times, values = path_knots(p, x)
     ev = evaluate_path(p, times, values)
     if not ev.feasible:
@@ -464,8 +465,11 @@ def _plan(p: DistanceProblem, x: FloatArray, t0: float, status: Status, upper: f
                 else:
                     lo_f = mid
             x, times, values, ev = best
+            info["pulled"] = f"toward the retreat profile by {hi_f:.3g} (evaluator's knots)"
     if not math.isnan(upper):
         upper = max(upper, ev.value)
+        if status is Status.OPTIMAL and (upper - ev.value) / max(abs(ev.value), 1e-300) > tol:
+            status = Status.BRACKETED
     plan = Plan(
         problem=p, method="continuous", status=status, value=ev.value, risk=ev.risk,
         seconds=time.perf_counter() - t0, distance=ev.distance, knot_times=times,

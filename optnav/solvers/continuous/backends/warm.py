@@ -324,8 +324,8 @@ def solve_warm(
         dy, dlam, dz = d
         a_p = _fraction(pt.c, kkt.slack_change(dy))
         a_d = _fraction(z, dz)
-        if dlam < 0:
-            a_p = min(a_p, 0.9 * lam / -dlam)
+        if abs(dlam) > 0.5 * lam:  # damp: the multiplier moves by at most half its value
+            a_p = min(a_p, 0.5 * lam / abs(dlam))
         y, lam, z = y + a_p * dy, lam + a_p * dlam, z + a_d * dz
     x = kkt.obj.full(y)
     R = math.fsum(kkt.obj._risk_terms(x))
