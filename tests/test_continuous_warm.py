@@ -7,6 +7,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import optnav
 from optnav.evaluate import FEASIBILITY_RTOL
@@ -101,3 +103,19 @@ def test_optimal_status_always_proved_by_the_returned_bound(N: int) -> None:
     assert "pulled" not in plan.info or plan.value > 0.99 * plan.upper_bound
     retreat = retreat_profile(p)
     assert plan.value > float(np.sum(p.reception(retreat))) * 1.01  # not the retreat profile
+
+
+@settings(max_examples=12, deadline=None, derandomize=True)
+@given(dd0=st.floats(-1.0, 1.0), feps=st.floats(0.97, 1.02))
+def test_warm_property_value_and_bound_bracket_the_cold_answer(paper_plan: optnav.Plan,
+                                                                dd0: float, feps: float
+                                                                ) -> None:
+    p = paper_plan.problem
+    q = dataclasses.replace(p, d0=p.d0 + dd0, eps=p.eps * feps)
+    warm = optnav.solve(q, method="continuous", start=paper_plan)
+    cold = optnav.solve(q, method="continuous")
+    assert warm.risk <= q.eps * (1 + FEASIBILITY_RTOL)
+    assert warm.upper_bound >= cold.value * (1 - 1e-12)  # the bound holds for any admissible
+    assert cold.upper_bound >= warm.value * (1 - 1e-12)
+    if warm.status is Status.OPTIMAL:
+        assert (warm.upper_bound - warm.value) / warm.value <= 1e-6
