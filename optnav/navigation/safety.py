@@ -141,8 +141,10 @@ def risk_reserve(
 
     With the distance feedback of gain ``k`` the error ``e = d - D`` is an Ornstein-Uhlenbeck
     process of stationary std ``s_e = sqrt(q_w / (2 k))``, ``q_w = sigma2 tau``. The feedback's
-    correction is capped at ``rate_cap`` (m/s): past ``rate_cap / k`` it no longer grows, so
-    when ``z s_e`` exceeds that the gain is taken as ``k_eff = rate_cap / (z s_e)``. The
+    correction is capped at ``rate_cap = c`` (m/s): a capped law restores no faster than the
+    bang-bang law of drift ``c``, whose errors are Laplace of std ``sqrt(2) q_w / (2 c)``, so
+    ``s_e`` is at least that, and when ``z s_e`` exceeds ``c / k`` the gain is taken as
+    ``k_eff = c / (z s_e)``. The
     realised risk differs from the plan's by ``integral C'(D) e dt``, whose std over ``t_rem``
     is at most ``|C'(d_low)|`` times ``min(sqrt(q_w t)/k_eff, sqrt(q_w t^3 / 3))`` (the OU
     limit and the uncorrected random walk) for ``C = 1/d`` (``|C'| = 1/d**2``), plus the
@@ -173,6 +175,9 @@ def risk_reserve(
     k = max(gain, 1e-3)
     q_w = sigma2 * tau
     s_e = math.sqrt(q_w / (2.0 * k))
+    if math.isfinite(rate_cap) and rate_cap > 0:
+        # a correction capped at c restores like a bang-bang law: Laplace errors of std sqrt(2) q_w/(2c)
+        s_e = max(s_e, math.sqrt(2.0) * q_w / (2.0 * rate_cap))
     k_eff = min(k, rate_cap / (z * s_e)) if z * s_e > 0 else k
     spread = min(math.sqrt(q_w * t_rem) / max(k_eff, 1e-6), math.sqrt(q_w * t_rem**3 / 3.0))
     s_b = min(s_e, math.sqrt(q_w * t_rem))
