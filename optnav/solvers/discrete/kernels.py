@@ -104,23 +104,28 @@ def lagrangian_backward_kernel(patterns: FloatArray, pattern: IntArray, risk0: F
     does: ``G`` -inf with a zero last layer, ``Gv``, ``Gr``, ``choice`` zero)."""
     N_e = pattern.size
     M, K = risk0.shape
-    for li in range(lams.size):
-        lam = lams[li]
-        for i in range(N_e - 1, -1, -1):
-            pat = patterns[pattern[i]]
-            for m in range(lo[i], hi[i]):
-                best = -np.inf
-                bk = 0
-                for k in range(K):
-                    w = (pat[m, k] - lam * risk0[m, k]) + G[li, i + 1, _dest(m, k, n_e, M)]
-                    if k == 0 or w > best:
-                        best = w
-                        bk = k
-                choice[li, i, m] = bk
-                G[li, i, m] = best
-                nxt = _dest(m, bk, n_e, M)
-                Gv[li, i, m] = pat[m, bk] + Gv[li, i + 1, nxt]
-                Gr[li, i, m] = risk0[m, bk] + Gr[li, i + 1, nxt]
+    nl = lams.size
+    best = np.empty(nl)
+    bk = np.zeros(nl, dtype=np.int64)
+    for i in range(N_e - 1, -1, -1):  # every multiplier in one pass over the edges
+        pat = patterns[pattern[i]]
+        for m in range(lo[i], hi[i]):
+            for k in range(K):
+                d = _dest(m, k, n_e, M)
+                pk = pat[m, k]
+                rk = risk0[m, k]
+                for li in range(nl):
+                    w = (pk - lams[li] * rk) + G[li, i + 1, d]
+                    if k == 0 or w > best[li]:
+                        best[li] = w
+                        bk[li] = k
+            for li in range(nl):
+                b = bk[li]
+                choice[li, i, m] = b
+                G[li, i, m] = best[li]
+                nxt = _dest(m, b, n_e, M)
+                Gv[li, i, m] = pat[m, b] + Gv[li, i + 1, nxt]
+                Gr[li, i, m] = risk0[m, b] + Gr[li, i + 1, nxt]
 
 
 @_jit
@@ -133,27 +138,30 @@ def lagrangian_forward_kernel(patterns: FloatArray, pattern: IntArray, risk0: Fl
     of layer ``i + 1`` is ``lo[i + 1]:hi[i + 1]``."""
     N_e = pattern.size
     K = risk0.shape[1]
-    for li in range(lams.size):
-        lam = lams[li]
-        for i in range(N_e):
-            pat = patterns[pattern[i]]
-            for m in range(lo[i + 1], hi[i + 1]):
-                best = -np.inf
-                bk = 0
-                for k in range(K):
-                    if valid[m, k]:
-                        s = pred[m, k]
-                        c = F[li, i, s] + (pat[s, k] - lam * risk0[s, k])
+    nl = lams.size
+    best = np.empty(nl)
+    bk = np.zeros(nl, dtype=np.int64)
+    for i in range(N_e):  # every multiplier in one pass over the edges (read once)
+        pat = patterns[pattern[i]]
+        for m in range(lo[i + 1], hi[i + 1]):
+            for k in range(K):
+                s = pred[m, k]
+                ok = valid[m, k]
+                for li in range(nl):
+                    if ok:
+                        c = F[li, i, s] + (pat[s, k] - lams[li] * risk0[s, k])
                     else:
-                        c = F[li, i, pred[m, k]] + -np.inf
-                    if k == 0 or c > best:
-                        best = c
-                        bk = k
-                choice[li, i, m] = bk
-                F[li, i + 1, m] = best
-                src = pred[m, bk]
-                Fv[li, i + 1, m] = Fv[li, i, src] + pat[src, bk]
-                Fr[li, i + 1, m] = Fr[li, i, src] + risk0[src, bk]
+                        c = F[li, i, s] + -np.inf
+                    if k == 0 or c > best[li]:
+                        best[li] = c
+                        bk[li] = k
+            for li in range(nl):
+                b = bk[li]
+                choice[li, i, m] = b
+                F[li, i + 1, m] = best[li]
+                src = pred[m, b]
+                Fv[li, i + 1, m] = Fv[li, i, src] + pat[src, b]
+                Fr[li, i + 1, m] = Fr[li, i, src] + risk0[src, b]
 
 
 @_jit
