@@ -62,7 +62,12 @@ from optnav.plan import Plan, Status
 from optnav.problem import DistanceProblem
 from optnav.solvers._checks import time_limit_seconds
 from optnav.solvers.discrete.common import RISK_SLACK, check_class, plan_from_rates
-from optnav.solvers.discrete.kernels import HAVE_NUMBA, extend_block, prefilter_counts
+from optnav.solvers.discrete.kernels import (
+    HAVE_NUMBA,
+    admissible_max_abs,
+    extend_block,
+    prefilter_counts,
+)
 from optnav.solvers.discrete.stages import ChoiceArray, StageTables, build_stages
 
 __all__ = ["DEFAULT_MAX_LABELS", "LAMBDA_FACTORS", "DualBound", "solve_exact"]
@@ -590,9 +595,14 @@ def _prepare(problem: DistanceProblem, n_e: int, N_e: int, deadline: float) -> _
     Rpre = st.min_risk_forward()
     st = st.restrict(Rpre + Rsuf <= eps_tol * (1 + 1e-12))
     dual = _dual(st, eps, eps_tol, min_choice, deadline)
-    finite_values = np.where(st.admissible[None], st.patterns, 0.0)
-    value_scale = float(np.abs(finite_values).max(axis=(1, 2))[st.pattern].sum())
-    risk_scale = float(np.where(st.admissible, st.risk, 0.0).max()) * N_e
+    if HAVE_NUMBA:
+        pat_max, risk_max = admissible_max_abs(st.patterns, st.admissible, st.risk)
+        value_scale = float(np.asarray(pat_max)[st.pattern].sum())
+        risk_scale = float(risk_max) * N_e
+    else:
+        finite_values = np.where(st.admissible[None], st.patterns, 0.0)
+        value_scale = float(np.abs(finite_values).max(axis=(1, 2))[st.pattern].sum())
+        risk_scale = float(np.where(st.admissible, st.risk, 0.0).max()) * N_e
     scale = max(1.0, value_scale + dual.lam * (eps + risk_scale))
     info: dict[str, Any] = {
         "candidates": (2 * n_e + 1) ** N_e,

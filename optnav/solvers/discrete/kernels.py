@@ -26,6 +26,7 @@ from optnav._types import FloatArray, IntArray
 
 __all__ = [
     "HAVE_NUMBA",
+    "admissible_max_abs",
     "extend_block",
     "lagrangian_backward_kernel",
     "lagrangian_forward_kernel",
@@ -292,3 +293,24 @@ def extend_block(c_lo: int, c_hi: int, counts: IntArray, row: IntArray, order: I
             n_out += 1
     return (lev_o[:n_out], val_o[:n_out], rsk_o[:n_out], ub_o[:n_out], src_o[:n_out],
             kk_o[:n_out], n_feas, n_bound)
+
+
+@_jit
+def admissible_max_abs(patterns: FloatArray, admissible: np.ndarray, risk: FloatArray
+                       ) -> tuple[FloatArray, float]:
+    """``max(|patterns[q]|)`` over admissible edges (0 if none) per pattern, (P,), and the
+    largest admissible edge risk (0 if none): the scales of the solver's rounding margin."""
+    P = patterns.shape[0]
+    M, K = admissible.shape
+    out = np.zeros(P)
+    rmax = 0.0
+    for m in range(M):
+        for k in range(K):
+            if admissible[m, k]:
+                for q in range(P):
+                    a = abs(patterns[q, m, k])
+                    if a > out[q]:
+                        out[q] = a
+                if risk[m, k] > rmax:
+                    rmax = risk[m, k]
+    return out, rmax

@@ -17,6 +17,7 @@ risk) forward and backward, and shortest-risk paths forward and backward.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from typing import Any
 
@@ -227,7 +228,7 @@ class StageTables:
             Gr[:, i, b] = self.risk0[r, ch] + Gr[:, i + 1, :][lidx, nxt]
         return LagrangianTable(score=G, value=Gv, risk=Gr, choice=choice)
 
-    @property
+    @functools.cached_property
     def predecessors(self) -> tuple[IntArray, NDArray[np.bool_]]:
         """``pred[m, k]``: start level of the edge with rate index ``k`` ending at level ``m``, and
         whether that edge exists and is admissible; both (M, K)."""
