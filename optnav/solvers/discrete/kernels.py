@@ -17,12 +17,10 @@ backward kernels use its closed form ``clip(m + k - n_e, 0, M - 1)``, as
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from typing import Any
-
 import numpy as np
 
 from optnav._types import FloatArray, IntArray
+from optnav.solvers._jit import HAVE_NUMBA, jit
 
 __all__ = [
     "HAVE_NUMBA",
@@ -36,23 +34,7 @@ __all__ = [
     "prefilter_counts",
 ]
 
-try:  # numba is the optional extra 'fast'
-    import numba
-
-    HAVE_NUMBA = True
-except ImportError:  # pragma: no cover - exercised only without the extra
-    numba = None  # type: ignore[assignment]
-    HAVE_NUMBA = False
-
-
-def _jit(fn: Callable[..., Any]) -> Callable[..., Any]:
-    """``numba.njit(cache=True)`` when numba is installed, the Python function otherwise."""
-    if HAVE_NUMBA:
-        return numba.njit(cache=True, nogil=True)(fn)
-    return fn
-
-
-@_jit
+@jit
 def _dest(m: int, k: int, n_e: int, M: int) -> int:
     """End level of the edge with rate index ``k`` from level ``m``: ``clip(m + k - n_e, 0,
     M - 1)`` (``StageTables.dest``; the clipped edges are inadmissible)."""
@@ -64,7 +46,7 @@ def _dest(m: int, k: int, n_e: int, M: int) -> int:
     return d
 
 
-@_jit
+@jit
 def lagrangian_path_kernel(patterns: FloatArray, pattern: IntArray, risk0: FloatArray,
                            n_e: int, lam: float, lo: IntArray, hi: IntArray
                            ) -> np.ndarray:
@@ -95,7 +77,7 @@ def lagrangian_path_kernel(patterns: FloatArray, pattern: IntArray, risk0: Float
     return choice
 
 
-@_jit
+@jit
 def lagrangian_backward_kernel(patterns: FloatArray, pattern: IntArray, risk0: FloatArray,
                                n_e: int, lams: FloatArray, lo: IntArray, hi: IntArray,
                                G: FloatArray, Gv: FloatArray, Gr: FloatArray,
@@ -129,7 +111,7 @@ def lagrangian_backward_kernel(patterns: FloatArray, pattern: IntArray, risk0: F
                 Gr[li, i, m] = risk0[m, b] + Gr[li, i + 1, nxt]
 
 
-@_jit
+@jit
 def lagrangian_forward_kernel(patterns: FloatArray, pattern: IntArray, risk0: FloatArray,
                               pred: IntArray, valid: np.ndarray, lams: FloatArray,
                               lo: IntArray, hi: IntArray, F: FloatArray, Fv: FloatArray,
@@ -165,7 +147,7 @@ def lagrangian_forward_kernel(patterns: FloatArray, pattern: IntArray, risk0: Fl
                 Fr[li, i + 1, m] = Fr[li, i, src] + risk0[src, b]
 
 
-@_jit
+@jit
 def min_risk_backward_kernel(risk: FloatArray, n_e: int, N_e: int
                              ) -> tuple[FloatArray, np.ndarray]:
     """Least risk to the end from every (layer, level), (N_e + 1, M), and the first rate of a
@@ -189,7 +171,7 @@ def min_risk_backward_kernel(risk: FloatArray, n_e: int, N_e: int
     return R, choice
 
 
-@_jit
+@jit
 def min_risk_forward_kernel(edge: FloatArray, pred: IntArray, start: int, N_e: int
                             ) -> FloatArray:
     """Least risk from ``d0`` to every (layer, level), (N_e + 1, M); ``edge`` (M, K) is the
@@ -209,7 +191,7 @@ def min_risk_forward_kernel(edge: FloatArray, pred: IntArray, start: int, N_e: i
     return R
 
 
-@_jit
+@jit
 def prefilter_counts(cs: FloatArray, row: IntArray, thr: FloatArray) -> IntArray:
     """Per label ``j``: how many leading entries of the non-increasing row ``cs[row[j]]``
     (U, K) are ``>= thr[j]`` (n,) (a binary search, as the numpy prefilter of the label
@@ -232,7 +214,7 @@ def prefilter_counts(cs: FloatArray, row: IntArray, thr: FloatArray) -> IntArray
     return out
 
 
-@_jit
+@jit
 def extend_block(c_lo: int, c_hi: int, counts: IntArray, row: IntArray, order: IntArray,
                  start: IntArray, dest: IntArray, forward: bool, level: IntArray,
                  value: FloatArray, risk: FloatArray, edge_risk: FloatArray,
@@ -295,7 +277,7 @@ def extend_block(c_lo: int, c_hi: int, counts: IntArray, row: IntArray, order: I
             kk_o[:n_out], n_feas, n_bound)
 
 
-@_jit
+@jit
 def admissible_max_abs(patterns: FloatArray, admissible: np.ndarray, risk: FloatArray
                        ) -> tuple[FloatArray, float]:
     """``max(|patterns[q]|)`` over admissible edges (0 if none) per pattern, (P,), and the

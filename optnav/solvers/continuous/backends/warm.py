@@ -24,37 +24,21 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 import scipy.linalg
 
 from optnav._types import FloatArray
 from optnav.problem import DistanceProblem
+from optnav.solvers._jit import HAVE_NUMBA, jit
 from optnav.solvers.continuous.backends.newton import _Lagrangian
 from optnav.solvers.continuous.backends.result import LocalResult
 from optnav.solvers.continuous.reduction import rate_limit, tent_risk
 
 __all__ = ["HAVE_NUMBA", "estimate_multiplier", "pull_to_budget", "shift_start", "solve_warm"]
 
-try:  # numba is the optional extra 'fast'
-    import numba
-
-    HAVE_NUMBA = True
-except ImportError:  # pragma: no cover - exercised only without the extra
-    numba = None  # type: ignore[assignment]
-    HAVE_NUMBA = False
-
-
-def _jit(fn: Callable[..., Any]) -> Callable[..., Any]:
-    """``numba.njit(cache=True)`` when numba is installed, the Python function otherwise."""
-    if HAVE_NUMBA:
-        return numba.njit(cache=True, nogil=True)(fn)
-    return fn
-
-
-@_jit
+@jit
 def _ldl_solve2(a: FloatArray, b: FloatArray, r1: FloatArray, r2: FloatArray
                 ) -> tuple[FloatArray, FloatArray, bool]:
     """Solve ``M u = r1`` and ``M v = r2`` for the symmetric tridiagonal ``M`` (diagonal
@@ -235,7 +219,7 @@ def _fraction_np(s: FloatArray, ds: FloatArray, tau: float = 0.995) -> float:
     return min(1.0, tau * float(np.min(-s[neg] / ds[neg])))
 
 
-@_jit
+@jit
 def _fraction_jit(s: FloatArray, ds: FloatArray, tau: float = 0.995) -> float:
     """:func:`_fraction_np` as one compiled loop."""
     alpha = 1.0

@@ -29,32 +29,16 @@ Weak duality makes ``lam*eps + band_bound`` an upper bound on the optimum for ev
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
-from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from optnav._types import FloatArray, IntArray
 from optnav.problem import DistanceProblem
+from optnav.solvers._jit import HAVE_NUMBA, jit
 from optnav.solvers.continuous.reduction import antiderivative, rate_limit
 
 __all__ = ["HAVE_NUMBA", "Grid", "band_bound", "band_search", "dp_start", "grid_path"]
-
-try:  # numba is the optional extra 'fast'
-    import numba
-
-    HAVE_NUMBA = True
-except ImportError:  # pragma: no cover - exercised without the extra
-    numba = None  # type: ignore[assignment]
-    HAVE_NUMBA = False
-
-
-def _jit(fn: Callable[..., Any]) -> Callable[..., Any]:
-    """``numba.njit(cache=True)`` when numba is installed, the Python function otherwise."""
-    if HAVE_NUMBA:
-        return numba.njit(cache=True, nogil=True)(fn)
-    return fn  # pragma: no cover
-
 
 class Grid:
     """The rate-aligned grid ``g_j = base + j*s`` covering ``[D1, D2]``, ``s = r/K``.
@@ -89,9 +73,9 @@ class Grid:
         return np.asarray(self.base + self.s * np.arange(self.M), dtype=np.float64)
 
 
-@_jit
+@jit
 def _grid_dp(Pg: FloatArray, Gh: FloatArray, j0: int, K: int, N: int, lam: float,
-             h: float, back: IntArray) -> FloatArray:  # pragma: no cover - numba kernel
+             h: float, back: NDArray[np.int8]) -> FloatArray:  # pragma: no cover - numba kernel
     """Forward DP of ``L_lam`` over grid profiles; ``back[k, j]`` the best offset into ``j``."""
     M = Pg.size
     ninf = -np.inf
@@ -162,7 +146,7 @@ def grid_path(p: DistanceProblem, lam: float, K: int) -> tuple[FloatArray, float
     return x, value
 
 
-@_jit
+@jit
 def _band_max(V: FloatArray, K: int, lo: int, hi: int, out: FloatArray,
               pre: FloatArray, suf: FloatArray) -> None:  # pragma: no cover - numba kernel
     """``out[j] = max(V[j-K .. j+K])`` for every j (van Herk / Gil-Werman, -inf outside)."""
@@ -190,7 +174,7 @@ def _band_max(V: FloatArray, K: int, lo: int, hi: int, out: FloatArray,
         out[j] = max(suf[j], pre[j + 2 * K])
 
 
-@_jit
+@jit
 def _bound_dp(U: FloatArray, pair: IntArray, j0: int, K: int, v0: float) -> float:
     """``max sum_k U[pair[k], j_k]`` over grid index paths with ``|j_k - j_{k-1}| <= K``,
     ``j_0 = j0`` contributing ``v0``. ``pair`` has one entry per stage ``1..N``."""

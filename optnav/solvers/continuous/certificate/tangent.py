@@ -31,8 +31,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import scipy.sparse as sp
-from scipy.optimize import linprog
 
 from optnav._types import BoolArray, FloatArray
 from optnav.problem import DistanceProblem
@@ -97,6 +95,9 @@ def _d1_multipliers(problem: DistanceProblem, g: FloatArray) -> FloatArray | Non
     """
     N = g.size
     r = rate_limit(problem)
+    import scipy.sparse as sp  # imported on first use: import optnav stays light
+    from scipy.optimize import linprog
+
     D = sp.diags([np.ones(N), -np.ones(N - 1)], [0, -1], shape=(N, N), format="csr")
     b = np.full(N, r)
     b[0] += problem.d0
