@@ -47,6 +47,7 @@ from optnav.simulation.scenarios import ScenarioConfig, scenario
 from optnav.solvers import (
     DISCRETE_METHODS,
     METHODS,
+    Method,
     register_method,
     solve,
     solve_continuous,
@@ -81,6 +82,7 @@ __all__ = [
     "FractionEps",
     "InfeasibleError",
     "InvalidParameterError",
+    "Method",
     "MissingDependencyError",
     "MissionBudget",
     "Model",

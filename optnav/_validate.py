@@ -8,7 +8,7 @@ from typing import Any
 
 from optnav.errors import InvalidParameterError
 
-__all__ = ["integer", "real", "real_vector"]
+__all__ = ["integer", "real", "real_vector", "time_limit_seconds"]
 
 
 def real(
@@ -81,3 +81,21 @@ def integer(name: str, value: Any, *, lo: int | None = None) -> int:
     if lo is not None and v < lo:
         raise InvalidParameterError(name, value, f"must be >= {lo}")
     return v
+
+
+def time_limit_seconds(value: Any, name: str = "time_limit") -> float:
+    """A solver's ``time_limit`` in seconds: ``None`` (and ``inf``) mean no limit.
+
+    :func:`real` is not used because it refuses ``inf``, which is a valid (unlimited) limit.
+
+    Raises
+    ------
+    InvalidParameterError
+        ``"time_limit must be a positive number of seconds"`` for anything but a real number
+        ``> 0`` (``bool`` and ``nan`` included).
+    """
+    if value is None:
+        return math.inf
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not float(value) > 0:
+        raise InvalidParameterError(name, value, "must be a positive number of seconds")
+    return float(value)

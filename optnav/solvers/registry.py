@@ -88,7 +88,7 @@ def _lookup(method: Any) -> Method:
     """The registered :class:`Method` of a name, or an error listing every name."""
     entry = METHODS.get(method) if isinstance(method, str) else None
     if entry is None:
-        raise InvalidParameterError("method", method, f"must be one of {list(METHODS)}")
+        raise InvalidParameterError("method", method, f"must be one of {sorted(METHODS)}")
     return entry
 
 

@@ -16,12 +16,11 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from optnav._types import FloatArray
-from optnav._validate import real
+from optnav._validate import real, time_limit_seconds
 from optnav.errors import InfeasibleError, InvalidParameterError, OptnavError, SolverError
 from optnav.evaluate import evaluate_path
 from optnav.plan import Plan, Status
 from optnav.problem import DistanceProblem
-from optnav.solvers._checks import time_limit_seconds
 from optnav.solvers.continuous.backends.result import LocalResult
 from optnav.solvers.continuous.backends.warm import (
     estimate_multiplier,

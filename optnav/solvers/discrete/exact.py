@@ -57,10 +57,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from optnav._types import FloatArray, IntArray
+from optnav._validate import time_limit_seconds
 from optnav.errors import InfeasibleError, InvalidParameterError
 from optnav.plan import Plan, Status
 from optnav.problem import DistanceProblem
-from optnav.solvers._checks import time_limit_seconds
 from optnav.solvers.discrete.common import RISK_SLACK, check_class, plan_from_rates
 from optnav.solvers.discrete.kernels import (
     HAVE_NUMBA,
