@@ -72,11 +72,13 @@ def integer(name: str, value: Any, *, lo: int | None = None) -> int:
     Raises
     ------
     InvalidParameterError
-        ``"<name> must be an integer"`` (``bool`` and ``1.5`` are refused) or
-        ``"... must be >= lo"``, with the value given.
+        ``"<name> must be a positive integer"`` (``lo = 1``) or ``"... must be an integer"``
+        when ``value`` is no integer (``bool`` and ``1.5`` are refused), ``"... must be >= lo"``
+        when it is too small, with the value given.
     """
     if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-        raise InvalidParameterError(name, value, "must be an integer")
+        kind = "a positive integer" if lo == 1 else "an integer"
+        raise InvalidParameterError(name, value, f"must be {kind}")
     v = int(value)
     if lo is not None and v < lo:
         raise InvalidParameterError(name, value, f"must be >= {lo}")

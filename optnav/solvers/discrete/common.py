@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import math
-import numbers
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from optnav.errors import InvalidParameterError, VerificationError
+from optnav._validate import integer
+from optnav.errors import VerificationError
 from optnav.evaluate import evaluate_rates
 from optnav.plan import Plan, Status
 from optnav.problem import DistanceProblem
@@ -22,12 +22,7 @@ RISK_SLACK = 1e-12
 
 def check_class(n_e: Any, N_e: Any) -> tuple[int, int]:
     """Validate the discrete class ``(n_e, N_e)`` (eqs. 11-12): positive integers."""
-    for name, value in (("n_e", n_e), ("N_e", N_e)):
-        if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-            raise InvalidParameterError(name, value, "must be a positive integer")
-        if value < 1:
-            raise InvalidParameterError(name, value, "must be >= 1")
-    return int(n_e), int(N_e)
+    return integer("n_e", n_e, lo=1), integer("N_e", N_e, lo=1)
 
 
 def rate_grid(problem: DistanceProblem, n_e: int) -> NDArray[np.float64]:

@@ -9,13 +9,13 @@ each other.
 from __future__ import annotations
 
 import math
-import numbers
 import sys
 import time
 
 import numpy as np
 
-from optnav.errors import InfeasibleError, InvalidParameterError, ProblemTooLargeError
+from optnav._validate import integer
+from optnav.errors import InfeasibleError, ProblemTooLargeError
 from optnav.evaluate import piece_risk
 from optnav.plan import Plan
 from optnav.problem import DistanceProblem
@@ -48,12 +48,8 @@ def solve_brute(
     K = 2 * n_e + 1
     if max_candidates is None:
         limit = DEFAULT_MAX_CANDIDATES
-    elif isinstance(max_candidates, bool) or not isinstance(max_candidates, numbers.Integral):
-        raise InvalidParameterError("max_candidates", max_candidates, "must be a positive integer")
-    elif max_candidates < 1:
-        raise InvalidParameterError("max_candidates", max_candidates, "must be >= 1")
     else:
-        limit = int(max_candidates)
+        limit = integer("max_candidates", max_candidates, lo=1)
     # K**N_e can have millions of digits (seconds to compute): refuse by logarithms first.
     log_count = N_e * math.log10(K)
     if log_count > 4000:
