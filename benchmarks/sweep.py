@@ -30,6 +30,11 @@ from optnav.studies.sweeps import sweep, write_table
 VOLATILE = ("seconds", "planning_seconds", "cpu_seconds")
 
 
+def _timeless(frame: pd.DataFrame) -> pd.DataFrame:
+    """``frame`` without its timing columns (every name ending in ``seconds``)."""
+    return frame.drop(columns=[c for c in frame.columns if str(c).endswith("seconds")])
+
+
 def run(out: Path, quick: bool, *, runs: int | None = None, baseline_runs: int | None = None,
         batch_size: int = 50, n_workers: int = 2) -> list[dict[str, Any]]:
     """Time ``runs`` Scenario III runs on a local cluster against a serial baseline.
@@ -52,8 +57,7 @@ def run(out: Path, quick: bool, *, runs: int | None = None, baseline_runs: int |
     dask = sweep("scenario", scenarios=(3,), seeds=n, batch_size=batch, n_workers=n_workers,
                  overrides=overrides, progress=not quick)
     dask_s = time.perf_counter() - t0
-    same = dask.head(base_n).drop(columns=list(VOLATILE)).equals(
-        serial.drop(columns=list(VOLATILE)))
+    same = _timeless(dask.head(base_n)).equals(_timeless(serial))
     write_table(dask, Path(out) / ("sweep_scenario3.csv"))
     per_serial = serial_s / base_n
     per_dask = dask_s / n
@@ -94,7 +98,7 @@ def _resume_row(out: Path, serial: pd.DataFrame, overrides: dict[str, Any], runs
     resumed = sweep("scenario", scenarios=(3,), seeds=runs, batch_size=batch, scheduler="serial",
                     overrides=overrides, progress=False, out=target, resume=True)
     seconds = time.perf_counter() - t0
-    same = resumed.drop(columns=list(VOLATILE)).equals(serial.drop(columns=list(VOLATILE)))
+    same = _timeless(resumed).equals(_timeless(serial))
     return {"how": f"serial, resumed after {resumed.attrs['resumed']} of {len(tasks)} tasks", "runs": runs,
             "seconds": seconds, "seconds_per_run": seconds / runs,
             "speedup_vs_serial": (serial["seconds"].sum() / runs) / (seconds / runs),

@@ -36,6 +36,11 @@ from optnav.studies.sweeps import (
 CHEAP = {"K": 2, "dt": 0.05, "record_dt": 0.5}
 
 
+def _timeless(frame: pd.DataFrame) -> pd.DataFrame:
+    """``frame`` without its timing columns (``seconds``, ``cpu_seconds``, ``*_seconds``)."""
+    return frame.drop(columns=[c for c in frame.columns if str(c).endswith("seconds")])
+
+
 def _grid(**kwargs):
     return sweep("grid", n_e_values=(1, 2), N_e_values=(1, 2), eps_values=(0.8, 0.95, 1.3),
                  progress=False, **kwargs)
@@ -65,9 +70,8 @@ def test_scenario_tasks_are_seeded_and_batch_independent() -> None:
     b, _ = run_tasks(scenario_tasks((3,), [4, 5, 6], batch_size=3, overrides=CHEAP),
                      scheduler="serial", progress=False)
     assert how == "serial"
-    drop = ["seconds", "planning_seconds", "cpu_seconds"]
-    fa = pd.DataFrame(a).drop(columns=drop, errors="ignore")
-    fb = pd.DataFrame(b).drop(columns=drop, errors="ignore")
+    fa = _timeless(pd.DataFrame(a))
+    fb = _timeless(pd.DataFrame(b))
     pd.testing.assert_frame_equal(fa, fb)
     assert list(fa["seed"]) == [4, 5, 6]
     assert fa["messages_received_nl1_nl2"].nunique() > 1 or fa["min_distance"].nunique() == 3
@@ -130,8 +134,7 @@ def test_local_cluster_and_existing_scheduler_match_serial(cluster, tmp_path) ->
     remote = sweep("scenario", scenarios=(2, 3), seeds=3, batch_size=2, overrides=CHEAP,
                    scheduler=cluster.scheduler_address, progress=False, out=tmp_path)
     assert remote.attrs["how"] == cluster.scheduler_address
-    drop = ["seconds", "planning_seconds", "cpu_seconds"]
-    pd.testing.assert_frame_equal(serial.drop(columns=drop), remote.drop(columns=drop))
+    pd.testing.assert_frame_equal(_timeless(serial), _timeless(remote))
     assert list(serial["scenario"]) == [2, 2, 2, 3, 3, 3]
     assert remote.attrs["path"].startswith(str(tmp_path))
 
