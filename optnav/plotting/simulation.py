@@ -50,8 +50,9 @@ __all__ = [
 ]
 
 
-#: Length of the heading zoom after ``t0``, seconds.
+#: Length of the heading zoom after ``t0``, seconds: under noise, and without (the chattering).
 ZOOM_SECONDS = 10.0
+ZOOM_SECONDS_CHATTER = 0.5
 
 
 def _figure(width: float = 7.0, height: float = 4.0) -> Figure:
@@ -79,8 +80,8 @@ def plot_headings(result: SimulationResult) -> Figure:
 
     Drawn from the full-resolution traces (every integrator step), so the two-step chattering
     of the discrete sign law (amplitude ``W_max dt``) is visible in the zoom; the zoom's scale
-    is the largest error in the :data:`ZOOM_SECONDS` after ``t0`` (the chattering without noise,
-    the noise's wander and the LOS correction with it).
+    is the largest error in the zoom: :data:`ZOOM_SECONDS_CHATTER` after ``t0`` without noise (the
+    chattering), :data:`ZOOM_SECONDS` with it (the noise's wander and the LOS correction).
     """
     tr = result.traces or {
         "t": result.columns["t"],
@@ -91,7 +92,8 @@ def plot_headings(result: SimulationResult) -> Figure:
     cfg = result.config
     fig = _figure(10.0, 5.5)
     axes = fig.subplots(2, 2, sharex="col", width_ratios=(2.2, 1.0))
-    after = (t >= cfg.t0) & (t <= cfg.t0 + ZOOM_SECONDS)
+    zoom = ZOOM_SECONDS if cfg.noisy else ZOOM_SECONDS_CHATTER
+    after = (t >= cfg.t0) & (t <= cfg.t0 + zoom)
     for row, (key, label) in enumerate((("theta_auv", "AUV"), ("theta_usv", "USV"))):
         deg = np.degrees(tr[key])
         ax = axes[row, 0]
@@ -108,7 +110,7 @@ def plot_headings(result: SimulationResult) -> Figure:
         az.set_ylim(-lim, lim)
         az.axhline(0.0, color="k", lw=0.4)
         az.set_ylabel(r"$\theta - \theta_0$ (deg)")
-        az.set_title(f"{label}: {ZOOM_SECONDS:g} s after $t_0$ (sign-law step {band:.2g} deg)", fontsize=8)
+        az.set_title(f"{label}: {zoom:g} s after $t_0$ (sign-law step {band:.2g} deg)", fontsize=8)
     axes[0, 0].set_title(_title(result, "heading angles"))
     axes[1, 0].set_xlabel("t (s)")
     axes[1, 1].set_xlabel("t (s)")
