@@ -29,7 +29,6 @@ from __future__ import annotations
 import csv
 import os
 from collections.abc import Sequence
-from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
@@ -92,7 +91,9 @@ def read_table_csv(path: str | os.PathLike[str]) -> tuple[FloatArray, FloatArray
         For a missing or unreadable file, missing columns or non-numeric cells (naming the
         file, row and column).
     """
-    p = Path(path)
+    from optnav.io import check_input_file  # here: optnav.io imports the models
+
+    p = check_input_file(path, "table file")
     try:
         with p.open(newline="", encoding="utf-8") as fh:
             rows = [r for r in csv.reader(fh) if r and any(c.strip() for c in r)]
