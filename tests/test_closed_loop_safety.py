@@ -90,3 +90,15 @@ def test_held_noise_keeps_d1_and_every_budget(k: int) -> None:
             w["risk_realised"] <= w["eps_used"] for w in s["windows"] if w["eps_used"] is not None
         )
         assert math.isfinite(s["risk_ratio_max"])
+
+
+def test_compare_figure_has_both_loops() -> None:
+    pytest.importorskip("matplotlib")
+    from optnav.plotting.simulation import plot_compare, plot_eps
+
+    cfg = optnav.scenario(2, K=1)
+    closed, open_ = optnav.simulate(cfg, seed=1), optnav.simulate(cfg.replace(closed_loop=None), seed=1)
+    fig = plot_compare(closed, open_)
+    assert len(fig.axes) == 4
+    assert "closed loop" in fig.axes[0].get_title() and "open loop" in fig.axes[1].get_title()
+    assert len(plot_eps(closed).axes) == 2  # budgets, and realised / eps
