@@ -56,7 +56,7 @@ def los_heading(
 
 
 def range_rate_gain(rx: float, ry: float, d: float, cos_s: float, sin_s: float) -> float:
-    """``q = (r . u_s) / d``: how much one m/s of USV speed changes ``d`` (dimensionless).
+    """How much one m/s of USV speed changes ``d``: ``q = (r·u_s)/d`` (dimensionless).
 
     Parameters
     ----------
