@@ -121,6 +121,16 @@ def run(out: Path, quick: bool = False, runs: int | None = None) -> list[dict[st
     return rows
 
 
+#: Risk ratios above this are drawn at it (an open-loop window whose budget is ~0 has a huge ratio).
+RATIO_CLIP = 3.0
+
+
+def _short(config: str) -> str:
+    """``"2 step"`` -> ``"II, every step"``."""
+    k, reading = config.split(" ", 1)
+    return f"{'I' * int(k)}, {'every step' if reading == 'step' else 'held 1 s'}"
+
+
 def _plot(per_run: pd.DataFrame, path: Path) -> None:
     """Min distance and worst risk/eps per run, closed against open loop, for every configuration."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -136,14 +146,17 @@ def _plot(per_run: pd.DataFrame, path: Path) -> None:
             x = j + off + 0.08 * (np.random.default_rng(j).random(len(sel)) - 0.5)
             label = f"{loop} loop" if j == 0 else None
             ax_d.scatter(x, sel["min_distance"], s=4, color=colour, alpha=0.5, label=label)
-            ax_r.scatter(x, sel["risk_ratio_max"], s=4, color=colour, alpha=0.5, label=label)
+            ax_r.scatter(x, sel["risk_ratio_max"].clip(upper=RATIO_CLIP), s=4, color=colour, alpha=0.5,
+                         label=label)
     ax_d.axhline(10.0, color="r", lw=0.8, ls="--", label="$D_1$")
     ax_r.axhline(1.0, color="r", lw=0.8, ls="--", label="budget")
-    for ax, what in ((ax_d, "min d over the run (m)"), (ax_r, "worst realised risk / eps of a window")):
-        ax.set_xticks(range(len(configs)), [f"scenario {c}" for c in configs], fontsize=8)
+    for ax, what in ((ax_d, "min d over the run (m)"),
+                     (ax_r, f"worst realised risk / eps of a window (clipped at {RATIO_CLIP:g})")):
+        ax.set_xticks(range(len(configs)), [_short(c) for c in configs], fontsize=8)
         ax.set_ylabel(what)
         ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0), frameon=False)
     ax_d.set_yscale("log")
+    ax_r.set_yscale("log")
     n = per_run['seed'].nunique()
     fig.suptitle(f"Closed loop against the paper's open loop, {n} seeds per configuration")
     with path.open("wb") as fh:
