@@ -43,7 +43,7 @@ import optnav  # noqa: E402
 
 project = "optnav"
 author = "optnav developers"
-copyright = "optnav developers, BSD-3-Clause"  # noqa: A001
+copyright = "optnav developers, BSD-3-Clause"  # Sphinx reads this name
 release = optnav.__version__
 version = ".".join(release.split(".")[:2])
 
@@ -160,7 +160,7 @@ def _attr_docs(modname: str) -> set[str]:
     try:
         analyzer = ModuleAnalyzer.for_module(modname)
         return {name for (scope, name) in analyzer.find_attr_docs() if scope == ""}
-    except Exception:  # noqa: BLE001 - no source: no doc comments
+    except Exception:  # no source: no doc comments
         return set()
 
 
@@ -196,7 +196,7 @@ def _build_api_index() -> dict[str, dict]:
     for name in _public_modules():
         try:
             modules[name] = importlib.import_module(name)
-        except Exception as exc:  # noqa: BLE001 - reported by the coverage check
+        except Exception as exc:  # reported by the coverage check
             _IMPORT_FAILURES.append(f"{name} (import failed: {exc!r})")
     listed = {name: _listed_names(mod) for name, mod in modules.items()}
     docs = {name: _attr_docs(name) for name in modules}
