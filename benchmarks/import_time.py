@@ -22,8 +22,8 @@ from typing import Any
 from benchmarks import DEFAULT_OUT, write_rows
 
 #: Modules that ``import optnav`` must not load eagerly.
-HEAVY = ("scipy.special", "scipy.interpolate", "scipy.optimize", "pandas", "cvxpy", "matplotlib",
-         "dask", "numba", "casadi")
+HEAVY = ("scipy.special", "scipy.interpolate", "scipy.optimize", "scipy.linalg", "scipy.sparse", "pandas",
+         "cvxpy", "matplotlib", "dask", "numba", "casadi")
 #: The target of the light-import issue, seconds.
 TARGET_SECONDS = 0.3
 

@@ -36,7 +36,6 @@ import time
 from typing import Any
 
 import numpy as np
-import scipy.sparse as sp
 from numpy.typing import ArrayLike
 
 from optnav._types import BoolArray, FloatArray
@@ -154,6 +153,7 @@ class SpeedTracker:
 
     def __init__(self, config: TrackingConfig, v_min: float, v_max: float) -> None:
         import osqp
+        import scipy.sparse as sp  # imported with the tracker: import optnav stays light
 
         self.config = config
         self.v_min, self.v_max = float(v_min), float(v_max)

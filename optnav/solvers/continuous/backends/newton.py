@@ -21,7 +21,6 @@ import math
 import time
 
 import numpy as np
-import scipy.linalg
 
 from optnav._types import FloatArray
 from optnav.errors import SolverError
@@ -130,7 +129,9 @@ def _newton_direction(g: FloatArray, diag: FloatArray, off: FloatArray) -> tuple
                 if not B[1, 0] > 0:
                     raise np.linalg.LinAlgError("not positive definite")
                 return g / B[1, 0], shift
-            return scipy.linalg.solveh_banded(B, g, lower=False, check_finite=False), shift
+            from scipy.linalg import solveh_banded  # first use: import optnav stays light
+
+            return solveh_banded(B, g, lower=False, check_finite=False), shift
         except np.linalg.LinAlgError:
             shift = max(1e-12 * scale, shift * 10.0)
     raise SolverError("newton", "hessian-regularisation-failed", "could not make the Newton matrix definite")

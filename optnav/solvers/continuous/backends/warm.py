@@ -27,7 +27,6 @@ import time
 from typing import NamedTuple
 
 import numpy as np
-import scipy.linalg
 
 from optnav._types import FloatArray
 from optnav.problem import DistanceProblem
@@ -79,8 +78,9 @@ def _solve2(a: FloatArray, b: FloatArray, r1: FloatArray, r2: FloatArray
     A[0, 0] = 0.0
     A[0, 1:] = b
     try:
-        sol = scipy.linalg.solveh_banded(A, np.stack([r1, r2], axis=1), lower=False,
-                                         check_finite=False)
+        from scipy.linalg import solveh_banded  # first use: import optnav stays light
+
+        sol = solveh_banded(A, np.stack([r1, r2], axis=1), lower=False, check_finite=False)
     except np.linalg.LinAlgError:
         return None
     return sol[:, 0], sol[:, 1]
