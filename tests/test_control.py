@@ -186,7 +186,7 @@ def test_rate_bound_values_and_round_trip():
     rb = SpeedRateBound(V_max=2.74, v=1.7, rho=8.0, side=-1)
     d = 10.0
     g = math.sqrt(d * d - 64.0) / d
-    # behind and closing: (V_max - v) g; behind and opening: (v + V_max) g (NOTES section 7)
+    # behind and closing: (V_max - v) g; behind and opening: (v + V_max) g (docs/simulation.md)
     assert rb.max_rate(d, -1) == pytest.approx((2.74 - 1.7) * g)
     assert rb.max_rate(d, 1) == pytest.approx((1.7 + 2.74) * g)
     assert rb.max_rate(7.0, 1) == 0.0
