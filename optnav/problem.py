@@ -45,7 +45,7 @@ class RateBound(Protocol):
     """A distance-dependent bound on the rate ``e = dD/dt`` (beyond the constant ``h``).
 
     Used for speed-feasible planning: the rate a USV can realise with NL2 depends on the
-    distance and on whether it is opening or closing (see :mod:`optnav.control`).
+    distance and on whether it is opening or closing (see :mod:`optnav.navigation.control`).
     """
 
     def max_rate(self, d: ArrayLike, direction: ArrayLike) -> FloatArray:

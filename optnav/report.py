@@ -505,7 +505,7 @@ def _speed_feasible_section(s: dict[str, Any]) -> list[str]:
         f"Scenario I with the USV starting {DEMO_OFFSET:g} m to the left of the track "
         "(cross-track offset "
         f"rho about {_f(a['windows'][0]['rho'], 1)} m at t0). Plain NL2 plans below rho and the USV is "
-        "driven abeam, where eq. (15) saturates; with the rate bound of optnav.ratebound (from "
+        "driven abeam, where eq. (15) saturates; with the rate bound of optnav.navigation.ratebound (from "
         "V_s^max, v and rho) every planned profile is realisable.",
         "",
         "| run | NL2 speed saturated (s) | max abs(d - D) (m) | RMS (m) | min d (m) "
