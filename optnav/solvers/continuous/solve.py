@@ -21,6 +21,7 @@ from optnav.errors import InfeasibleError, InvalidParameterError, OptnavError, S
 from optnav.evaluate import evaluate_path
 from optnav.plan import Plan, Status
 from optnav.problem import DistanceProblem
+from optnav.solvers import registry
 from optnav.solvers.continuous.backends.result import LocalResult
 from optnav.solvers.continuous.backends.warm import (
     estimate_multiplier,
@@ -159,14 +160,11 @@ def _warm_route(p: DistanceProblem, x: FloatArray, lam: float, inner_tol: float,
 
 def _discrete_start(problem: DistanceProblem) -> tuple[FloatArray | None, str]:
     """Samples (N+1,) of the discrete (5, 5) optimum and a note (``None`` if it fails)."""
-    from optnav.solvers.discrete import DISCRETE_METHODS, solve_discrete
-
-    method = "exact" if "exact" in DISCRETE_METHODS else "brute"
     try:
-        plan = solve_discrete(problem, 5, 5, method=method)
+        plan = registry.solve(problem, method="exact", n_e=5, N_e=5)
     except OptnavError as exc:
         return None, f"no discrete start ({type(exc).__name__})"
-    return np.asarray(plan.distance, dtype=float), f"discrete {method} (5,5) start {plan.value:.10g}"
+    return np.asarray(plan.distance, dtype=float), f"discrete exact (5,5) start {plan.value:.10g}"
 
 
 def _fallback_start(problem: DistanceProblem, x_start: FloatArray | None) -> tuple[FloatArray, str]:
