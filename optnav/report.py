@@ -43,8 +43,10 @@ def write_outputs(
     out.mkdir(parents=True, exist_ok=True)
     written = {"timeseries": out / "timeseries.csv", "summary": out / "summary.json"}
     result.to_csv(written["timeseries"])
-    summary = result.summary()
-    summary["config"] = _plain(result.config.to_dict())
+    from optnav import __version__
+
+    summary = {"optnav_version": __version__, **result.summary()}
+    summary["config"] = _plain(result.config.to_dict())  # the run's inputs, every field
     write_json(written["summary"], summary)
     if figures:
         from optnav.plotting.simulation import plot_all
@@ -163,7 +165,10 @@ def reproduce(
     text = _report_text(runs, summaries, seconds, figures, mc)
     with atomic_write(out / "report.md") as fh:
         fh.write(text)
-    write_json(out / "summaries.json", {"seconds": seconds, "runs": summaries})
+    from optnav import __version__
+
+    write_json(out / "summaries.json", {"optnav_version": __version__, "seconds": seconds,
+                                        "seed": seed, "runs": summaries})
     return summaries
 
 
