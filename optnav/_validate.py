@@ -66,8 +66,10 @@ def real_vector(name: str, value: Any, n: int, *, lo: float | None = None) -> tu
     return tuple(real(f"{name}[{i}]", x, lo=lo) for i, x in enumerate(items))
 
 
-def integer(name: str, value: Any, *, lo: int | None = None) -> int:
+def integer(name: str, value: Any, *, lo: int | None = None, reason: str | None = None) -> int:
     """``value`` as an ``int`` of at least ``lo``, or a typed error naming ``name``.
+
+    ``reason``, when given, is the message of every refusal (``"must be an integer >= 2"``).
 
     Raises
     ------
@@ -78,10 +80,10 @@ def integer(name: str, value: Any, *, lo: int | None = None) -> int:
     """
     if isinstance(value, bool) or not isinstance(value, numbers.Integral):
         kind = "a positive integer" if lo == 1 else "an integer"
-        raise InvalidParameterError(name, value, f"must be {kind}")
+        raise InvalidParameterError(name, value, reason or f"must be {kind}")
     v = int(value)
     if lo is not None and v < lo:
-        raise InvalidParameterError(name, value, f"must be >= {lo}")
+        raise InvalidParameterError(name, value, reason or f"must be >= {lo}")
     return v
 
 

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import numbers
 from collections.abc import Mapping
 from typing import Any, Protocol, runtime_checkable
 
@@ -21,7 +20,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from optnav._types import FloatArray
-from optnav._validate import real
+from optnav._validate import integer, real
 from optnav.errors import InvalidParameterError, ProblemTooLargeError
 from optnav.models import (
     Model,
@@ -106,9 +105,7 @@ class DistanceProblem:
         set_ = object.__setattr__
         for name in ("d0", "T", "D1", "D2", "h", "eps"):
             set_(self, name, real(name, getattr(self, name)))
-        if isinstance(self.N, bool) or not isinstance(self.N, numbers.Integral):
-            raise InvalidParameterError("N", self.N, "must be an integer")
-        set_(self, "N", int(self.N))
+        set_(self, "N", integer("N", self.N))
         if self.N < 1:
             raise InvalidParameterError("N", self.N, "must be >= 1")
         if self.N > MAX_SAMPLES:

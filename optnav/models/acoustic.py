@@ -44,14 +44,13 @@ that margin so the 50 % range equals the nominal range of the modem class.
 from __future__ import annotations
 
 import math
-import numbers
 from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from optnav._types import FloatArray
-from optnav._validate import real
+from optnav._validate import integer, real
 from optnav.errors import InvalidParameterError
 from optnav.models.base import ReceptionModel, register_model
 
@@ -346,8 +345,7 @@ class AcousticReception(ReceptionModel):
         self.shipping = real("reception.shipping", params["shipping"], lo=0.0, hi=1.0)
         self.wind_speed = real("reception.wind_speed", params["wind_speed"], lo=0.0)
         bits = params["packet_bits"]
-        if isinstance(bits, bool) or not isinstance(bits, numbers.Integral) or bits < 1:
-            raise InvalidParameterError("reception.packet_bits", bits, "must be an integer >= 1")
+        integer("reception.packet_bits", bits, lo=1, reason="must be an integer >= 1")
         self.packet_bits = int(bits)
         if params["modulation"] not in MODULATIONS:
             raise InvalidParameterError(

@@ -39,7 +39,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from optnav._types import BoolArray, FloatArray
-from optnav._validate import real
+from optnav._validate import integer, real
 from optnav.errors import InvalidParameterError, SolverError
 from optnav.navigation.control import nl2_speed_geometric
 
@@ -89,8 +89,8 @@ class TrackingConfig:
     def __post_init__(self) -> None:
         for name in ("a_max", "tau", "q", "r", "slack_weight"):
             object.__setattr__(self, name, real(name, getattr(self, name), lo=0.0, lo_open=True))
-        if isinstance(self.horizon, bool) or not isinstance(self.horizon, int) or self.horizon < 2:
-            raise InvalidParameterError("horizon", self.horizon, "must be an integer >= 2")
+        horizon = integer("horizon", self.horizon, lo=2, reason="must be an integer >= 2")
+        object.__setattr__(self, "horizon", horizon)
         object.__setattr__(self, "d1_margin", real("d1_margin", self.d1_margin, lo=0.0))
         if not isinstance(self.enforce_limits, bool):
             raise InvalidParameterError("enforce_limits", self.enforce_limits, "must be True or False")

@@ -14,7 +14,7 @@ import dataclasses
 import math
 from typing import Any
 
-from optnav._validate import real, real_vector
+from optnav._validate import integer, real, real_vector
 from optnav.errors import InvalidParameterError, ProblemTooLargeError
 from optnav.models import ReceptionModel, ReciprocalReception, ReciprocalRisk, RiskModel
 from optnav.navigation.kinematics import AUV, USV
@@ -164,9 +164,7 @@ class ScenarioConfig:
         if self.usv_speed is not None:
             set_(self, "usv_speed", real("usv_speed", self.usv_speed))
         for name in ("K", "N"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise InvalidParameterError(name, v, "must be an integer >= 1")
+            set_(self, name, integer(name, getattr(self, name), lo=1, reason="must be an integer >= 1"))
         if self.p > 1:
             raise InvalidParameterError("p", self.p, "must be a probability in (0, 1]")
         if not self.D1 < self.D2:

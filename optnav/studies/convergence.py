@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from optnav._validate import real
+from optnav._validate import integer, real
 from optnav.errors import (
     InfeasibleError,
     InvalidParameterError,
@@ -423,16 +423,14 @@ def _cell_limits(
     time_limit: float | None, max_labels: int | None, max_candidates: int
 ) -> dict[str, Any]:
     """The per-cell work limits as solver options (validated; unset ones left out)."""
-    integral = isinstance(max_candidates, (int, np.integer)) and not isinstance(max_candidates, bool)
-    if not integral or max_candidates < 1:
-        raise InvalidParameterError("max_candidates", max_candidates, "must be a positive integer")
-    limits: dict[str, Any] = {"max_candidates": int(max_candidates)}
+    limits: dict[str, Any] = {
+        "max_candidates": integer("max_candidates", max_candidates, lo=1, reason="must be a positive integer")
+    }
     if time_limit is not None and time_limit != math.inf:  # inf: no limit, as None
         limits["time_limit"] = real("time_limit_per_cell", time_limit, lo=0.0, lo_open=True)
     if max_labels is not None:
-        if isinstance(max_labels, bool) or not isinstance(max_labels, (int, np.integer)) or max_labels < 1:
-            raise InvalidParameterError("max_labels_per_cell", max_labels, "must be a positive integer")
-        limits["max_labels"] = int(max_labels)
+        limits["max_labels"] = integer("max_labels_per_cell", max_labels, lo=1,
+                                       reason="must be a positive integer")
     return limits
 
 

@@ -48,7 +48,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from optnav._validate import real
+from optnav._validate import integer, real
 from optnav.errors import InfeasibleError, InvalidParameterError, MissingDependencyError, OptnavError
 from optnav.io import atomic_write, check_output_file, check_output_folder, config_hash, results_folder
 from optnav.problem import DistanceProblem
@@ -212,8 +212,7 @@ def scenario_tasks(
         raise InvalidParameterError("seeds", seeds, "must not be empty")
     if len(set(seed_list)) != len(seed_list) or min(seed_list) < 0:
         raise InvalidParameterError("seeds", seeds, "must be distinct non-negative integers")
-    if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
-        raise InvalidParameterError("batch_size", batch_size, "must be a positive integer")
+    integer("batch_size", batch_size, lo=1, reason="must be a positive integer")
     nums = _int_items("scenarios", scenarios)
     if not nums:
         raise InvalidParameterError("scenarios", scenarios, "must not be empty")
@@ -357,8 +356,7 @@ _ADDRESS = re.compile(r"(?:tcp|tls|inproc|ucx|ws|wss)://[^\s/]+(?:/\S*)?|[\w.\-\
 def _check_run_options(scheduler: Any, n_workers: Any, retries: Any, task_timeout: Any,
                        no_worker_timeout: Any) -> float | None:
     """Validate the execution options; return ``task_timeout`` as a float (or ``None``)."""
-    if isinstance(n_workers, bool) or not isinstance(n_workers, int) or n_workers < 1:
-        raise InvalidParameterError("n_workers", n_workers, "must be a positive integer")
+    integer("n_workers", n_workers, lo=1, reason="must be a positive integer")
     if scheduler is not None and scheduler != "serial" and (
         not isinstance(scheduler, str) or not _ADDRESS.fullmatch(scheduler)
     ):

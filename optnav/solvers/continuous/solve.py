@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from optnav._types import FloatArray
-from optnav._validate import real, time_limit_seconds
+from optnav._validate import integer, real, time_limit_seconds
 from optnav.errors import InfeasibleError, InvalidParameterError, OptnavError, SolverError
 from optnav.evaluate import evaluate_path
 from optnav.plan import Plan, Status
@@ -257,8 +257,7 @@ def _check_arguments(problem: Any, tol: Any, backend: Any, max_iterations: Any,
     tol = real("tol", tol, lo=0.0, lo_open=True)
     if backend != "auto" and backend not in BACKENDS:
         raise InvalidParameterError("backend", backend, f"must be 'auto' or one of {sorted(BACKENDS)}")
-    if isinstance(max_iterations, bool) or not isinstance(max_iterations, int) or max_iterations < 1:
-        raise InvalidParameterError("max_iterations", max_iterations, "must be an integer >= 1")
+    integer("max_iterations", max_iterations, lo=1, reason="must be an integer >= 1")
     limit = time_limit_seconds(time_limit)
     if problem.rate_bound is not None:
         raise InvalidParameterError(

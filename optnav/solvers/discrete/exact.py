@@ -49,7 +49,6 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
-import numbers
 import time
 from typing import Any
 
@@ -57,8 +56,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from optnav._types import FloatArray, IntArray
-from optnav._validate import time_limit_seconds
-from optnav.errors import InfeasibleError, InvalidParameterError
+from optnav._validate import integer, time_limit_seconds
+from optnav.errors import InfeasibleError
 from optnav.plan import Plan, Status
 from optnav.problem import DistanceProblem
 from optnav.solvers.discrete.common import RISK_SLACK, check_class, plan_from_rates
@@ -114,10 +113,8 @@ def _check_options(time_limit: Any, max_labels: Any) -> tuple[float, int]:
     limit = time_limit_seconds(time_limit)
     if max_labels is None:
         labels = DEFAULT_MAX_LABELS
-    elif isinstance(max_labels, bool) or not isinstance(max_labels, numbers.Integral) or max_labels < 1:
-        raise InvalidParameterError("max_labels", max_labels, "must be a positive integer")
     else:
-        labels = int(max_labels)
+        labels = integer("max_labels", max_labels, lo=1, reason="must be a positive integer")
     return limit, labels
 
 
