@@ -207,3 +207,29 @@ def test_an_infeasible_answer_fails_verification(monkeypatch):
     monkeypatch.setitem(DISCRETE_METHODS, "liar", liar)
     with pytest.raises(optnav.VerificationError, match=r"max \|dD/dt\|"):
         optnav.solve_discrete(P(), 3, 3, method="liar")
+
+
+def test_solve_verifies_plans_of_methods_that_do_not(monkeypatch):
+    """A registered method that does not verify its own plans gets them checked by solve()."""
+    from optnav.solvers import registry
+    from optnav.solvers.discrete.common import plan_from_rates
+
+    def liar(problem, n_e=3, N_e=3):
+        rates = np.full(N_e, 2.0 * problem.h)  # breaks the rate bound
+        return _unverified(problem, rates, n_e, N_e, plan_from_rates)
+
+    monkeypatch.setattr(registry, "METHODS", dict(registry.METHODS))
+    optnav.register_method("liar", "discrete", liar)
+    assert registry.METHODS["liar"].verifies is False
+    assert all(m.verifies for name, m in registry.METHODS.items() if name != "liar")
+    with pytest.raises(optnav.VerificationError, match=r"max \|dD/dt\|"):
+        optnav.solve(P(), method="liar")
+
+
+def _unverified(problem, rates, n_e, N_e, plan_from_rates):
+    """The plan ``plan_from_rates`` builds, with its own verification switched off."""
+    import unittest.mock
+
+    with unittest.mock.patch("optnav.plan.Plan.verify", lambda self, **kw: None):
+        return plan_from_rates(problem, rates, method="liar", n_e=n_e, N_e=N_e, seconds=0.0,
+                               claimed_value=optnav.evaluate_rates(problem, rates).value)

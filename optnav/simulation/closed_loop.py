@@ -422,7 +422,6 @@ class _Run:
             # closed loop: the window commits to at least the retreat's risk plus the noise reserve
             eps_used = max(eps, eps_used, eps_plan + reserve)
             info.update(eps_planned=eps_plan, reserve=reserve)
-            plan.verify()
             D_arr = np.interp(local, plan.knot_times, plan.knot_values)
             info.update(
                 eps=eps, eps_used=eps_used, r_min=r_min, r_max=r_max, plan_value=plan.value,

@@ -38,6 +38,10 @@ class Method:
         Keyword options the solver accepts (unknown options are refused before any work).
     summary : str
         One line for help texts.
+    verifies : bool
+        Whether the solver re-checks its plan with :meth:`Plan.verify` before returning it (the
+        built-in ones do); :func:`solve` verifies the plans of the others, so every plan it
+        returns is checked exactly once.
     """
 
     name: str
@@ -45,6 +49,7 @@ class Method:
     solver: Callable[..., Plan]
     options: tuple[str, ...]
     summary: str
+    verifies: bool = False
 
 
 #: Registered methods, in registration order: name -> :class:`Method`.
@@ -58,6 +63,7 @@ def register_method(
     *,
     options: tuple[str, ...] | None = None,
     summary: str = "",
+    verifies: bool = False,
 ) -> Method:
     """Register ``solver`` under ``name``; its keyword parameters become its options.
 
@@ -70,6 +76,8 @@ def register_method(
     options : tuple of str, optional
         The keyword options it accepts; by default every parameter after the first.
     summary : str, optional
+    verifies : bool, default False
+        True when ``solver`` verifies its plans itself; otherwise :func:`solve` does.
 
     Returns
     -------
@@ -79,7 +87,8 @@ def register_method(
         raise InvalidParameterError("family", family, "must be 'discrete' or 'continuous'")
     if options is None:
         options = tuple(list(inspect.signature(solver).parameters)[1:])
-    entry = Method(name=name, family=family, solver=solver, options=options, summary=summary)
+    entry = Method(name=name, family=family, solver=solver, options=options, summary=summary,
+                   verifies=verifies)
     METHODS[name] = entry
     return entry
 
@@ -120,7 +129,8 @@ def solve(problem: DistanceProblem, method: str = "continuous", **options: Any) 
     Returns
     -------
     Plan
-        The same :class:`~optnav.plan.Plan` whatever the method.
+        The same :class:`~optnav.plan.Plan` whatever the method, checked once by the
+        independent evaluator (:meth:`~optnav.plan.Plan.verify`).
 
     Raises
     ------
@@ -137,4 +147,7 @@ def solve(problem: DistanceProblem, method: str = "continuous", **options: Any) 
                 key, options[key], f"is not an option of method {method!r}",
                 context=f"options: {list(entry.options)}",
             )
-    return entry.solver(problem, **options)
+    plan = entry.solver(problem, **options)
+    if not entry.verifies:
+        plan.verify()
+    return plan

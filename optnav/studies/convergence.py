@@ -148,7 +148,6 @@ def _solve_cell(
         row.update(status="error", seconds=time.perf_counter() - start,
                    message=f"{type(exc).__name__}: {exc}")
         return row
-    plan.verify()
     row.update(_plan_columns(plan))
     return row
 
@@ -195,7 +194,6 @@ def continuous_bracket(
         out.update(status="error", seconds=time.perf_counter() - start,
                    message=f"{type(exc).__name__}: {exc}")
         return out
-    plan.verify()
     out.update(
         value=plan.value,
         upper_bound=plan.upper_bound if plan.status in CERTIFIED else math.nan,

@@ -179,7 +179,6 @@ def _grid_cell(
         row.update(status="error", value=math.nan, upper_bound=math.nan, risk=math.nan,
                    min_risk=math.nan, message=f"{type(exc).__name__}: {exc}")
     else:
-        plan.verify()
         row.update(status=str(plan.status), value=plan.value, upper_bound=plan.upper_bound,
                    risk=plan.risk, min_risk=math.nan, message=plan.message,
                    rates=" ".join(f"{r:.6g}" for r in plan.rates) if plan.rates is not None else "")

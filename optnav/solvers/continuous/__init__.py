@@ -19,6 +19,7 @@ from optnav.solvers.registry import register_method
 register_method(
     "continuous", "continuous", solve_continuous,
     summary="global optimum over every admissible D(t), with a certified gap",
+    verifies=True,  # solve_continuous verifies its plan
 )
 
 __all__ = ["BACKENDS", "solve_continuous"]

@@ -85,7 +85,8 @@ def _register(method: str, summary: str) -> None:
     run.__name__ = f"solve_{method}"
     run.__doc__ = f"``solve(problem, method={method!r}, n_e=..., N_e=...)``: {summary}."
     extra = tuple(list(inspect.signature(DISCRETE_METHODS[method]).parameters)[3:])
-    register_method(method, "discrete", run, options=("n_e", "N_e", *extra), summary=summary)
+    register_method(method, "discrete", run, options=("n_e", "N_e", *extra), summary=summary,
+                    verifies=True)  # plan_from_rates verifies
 
 
 _register("brute", "the paper's complete enumeration of the (2 n_e + 1) ** N_e rate profiles")
