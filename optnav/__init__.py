@@ -17,7 +17,9 @@ from optnav.errors import (
     MissingDependencyError,
     OptnavError,
     ProblemTooLargeError,
+    ScaleError,
     SolverError,
+    TimeLimitError,
     VerificationError,
 )
 from optnav.evaluate import Evaluation, evaluate_path, evaluate_rates, piece_risk
@@ -94,6 +96,7 @@ __all__ = [
     "ReciprocalReception",
     "ReciprocalRisk",
     "RiskModel",
+    "ScaleError",
     "ScenarioConfig",
     "SimulationResult",
     "SolverError",
@@ -101,6 +104,7 @@ __all__ = [
     "Status",
     "TableReception",
     "TableRisk",
+    "TimeLimitError",
     "TrackingConfig",
     "VerificationError",
     "__version__",

@@ -16,7 +16,9 @@ __all__ = [
     "MissingDependencyError",
     "OptnavError",
     "ProblemTooLargeError",
+    "ScaleError",
     "SolverError",
+    "TimeLimitError",
     "VerificationError",
 ]
 
@@ -137,6 +139,42 @@ class SolverError(OptnavError):
         self.status = status
         msg = f"backend {backend!r} failed with status {status!r}"
         super().__init__(msg + (f": {detail}" if detail else ""))
+
+
+class TimeLimitError(OptnavError):
+    """A solver reached its ``time_limit`` before it had any admissible plan to return.
+
+    When a plan exists at the deadline the solver returns it with status ``"bracketed"``
+    instead; this error means there was none.
+
+    Parameters
+    ----------
+    method : str
+        The solver that ran out of time (e.g. ``"exact"``).
+    time_limit : float
+        The limit, seconds.
+    elapsed : float
+        Seconds actually spent.
+    detail : str
+        What had been reached (e.g. how many stages of a search).
+    """
+
+    def __init__(self, method: str, time_limit: float, elapsed: float, detail: str = "") -> None:
+        self.method = method
+        self.time_limit = time_limit
+        self.elapsed = elapsed
+        msg = (f"{method} reached its time_limit={time_limit:.4g} s after {elapsed:.4g} s "
+               "with no admissible plan yet; raise time_limit")
+        super().__init__(msg + (f" ({detail})" if detail else ""))
+
+
+class ScaleError(InvalidParameterError):
+    """A problem's dimensionless ratios lie outside the range the solvers handle reliably.
+
+    Raised instead of a wrong answer when, e.g., the reachable range ``h*T`` is so small against
+    the distances that double precision cannot resolve one rate step. ``parameter``, ``value``
+    and ``reason`` name the ratio and its limit, as for :class:`InvalidParameterError`.
+    """
 
 
 class VerificationError(OptnavError):
