@@ -32,6 +32,7 @@ __all__ = [
     "evaluate_path",
     "evaluate_rates",
     "piece_risk",
+    "rate_allowance",
     "rates_to_knots",
 ]
 
@@ -44,6 +45,11 @@ FEASIBILITY_RTOL = 1e-12
 #: values over short rounded durations (a tent apex may lie 5e-7 relative from a sample), so
 #: their rounding error reaches ~1e-10 relative on an exact-rate path; 1e-9 covers it.
 RATE_RTOL = 1e-9
+#: Rounding allowance of the rate check, in units in the last place (ulp): a piece's change
+#: ``|D_{i+1} - D_i|`` may exceed ``h * dt_i`` by ``RATE_ULPS`` ulp of the largest ``|D|`` of the
+#: path (the knots themselves are rounded to that spacing) plus ``h`` times ``RATE_ULPS`` ulp of
+#: ``T`` (the knot times are rounded too). See :func:`rate_allowance`.
+RATE_ULPS = 4.0
 
 _GL_SHORT = np.polynomial.legendre.leggauss(12)
 
@@ -80,6 +86,42 @@ class Evaluation:
     violations: tuple[str, ...]
 
 
+def rate_allowance(problem: DistanceProblem, knot_values: ArrayLike, durations: ArrayLike) -> FloatArray:
+    """Largest change of ``D`` each piece may show and still pass the rate check (metres).
+
+    The rule, scale-free in distance and in time::
+
+        |D_{i+1} - D_i| <= h * dt_i * (1 + RATE_RTOL)
+                           + RATE_ULPS * ulp(max_i |D_i|) + h * RATE_ULPS * ulp(T)
+
+    ``ulp(x)`` is the spacing of doubles at ``x`` (``numpy.spacing``, about ``2.2e-16 * x``).
+    The two ulp terms are what rounding the knot values and the knot times to doubles can add
+    to an exact-rate path; without them a path at ``D ~ 1e9`` with ``h * dt ~ 1e-3`` would fail
+    its own check. Solvers refuse problems whose rate step ``h * delta`` is below
+    :data:`optnav.problem.MIN_RATE_STEP_ULPS` ulp of the distances
+    (:meth:`~optnav.problem.DistanceProblem.check_scale`), so the allowance never exceeds
+    ``RATE_ULPS / MIN_RATE_STEP_ULPS`` (4e-4) of a sample-to-sample step of a solved problem.
+
+    Parameters
+    ----------
+    problem : DistanceProblem
+    knot_values : (M,) array_like
+        ``D`` at the knots, metres.
+    durations : (M-1,) array_like
+        Length of each piece, seconds.
+
+    Returns
+    -------
+    (M-1,) ndarray
+        The allowed ``|D_{i+1} - D_i|`` of each piece, metres.
+    """
+    v = np.asarray(knot_values, dtype=float)
+    dt = np.asarray(durations, dtype=float)
+    scale = float(np.max(np.abs(v))) if v.size else 0.0
+    slack = RATE_ULPS * (float(np.spacing(scale)) + problem.h * float(np.spacing(problem.T)))
+    return np.asarray(problem.h * dt * (1.0 + RATE_RTOL) + slack, dtype=float)
+
+
 def piece_risk(problem: DistanceProblem, a: ArrayLike, b: ArrayLike, duration: ArrayLike) -> FloatArray:
     """Exact risk integral of linear pieces of ``D(t)``.
 
@@ -108,7 +150,8 @@ def piece_risk(problem: DistanceProblem, a: ArrayLike, b: ArrayLike, duration: A
         return out
     lo_a, hi_a, top_a, tau_a = lo[active], hi[active], top[active], tau[active]
     width = hi_a - lo_a
-    flat = width <= 1e-13 * np.maximum(lo_a, 1.0)
+    # thresholds relative to the distances themselves: the same in metres as in millimetres
+    flat = width <= 1e-13 * np.abs(lo_a)
     res = np.empty(lo_a.shape)
     model = problem.risk
     if flat.any():
@@ -120,7 +163,7 @@ def piece_risk(problem: DistanceProblem, a: ArrayLike, b: ArrayLike, duration: A
             integ = model.integral(l_, t_)
         else:
             integ = np.empty(l_.shape)
-            short = (t_ - l_) <= 1e-3 * np.maximum(l_, 1.0)
+            short = (t_ - l_) <= 1e-3 * np.abs(l_)
             if (~short).any():
                 integ[~short] = model.integral(l_[~short], t_[~short])
             if short.any():
@@ -216,17 +259,23 @@ def evaluate_path(
     samples = np.interp(problem.times, t, v)
     value = float(np.sum(problem.reception(samples)))
     risk = float(np.sum(piece_risk(problem, v[:-1], v[1:], dt)))
-    slopes = np.diff(v) / dt
+    steps = np.diff(v)
+    slopes = steps / dt
     max_rate = float(np.max(np.abs(slopes)))
     min_d = float(np.min(v))
     tol = FEASIBILITY_RTOL
     violations: list[str] = []
-    if abs(v[0] - problem.d0) > 1e-9 * max(1.0, problem.d0):
+    if abs(v[0] - problem.d0) > 1e-9 * problem.d0:
         violations.append(f"D(0)={v[0]:.12g} differs from d0={problem.d0:.12g}")
     if min_d < problem.D1 * (1 - tol):
         violations.append(f"min D={min_d:.12g} < D1={problem.D1:.12g}")
-    if max_rate > problem.h * (1 + RATE_RTOL):
-        violations.append(f"max |dD/dt|={max_rate:.12g} > h={problem.h:.12g}")
+    excess = np.abs(steps) - rate_allowance(problem, v, dt)
+    if np.any(excess > 0):
+        i = int(np.argmax(excess))
+        violations.append(
+            f"max |dD/dt|={max_rate:.12g} > h={problem.h:.12g} (piece {i}: |dD|={abs(steps[i]):.12g} "
+            f"over {dt[i]:.12g} s)"
+        )
     if risk > problem.eps * (1 + tol):
         violations.append(f"risk={risk:.12g} > eps={problem.eps:.12g}")
     if problem.rate_bound is not None:

@@ -146,10 +146,12 @@ class Plan:
         problems = list(ev.violations)
         if abs(ev.value - self.value) > rtol * max(1.0, abs(ev.value)):
             problems.append(f"reported value {self.value!r} != evaluated {ev.value!r}")
-        if abs(ev.risk - self.risk) > rtol * max(1.0, abs(ev.risk)):
+        # risk relative to the budget, distances relative to the largest sample: unit-free
+        if abs(ev.risk - self.risk) > rtol * max(abs(ev.risk), self.problem.eps):
             problems.append(f"reported risk {self.risk!r} != evaluated {ev.risk!r}")
+        scale = float(np.max(np.abs(ev.distance))) if ev.distance.size else 0.0
         if self.distance.shape != ev.distance.shape or not np.allclose(
-            self.distance, ev.distance, rtol=rtol, atol=1e-9
+            self.distance, ev.distance, rtol=rtol, atol=1e-12 * scale
         ):
             problems.append("reported distance samples differ from the path")
         if self.rates is not None and self.n_e is not None:

@@ -40,6 +40,12 @@ def _as_float_array(d: ArrayLike) -> FloatArray:
     return np.asarray(d, dtype=np.float64)
 
 
+def _magnitude(x: FloatArray) -> FloatArray:
+    """``|x|``, or 1 where ``x = 0``: the scale of a relative difference step (unit-free)."""
+    ax = np.abs(x)
+    return np.where(ax > 0, ax, 1.0)
+
+
 def _check_positive(name: str, value: float) -> float:
     return real(name, value, lo=0.0, lo_open=True)
 
@@ -82,14 +88,14 @@ class Model:
             Same shape as ``d``.
         """
         x = _as_float_array(d)
-        step = 1e-6 * np.maximum(1.0, np.abs(x))
+        step = 1e-6 * _magnitude(x)
         return (self(x + step) - self(x - step)) / (2.0 * step)
 
     # -- integration ---------------------------------------------------------------------
     def second_derivative(self, d: ArrayLike) -> FloatArray:
         """``f''(d)``, per square metre: central differences of :meth:`derivative` unless overridden."""
         x = _as_float_array(d)
-        step = 1e-4 * np.maximum(1.0, np.abs(x))
+        step = 1e-4 * _magnitude(x)
         return (self.derivative(x + step) - self.derivative(x - step)) / (2.0 * step)
 
     def integral(self, a: ArrayLike, b: ArrayLike) -> FloatArray:
@@ -115,27 +121,47 @@ class Model:
         table = self._table_covering(
             min(float(a_.min()), float(b_.min())), max(float(a_.max()), float(b_.max()))
         )
-        return self._antiderivative(b_, table) - self._antiderivative(a_, table)
+        return self._table_integral(np.minimum(a_, b_), np.maximum(a_, b_), table) * np.where(
+            b_ < a_, -1.0, 1.0
+        )
+
+    def _table_integral(
+        self, lo: FloatArray, hi: FloatArray, table: tuple[FloatArray, FloatArray]
+    ) -> FloatArray:
+        """``integral_lo^hi`` (``lo <= hi``) from the table without cancellation.
+
+        Limits in one cell: one 20-point rule straight over ``[lo, hi]`` (a difference of two
+        partial integrals from the cell's left edge would lose ``log10(cell/(hi - lo))``
+        digits). Limits in different cells: the rule from ``lo`` up to the next edge, the
+        tabulated whole cells between, and the rule from the last edge to ``hi``.
+        """
+        edges, cumulative = table
+        last = len(edges) - 2
+        ia = np.clip(np.searchsorted(edges, lo, side="right") - 1, 0, last)
+        ib = np.clip(np.searchsorted(edges, hi, side="right") - 1, 0, last)
+        same = ia == ib
+        right = np.where(same, hi, edges[np.minimum(ia + 1, last + 1)])
+        left = np.where(same, hi, edges[ib])
+        whole = np.where(same, 0.0, cumulative[ib] - cumulative[np.minimum(ia + 1, last + 1)])
+        return self._rule(lo, right) + whole + self._rule(left, hi)
+
+    def _rule(self, a: FloatArray, b: FloatArray) -> FloatArray:
+        """20-point Gauss-Legendre rule over ``[a, b]`` (element-wise)."""
+        nodes, weights = _GL_HIGH
+        half = 0.5 * (b - a)
+        pts = (0.5 * (a + b))[..., None] + half[..., None] * nodes
+        return np.asarray(half * np.sum(weights * self(pts), axis=-1), dtype=float)
 
     def _table_covering(self, lo: float, hi: float) -> tuple[FloatArray, FloatArray]:
         table = getattr(self, "_table", None)
         if table is None or lo < table[0][0] or hi > table[0][-1]:
             if table is not None:
                 lo, hi = min(lo, table[0][0]), max(hi, table[0][-1])
-            span = max(hi - lo, 1.0)
+            # a relative margin: the table is the same in metres as in millimetres
+            span = hi - lo if hi > lo else max(abs(hi), 1e-300)
             table = self._build_table(max(lo - 1e-9 * span, 1e-300), hi + 1e-9 * span)
             object.__setattr__(self, "_table", table)
         return table
-
-    def _antiderivative(self, x: FloatArray, table: tuple[FloatArray, FloatArray]) -> FloatArray:
-        edges, cumulative = table
-        idx = np.clip(np.searchsorted(edges, x, side="right") - 1, 0, len(edges) - 2)
-        left = edges[idx]
-        nodes, weights = _GL_HIGH
-        half = 0.5 * (x - left)
-        pts = left[..., None] + half[..., None] * (nodes + 1.0)
-        partial = half * np.sum(weights * self(pts), axis=-1)
-        return cumulative[idx] + partial
 
     def _cell_integrals(self, left: FloatArray, right: FloatArray) -> tuple[FloatArray, FloatArray]:
         half = 0.5 * (right - left)

@@ -48,7 +48,13 @@ class ExponentialReception(ReceptionModel):
         return self(d) / self.length**2
 
     def integral(self, a: ArrayLike, b: ArrayLike) -> FloatArray:
-        return self.length * (self(a) - self(b))
+        """``integral_a^b P = length * P(a) * (1 - exp(-(b - a)/length))``.
+
+        Written with ``expm1`` of the difference, so it keeps its relative accuracy when
+        ``b`` is close to ``a`` (the difference ``P(a) - P(b)`` would lose every digit).
+        """
+        a_ = _as_float_array(a)
+        return self.length * self(a_) * -np.expm1(-(_as_float_array(b) - a_) / self.length)
 
     def to_dict(self) -> dict[str, Any]:
         return {"kind": self.kind, "p0": self.p0, "length": self.length}

@@ -161,6 +161,10 @@ def _vector(name: str, data: Any) -> FloatArray:
     return arr
 
 
+#: 3-point Gauss-Legendre rule: exact for the cubic pieces of the fitted curve.
+_GL3 = np.polynomial.legendre.leggauss(3)
+
+
 class _TableMixin:
     """Shared fitting, evaluation and integration of tabulated models."""
 
@@ -289,11 +293,25 @@ class _TableMixin:
         return inner + below + above
 
     def integral(self, a: ArrayLike, b: ArrayLike) -> FloatArray:
-        """Exact integral from ``a`` to ``b`` (metres) of the fitted curve (piecewise cubic)."""
+        """Exact integral from ``a`` to ``b`` (metres) of the fitted curve (piecewise cubic).
+
+        Limits within one piece of the curve (between two table ranges, or beyond the ends
+        where it is held) are integrated directly by a 3-point Gauss-Legendre rule, exact for a
+        cubic, so the result keeps its relative accuracy however close ``b`` is to ``a``; a
+        difference of the antiderivative at the two limits would lose
+        ``log10(|a| / |b - a|)`` digits. Limits in different pieces use the antiderivative.
+        """
         a_, b_ = np.broadcast_arrays(np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64))
         self._outside(a_)
         self._outside(b_)
-        return self._primitive(b_) - self._primitive(a_)
+        out = np.array(self._primitive(b_) - self._primitive(a_), dtype=np.float64)
+        same = np.searchsorted(self.knots, a_, side="right") == np.searchsorted(self.knots, b_, side="right")
+        if np.any(same):
+            lo, hi = a_[same], b_[same]
+            half = 0.5 * (hi - lo)
+            pts = (0.5 * (lo + hi))[..., None] + half[..., None] * _GL3[0]
+            out[same] = half * np.sum(_GL3[1] * self(pts), axis=-1)
+        return out
 
     def breakpoints(self) -> tuple[float, ...]:
         """The table's ranges (metres): the PCHIP knots."""

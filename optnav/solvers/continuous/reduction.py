@@ -28,6 +28,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from optnav._types import FloatArray
+from optnav.models import RiskModel
 from optnav.problem import DistanceProblem
 
 __all__ = [
@@ -104,18 +105,35 @@ def tent_risk(problem: DistanceProblem, a: ArrayLike, b: ArrayLike) -> FloatArra
     a_ = np.asarray(a, dtype=float)
     b_ = np.asarray(b, dtype=float)
     h = problem.h
+    r = rate_limit(problem)
     m = apex(problem, a_, b_)
+    D2 = problem.D2
+    mc = np.minimum(m, D2)
+    ac = np.minimum(a_, D2)
+    bc = np.minimum(b_, D2)
+    # The legs' rises m - a = (b - a + h*delta)/2 and m - b = (a - b + h*delta)/2, formed from
+    # the difference of the samples: m - a itself would lose log10(a/(h*delta)) digits.
+    below = m < D2
+    da = np.where(below, 0.5 * (b_ - a_ + r), mc - ac)
+    db = np.where(below, 0.5 * (a_ - b_ + r), mc - bc)
     model = problem.risk
     s = model.reciprocal_scale
     if s is not None:
-        D2 = problem.D2
-        mc = np.minimum(m, D2)
-        ac = np.minimum(a_, D2)
-        bc = np.minimum(b_, D2)
         # log(mc/ac) + log(mc/bc), each written as log1p of a small non-negative ratio.
-        return (s / h) * (np.log1p((mc - ac) / ac) + np.log1p((mc - bc) / bc))
-    G = antiderivative
-    return (2.0 * G(problem, m) - G(problem, a_) - G(problem, b_)) / h
+        return (s / h) * (np.log1p(da / ac) + np.log1p(db / bc))
+    # (2 G(m) - G(a) - G(b)) / h as two integrals over the legs (no cancellation of G values)
+    return (_leg_integral(model, ac, da) + _leg_integral(model, bc, db)) / h
+
+
+def _leg_integral(model: RiskModel, start: FloatArray, rise: FloatArray) -> FloatArray:
+    """``integral_start^{start + rise} C`` with the exact ``rise``: the model's integral over the
+    rounded interval, rescaled by ``rise`` over the interval's rounded width (its mean value
+    times ``rise``); ``C(start) * rise`` where the width rounds to zero."""
+    top = start + rise
+    width = top - start
+    integ = np.asarray(model.integral(start, top), dtype=float)
+    ok = width > 0
+    return np.where(ok, integ * (rise / np.where(ok, width, 1.0)), np.asarray(model(start)) * rise)
 
 
 def total_risk(problem: DistanceProblem, x: ArrayLike) -> float:
