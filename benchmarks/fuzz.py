@@ -606,7 +606,8 @@ def main(argv: list[str] | None = None) -> int:
     size.add_argument("--full", action="store_true", help=f"{FULL_CASES} cases")
     parser.add_argument("--cases", type=int, default=None, help="number of cases (overrides the size)")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
+    parser.add_argument("--out", type=Path, default=None,
+                        help="results folder (default results/fuzz, or results/fuzz_wide with --wide)")
     parser.add_argument("--progress", action="store_true")
     parser.add_argument("--methods", default=None, help="comma-separated solvers (default: all present)")
     parser.add_argument("--wide", action="store_true",
@@ -620,9 +621,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.cases is not None and args.cases < 1:
         parser.error("--cases must be >= 1")
     methods = None if args.methods is None else [m for m in args.methods.split(",") if m]
-    rows = run(
-        args.out, not args.full, cases=args.cases, seed=args.seed, progress=args.progress, methods=methods
-    )
+    out = DEFAULT_OUT if args.out is None else args.out
+    rows = run(out, not args.full, cases=args.cases, seed=args.seed, progress=args.progress, methods=methods)
     for r in sorted(rows, key=lambda r: -r["count"]):
         print(f"{r['count']:8d}  {r['outcome']}{'   <-- defect' if r['defect'] else ''}")
     return 1 if any(r["defect"] for r in rows) else 0
@@ -630,12 +630,9 @@ def main(argv: list[str] | None = None) -> int:
 
 
 # -- the wide fuzz: every scale, every model kind, deadlines, unit changes --------------------
-#: Seconds of ``time_limit`` every method that takes one gets in the wide fuzz.
-WIDE_DEADLINE = 2.0
-#: Hang alarm of one call in the wide fuzz (well above the deadline and its allowed overrun).
+#: Hang alarm (s) of one solve of the paper window in other units (:func:`unit_campaign`); the
+#: random wide campaign itself is :mod:`benchmarks.fuzz_wide` (worker processes, hard kills).
 WIDE_HANG = 30.0
-#: Allowed overrun of a deadline: 10 % + 1 s (issue 12).
-OVERRUN = (1.10, 1.0)
 #: Unit changes of the paper window: (label, metres -> unit factor, seconds -> unit factor).
 UNIT_CHANGES: tuple[tuple[str, float, float], ...] = (
     ("mm", 1e3, 1.0),
@@ -647,87 +644,11 @@ UNIT_CHANGES: tuple[tuple[str, float, float], ...] = (
 )
 
 
-def _log_uniform(rng: np.random.Generator, lo: float, hi: float) -> float:
-    return float(10 ** rng.uniform(math.log10(lo), math.log10(hi)))
-
-
-def _wide_reception(rng: np.random.Generator, kind: str, L: float, D1: float, span: float) -> dict[str, Any]:
-    """A reception spec of ``kind`` at length scale ``L``."""
-    if kind == "reciprocal":
-        return {"kind": "reciprocal", "offset": L * float(rng.uniform(0.01, 0.5))}
-    if kind == "exponential":
-        return {"kind": "exponential", "p0": float(rng.uniform(0.2, 1.0)),
-                "length": L * float(rng.uniform(0.1, 5))}
-    if kind == "acoustic":
-        preset = str(rng.choice(["short-range-hf", "medium-range-telemetry", "long-range-lf"]))
-        return {"kind": "acoustic", "preset": preset, "nominal_range": float(rng.uniform(D1, span))}
-    if kind == "table":
-        xs = np.sort(rng.uniform(0.0, span, int(rng.integers(2, 12))))
-        mid, width = rng.uniform(D1, span), L * rng.uniform(0.05, 1.0)
-        ys = np.clip(1.0 / (1.0 + np.exp((xs - mid) / width)) + rng.normal(0, 0.05, xs.size), 0.0, 1.0)
-        return {"kind": "table", "distance": xs.tolist(), "value": ys.tolist()}
-    return {"kind": "logistic", "mid": float(rng.uniform(D1, span)),
-            "width": L * float(rng.uniform(0.05, 1.0))}
-
-
 def random_wide_case(rng: np.random.Generator, invalid_rate: float = 0.0) -> dict[str, Any]:
-    """A valid case at any scale: h in [1e-12, 1e2], distances in [1e-3, 1e10], T in [1e-3, 1e7],
-    N up to 1e5, every reception kind and both risk kinds (issue 12)."""
-    L = _log_uniform(rng, 1e-3, 1e10)
-    D1 = L * float(rng.uniform(0.05, 1.0))
-    D2 = min(D1 + L * float(rng.uniform(0.2, 5.0)), 1e10)
-    T = _log_uniform(rng, 1e-3, 1e7)
-    h = _log_uniform(rng, 1e-12, 1e2)
-    N = int(min(1e5, round(_log_uniform(rng, 1, 1e5))))
-    d0 = D1 if rng.random() < 0.1 else min(D1 + float(rng.uniform(0.0, 1.2)) * (D2 - D1), 1e10)
-    scale = L * float(rng.uniform(0.2, 3.0))
-    eps = float(T * scale / max(d0, D1) * 10 ** rng.uniform(-1.5, 1.0))
-    span = D2 + min(h * T, 10 * L) + L
-    kind = str(rng.choice(["reciprocal", "exponential", "acoustic", "table", "logistic"]))
-    risk: dict[str, Any] = {"kind": "reciprocal", "scale": scale}
-    if rng.random() < 0.2:
-        xs = np.sort(rng.uniform(0.0, D2 * 1.2, int(rng.integers(2, 8))))
-        risk = {"kind": "table", "distance": xs.tolist(), "value": (scale / (scale + xs)).tolist()}
-    case: dict[str, Any] = {
-        "fields": dict(d0=d0, T=T, N=N, D1=D1, D2=D2, h=h, eps=eps),
-        "reception": _wide_reception(rng, kind, L, D1, span), "risk": risk,
-        "n_e": int(rng.integers(1, 5)), "N_e": int(rng.integers(1, 5)), "method": None, "mutation": None,
-    }
-    if rng.random() < invalid_rate:
-        mutate(case, rng)
-    return case
+    """A case of the wide fuzz (issue 12's ranges): see :mod:`benchmarks.fuzz_wide_cases`."""
+    from benchmarks.fuzz_wide_cases import random_wide_case as draw
 
-
-def _overrun(rec: dict[str, Any], method: str) -> dict[str, Any] | None:
-    """A ``deadline_overrun`` record when a call outlived its time limit by more than 10 % + 1 s."""
-    allowed = OVERRUN[0] * WIDE_DEADLINE + OVERRUN[1]
-    if rec.get("outcome") != "timeout" and rec.get("seconds", 0.0) > allowed:
-        takes = "time_limit" in optnav.METHODS[method].options if method in optnav.METHODS else False
-        cpu = rec.get("cpu_seconds", math.nan)
-        # the wall clock counts; the CPU time says whether the machine's load explains it
-        return {"stage": method, "outcome": "deadline_overrun" if cpu > allowed else "deadline_overrun_load",
-                "detail": f"{rec['seconds']:.2f} s wall, {cpu:.2f} s CPU with time_limit={WIDE_DEADLINE:g} s"
-                          + ("" if takes else " (the method takes no time_limit)")}
-    return None
-
-
-def run_wide_case(case: dict[str, Any], methods: list[str]) -> list[dict[str, Any]]:
-    """Every method on one wide case, each with ``time_limit=WIDE_DEADLINE`` where it takes one."""
-    problem, failure = _build(case, WIDE_HANG)
-    if failure is not None:
-        return [failure]
-    out: list[dict[str, Any]] = []
-    plans: dict[str, Any] = {}
-    for method in methods:
-        rec, plan = _run_method(problem, method, case, WIDE_HANG, None, True, deadline=WIDE_DEADLINE)
-        out.append(rec)
-        late = _overrun(rec, method)
-        if late is not None:
-            out.append(late)
-        if plan is not None:
-            plans[method] = plan
-    out.extend(_cross_check(plans))
-    return out
+    return draw(rng, invalid_rate)
 
 
 def _in_units(metres: float, seconds: float) -> optnav.DistanceProblem:
@@ -772,7 +693,7 @@ def unit_campaign(
     records = []
     for method in methods or _methods():
         options = {"tol": 1e-4} if not _is_discrete(method) else {"n_e": 5, "N_e": 5}
-        results = {}
+        results: dict[str, Any] = {}
         for label, metres, seconds in (("m/s", 1.0, 1.0), *UNIT_CHANGES):
             try:
                 with time_limit(limit):
@@ -784,119 +705,23 @@ def unit_campaign(
     return records
 
 
-#: The wide fuzz's defect categories (issue 12's targets) and the outcomes each counts.
-WIDE_CATEGORIES: dict[str, tuple[str, ...]] = {
-    "untyped_errors": ("untyped_error",),
-    "verification_errors": ("typed_error:VerificationError", "violation"),
-    "inconsistent_infeasibility": ("infeasible_inconsistent",),
-    "deadline_overruns": ("deadline_overrun",),
-    "deadline_overruns_wall_clock_only": ("deadline_overrun_load",),
-    "hangs": ("timeout",),
-    "disagreements": ("disagreement",),
-    "unit_disagreements": ("unit_disagreement",),
-}
-
-
-def _category(outcome: str) -> str | None:
-    for name, prefixes in WIDE_CATEGORIES.items():
-        if outcome in prefixes or outcome.split(":")[0] in prefixes:
-            return name
-    return None
-
-
-def wide_campaign(cases: int, seed: int = 0, *, methods: list[str] | None = None,
-                  progress: bool = False, units: bool = True,
-                  checkpoint: Any = None, every: int = 100) -> dict[str, Any]:
-    """The wide fuzz: ``cases`` cases of :func:`random_wide_case` through ``methods``.
-
-    Returns the outcome counts, the issue's defect categories (:data:`WIDE_CATEGORIES`) and up to
-    five examples (with the case) per category, plus the unit-change records when ``units``.
-    ``checkpoint(result)`` is called every ``every`` cases with the counts so far (a long run
-    that is stopped still leaves its numbers).
-    """
-    rng = np.random.default_rng(seed)
-    methods = methods or _methods()
-    counts: collections.Counter[str] = collections.Counter()
-    examples: dict[str, list[dict[str, Any]]] = collections.defaultdict(list)
-    bar = None
-    if progress:
-        from tqdm.auto import tqdm
-
-        bar = tqdm(total=cases, unit="case", desc="wide fuzz", disable=not sys.stderr.isatty())
-    t0 = time.perf_counter()
-    slowest = 0.0
-    records = unit_campaign(methods) if units else []
-    for rec in records:
-        _tally(rec, counts, examples, None)
-    for i in range(cases):
-        case = random_wide_case(rng)
-        for rec in run_wide_case(case, methods):
-            slowest = max(slowest, float(rec.get("seconds", 0.0)))
-            _tally(rec, counts, examples, {"case_index": i, "case": _jsonable_case(case)})
-        if bar is not None:
-            bar.update(1)
-        if checkpoint is not None and (i + 1) % every == 0 and i + 1 < cases:
-            checkpoint(_wide_result(i + 1, seed, methods, t0, slowest, counts, examples))
-    if bar is not None:
-        bar.close()
-    return _wide_result(cases, seed, methods, t0, slowest, counts, examples)
-
-
-def _wide_result(
-    cases: int, seed: int, methods: list[str], t0: float, slowest: float,
-    counts: collections.Counter[str], examples: dict[str, list[dict[str, Any]]],
-) -> dict[str, Any]:
-    """The wide fuzz's summary after ``cases`` cases."""
-    categories = {name: sum(v for o, v in counts.items() if _category(o.split(":", 1)[1]) == name)
-                  for name in WIDE_CATEGORIES}
-    return {"cases": cases, "seed": seed, "methods": methods, "seconds": time.perf_counter() - t0,
-            "slowest_call_s": slowest, "deadline_s": WIDE_DEADLINE, "hang_alarm_s": WIDE_HANG,
-            "counts": dict(sorted(counts.items())), "categories": categories,
-            "unit_changes": [label for label, _, _ in UNIT_CHANGES], "examples": dict(examples)}
-
-
-def _tally(rec: dict[str, Any], counts: collections.Counter[str], examples: dict[str, list[dict[str, Any]]],
-           where: dict[str, Any] | None) -> None:
-    counts[f"{rec['stage'].split('@')[0]}:{rec['outcome']}"] += 1
-    name = _category(rec["outcome"])
-    if name is not None and len(examples[name]) < 5:
-        examples[name].append({**rec, **(where or {})})
-
-
-def run_wide(out: Path, cases: int, *, seed: int = 0, family: str | None = None,
-             progress: bool = False) -> dict[str, Any]:
-    """Run :func:`wide_campaign` on one solver family (or all) and write ``fuzz_wide*.json|csv``."""
-    from benchmarks import write_rows
-
-    name = "fuzz_wide" if family is None else f"fuzz_wide_{family}"
-
-    def write(result: dict[str, Any]) -> None:
-        rows = [{"category": k, "count": v} for k, v in result["categories"].items()]
-        rows += [{"category": f"outcome {k}", "count": v} for k, v in result["counts"].items()]
-        write_rows(Path(out), name, rows, meta={k: v for k, v in result.items() if k != "counts"})
-
-    result = wide_campaign(cases, seed, methods=_methods(family), progress=progress, checkpoint=write,
-                           every=25)
-    write(result)
-    return result
-
-
-#: Cases of the wide fuzz per solver family.
-WIDE_QUICK, WIDE_FULL = 50, 10_000
-
-
 def _main_wide(args: argparse.Namespace) -> int:
-    """``--wide``: run the wide fuzz per family, print the categories; exit 1 on any defect."""
+    """``--wide``: :mod:`benchmarks.fuzz_wide` per family (worker processes, journal, hard kills)."""
+    from benchmarks import fuzz_wide
+
     n = args.cases if args.cases is not None else (WIDE_FULL if args.full else WIDE_QUICK)
-    families = [args.family] if args.family else ["discrete", "continuous"]
-    defects = 0
-    for family in families:
-        result = run_wide(args.out, n, seed=args.seed, family=family, progress=args.progress)
-        print(f"wide fuzz, {family}: {n} cases in {result['seconds']:.0f} s")
-        for name, count in result["categories"].items():
-            print(f"{count:8d}  {name}")
-            defects += count
-    return 1 if defects else 0
+    status = 0
+    for family in [args.family] if args.family else ["discrete", "continuous"]:
+        out = args.out if args.out is not None else fuzz_wide.DEFAULT_OUT
+        argv = ["--family", family, "--cases", str(n), "--seed", str(args.seed), "--out", str(out)]
+        if args.progress:
+            argv.append("--progress")
+        status |= fuzz_wide.main(argv)
+    return status
+
+
+#: Cases of the wide fuzz per solver family (--quick, --full).
+WIDE_QUICK, WIDE_FULL = 50, 10_000
 
 
 if __name__ == "__main__":
