@@ -20,7 +20,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import optnav
-from benchmarks import fuzz
+from benchmarks import fuzz, fuzz_wide, fuzz_wide_cases
 
 #: Label cap of the exact solver per call: a work limit, not a time limit. Past it the plan is
 #: bracketed (with a rigorous bound, still cross-checked), so the outcome never depends on speed.
@@ -224,18 +224,118 @@ def test_fuzz_script_quick_writes_its_files(tmp_path):
 
 # -- the wide fuzz -----------------------------------------------------------------------------
 def test_wide_cases_span_the_issue_ranges():
-    """Drawing only (no solve): every scale of issue 12, every model kind."""
-    rng = np.random.default_rng(0)
-    cases = [fuzz.random_wide_case(rng) for _ in range(3000)]
+    """Drawing only (no solve): every scale of issue 12, every model kind, mostly small N."""
+    cases = [fuzz_wide_cases.wide_case(0, i) for i in range(3000)]
     f = {k: np.array([c["fields"][k] for c in cases]) for k in ("h", "T", "N", "D1", "D2", "d0")}
     assert 1e-12 <= f["h"].min() < 1e-10 and 10 < f["h"].max() <= 1e2
     assert 1e-3 <= f["T"].min() < 1e-2 and 1e6 < f["T"].max() <= 1e7
     assert f["N"].min() >= 1 and 1e4 < f["N"].max() <= 1e5
-    assert 1e-4 < f["D1"].min() < 1e-2 and 1e9 < f["D2"].max() <= 1e10
-    assert (f["D1"] < f["D2"]).all() and (f["d0"] >= f["D1"]).all()
-    kinds = {c["reception"]["kind"] for c in cases}
-    assert kinds == {"reciprocal", "exponential", "acoustic", "table", "logistic"}
-    assert {c["risk"]["kind"] for c in cases} == {"reciprocal", "table"}
+    assert np.mean(f["N"] <= 100) > 0.85  # most cases small: the campaign stays affordable
+    assert 1e-3 <= f["D1"].min() < 1e-2 and 1e9 < f["D2"].max() <= 1e10
+    assert (f["D1"] < f["D2"]).all() and (f["d0"] >= f["D1"]).all() and (f["d0"] <= 1e10).all()
+    assert {c["reception"]["kind"] for c in cases} == set(fuzz_wide_cases.RECEPTION_KINDS)
+    assert {c["risk"]["kind"] for c in cases} == set(fuzz_wide_cases.RISK_KINDS)
+    # every kind model_from_dict knows is drawn
+    from optnav.models import base
+
+    known = {kind for _, kind in base._REGISTRY}
+    assert known <= set(fuzz_wide_cases.RECEPTION_KINDS) | set(fuzz_wide_cases.RISK_KINDS)
+    # a case is redrawn alone from (seed, index)
+    assert fuzz_wide_cases.wide_case(0, 17) == cases[17]
+
+
+@pytest.mark.parametrize("index", range(0, 70, 5))
+def test_unit_copies_are_the_same_physical_problem(index):
+    """Lengths x m and times x s: fields scale, P'(m d) = P(d) and C'(m d) = C(d) (1e-12)."""
+    case = fuzz_wide_cases.wide_case(4, index)
+    base = fuzz_wide_cases.build_problem(case)
+    for label, m, s in fuzz_wide_cases.UNIT_CHANGES:
+        copy = fuzz_wide_cases.build_problem(fuzz_wide_cases.unit_copy(case, label, m, s))
+        assert copy.N == base.N
+        for name, factor in (("d0", m), ("D1", m), ("D2", m), ("T", s), ("h", m / s), ("eps", s)):
+            assert math.isclose(getattr(copy, name), getattr(base, name) * factor, rel_tol=1e-14), name
+        d = np.linspace(base.D1, base.D2, 33)
+        np.testing.assert_allclose(copy.reception(m * d), base.reception(d), rtol=1e-12, atol=1e-300)
+        np.testing.assert_allclose(copy.risk(m * d), base.risk(d), rtol=1e-12, atol=1e-300)
+
+
+def _rec(outcome="plan", status="optimal", value=1.0, upper=1.0, **kw):
+    return {"stage": "exact", "outcome": outcome, "status": status, "value": value, "upper_bound": upper,
+            **kw}
+
+
+def test_wide_classification():
+    late = fuzz_wide.overrun({"stage": "exact", "seconds": 10.0, "cpu_seconds": 9.0, "time_limit": 5.0})
+    assert late is not None and late["outcome"] == "deadline_overrun"
+    busy = fuzz_wide.overrun({"stage": "exact", "seconds": 10.0, "cpu_seconds": 0.5, "time_limit": 5.0})
+    assert busy is not None and busy["outcome"] == "deadline_overrun_load"
+    in_time = {"stage": "exact", "seconds": 6.4, "cpu_seconds": 6.4, "time_limit": 5.0}  # 5.5 + 1
+    assert fuzz_wide.overrun(in_time) is None
+    assert fuzz_wide.overrun({"stage": "brute", "seconds": 60.0, "time_limit": None}) is None
+    assert fuzz_wide.category("typed_error:VerificationError") == "verification_errors"
+    assert fuzz_wide.category("untyped_error:ZeroDivisionError") == "untyped_errors"
+    assert fuzz_wide.category("timeout") == "hangs" and fuzz_wide.category("plan") is None
+    assert fuzz_wide.category("unit_disagreement") == "unit_disagreements"
+    assert fuzz_wide.kill_after({"time_limit": 2.0}) == pytest.approx(2.2 + 1 + fuzz_wide.HANG_MARGIN)
+
+
+@pytest.mark.parametrize(
+    "base, copy, family, outcome",
+    [
+        (_rec(), _rec(value=1.0 + 1e-12, upper=1.0 + 1e-12), "discrete", "unit_ok"),
+        (_rec(), _rec(value=1.0 + 1e-6, upper=1.0 + 1e-6), "discrete", "unit_disagreement"),
+        (_rec(upper=1.1), _rec(value=1.05, upper=1.05), "continuous", "unit_ok"),  # brackets overlap
+        (_rec(upper=1.0), _rec(value=1.01, upper=1.02), "continuous", "unit_disagreement"),
+        (_rec(), _rec(status="bracketed", upper=2.0), "discrete", "unit_disagreement"),
+        (_rec(), _rec(status="bracketed", upper=2.0, seconds=4.9, time_limit=5.0), "discrete", "unit_ok"),
+        (_rec(), _rec(outcome="typed_error:InfeasibleError"), "discrete", "unit_disagreement"),
+        (_rec(outcome="typed_error:ScaleError"), _rec(outcome="typed_error:ScaleError"), "continuous",
+         "unit_ok"),
+        (_rec(), _rec(outcome="timeout"), "discrete", "unit_skipped"),
+    ],
+)
+def test_unit_comparison(base, copy, family, outcome):
+    assert fuzz_wide.compare_units(base, {**copy, "stage": "exact@len*1e3"}, family)["outcome"] == outcome
+
+
+def _fake_solver(case, methods, send):
+    """A stand-in for run_case: case 1 hangs (a sleep past its kill time), case 3 kills its process."""
+    import os
+    import time
+
+    send(("start", "fake", 0.3))
+    if case["index"] == 1:
+        time.sleep(600)
+    if case["index"] == 3:
+        os._exit(3)
+    return [{"stage": "fake", "outcome": "plan"}]
+
+
+def test_a_hanging_solver_is_killed_and_the_campaign_goes_on(tmp_path):
+    results = {}
+
+    def on_result(case, records):
+        results[case["index"]] = [r["outcome"] for r in records]
+
+    cases = ({"index": i} for i in range(5))
+    fuzz_wide.execute(cases, ["exact"], case_fn=_fake_solver, warm=False, on_result=on_result)
+    assert results == {0: ["plan"], 1: ["timeout"], 2: ["plan"], 3: ["crash"], 4: ["plan"]}
+
+
+def test_wide_campaign_journal_and_resume(tmp_path):
+    """Three real cases, then --resume to five: only the two new ones run; summary files written."""
+    first = fuzz_wide.campaign("discrete", 3, seed=5, out=tmp_path, warm=False)
+    assert first["cases"] == 3
+    journal = fuzz_wide.journal_path(tmp_path, "discrete", 5)
+    before = journal.read_text().splitlines()
+    second = fuzz_wide.campaign("discrete", 5, seed=5, out=tmp_path, warm=False, resume=True)
+    after = journal.read_text().splitlines()
+    assert after[:3] == before and len(after) == 5 and second["cases"] == 5
+    assert sorted(fuzz_wide.read_journal(journal)) == [0, 1, 2, 3, 4]
+    assert sum(v for k, v in second["counts"].items() if k.startswith(("brute:", "exact:"))) >= 10
+    fuzz_wide.write_summary(second, tmp_path, "test")
+    names = {p.name for p in tmp_path.iterdir()}
+    assert {f"fuzz_wide_discrete_seed5.{ext}" for ext in ("csv", "json", "png")} <= names
 
 
 def test_unit_changed_paper_windows_give_the_same_plan():
@@ -244,14 +344,3 @@ def test_unit_changed_paper_windows_give_the_same_plan():
     assert len(records) == len(optnav.METHODS) * len(fuzz.UNIT_CHANGES)
     bad = [r for r in records if r["outcome"] != "unit_ok"]
     assert not bad, bad
-
-
-def test_wide_classification():
-    late = fuzz._overrun({"outcome": "plan", "seconds": 10.0, "cpu_seconds": 9.0}, "exact")
-    assert late is not None and late["outcome"] == "deadline_overrun"
-    busy = fuzz._overrun({"outcome": "plan", "seconds": 10.0, "cpu_seconds": 0.5}, "exact")
-    assert busy is not None and busy["outcome"] == "deadline_overrun_load"
-    assert fuzz._overrun({"outcome": "plan", "seconds": 3.1, "cpu_seconds": 3.1}, "exact") is None  # 2.2 + 1
-    assert fuzz._category("typed_error:VerificationError") == "verification_errors"
-    assert fuzz._category("untyped_error:ZeroDivisionError") == "untyped_errors"
-    assert fuzz._category("timeout") == "hangs" and fuzz._category("plan") is None
