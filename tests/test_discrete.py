@@ -162,7 +162,17 @@ def test_infeasible_states_the_least_risk():
     assert str(round(min_risk, 6))[:6] in str(info.value)
 
 
-@pytest.mark.parametrize("options", [{"time_limit": 1e-9}, {"max_labels": 1}, {"max_labels": 100}])
+def test_time_limit_in_the_set_up_is_a_typed_error():
+    """A deadline already past at the first check (in the stage tables, before any path is
+    known) is a TimeLimitError naming the method and the limit. (This test pinned a bracketed
+    plan before: the set-up used to ignore the deadline; tests/test_deadlines.py covers every
+    later expiry point.)"""
+    with pytest.raises(optnav.TimeLimitError, match="exact.*time_limit=1e-09") as err:
+        optnav.solve_discrete(optnav.paper_problem(), 5, 5, method="exact", time_limit=1e-9)
+    assert err.value.method == "exact" and err.value.time_limit == 1e-9
+
+
+@pytest.mark.parametrize("options", [{"max_labels": 1}, {"max_labels": 100}])
 def test_bracketed_under_limits_has_a_valid_bound(options):
     prob = optnav.paper_problem()
     best = optnav.solve_discrete(prob, 5, 5, method="brute").value

@@ -10,14 +10,34 @@ from numpy.typing import NDArray
 
 from optnav._validate import integer
 from optnav.errors import VerificationError
-from optnav.evaluate import evaluate_rates
+from optnav.evaluate import FEASIBILITY_RTOL, evaluate_rates
 from optnav.plan import Plan, Status
 from optnav.problem import DistanceProblem
 
 #: Solvers accept ``D >= D1 * (1 - DISTANCE_SLACK)`` to absorb rounding of the level arithmetic.
 DISTANCE_SLACK = 1e-10
-#: Solvers accept ``risk <= eps * (1 + RISK_SLACK)``.
-RISK_SLACK = 1e-12
+#: Solvers accept ``risk <= eps * (1 + RISK_SLACK)``: the evaluator's own tolerance
+#: (:data:`optnav.evaluate.FEASIBILITY_RTOL`), so that no solver has one of its own.
+RISK_SLACK = FEASIBILITY_RTOL
+#: Relative width of the band around ``eps * (1 + RISK_SLACK)`` inside which a solver's own
+#: risk sum (other rounding than the evaluator's) does not decide: the evaluator does
+#: (:func:`evaluator_accepts`). Sums of ``N_e`` rounded piece risks differ by far less.
+BOUNDARY_RTOL = 1e-9
+
+
+def risk_threshold(problem: DistanceProblem) -> float:
+    """``eps * (1 + RISK_SLACK)``: the largest risk the evaluator accepts."""
+    return problem.eps * (1 + RISK_SLACK)
+
+
+def evaluator_accepts(problem: DistanceProblem, rates: NDArray[np.float64]) -> bool:
+    """Whether the independent evaluator finds the rate profile ``rates`` (N_e,) feasible.
+
+    The discrete solvers call it for the candidates whose own risk lies within
+    :data:`BOUNDARY_RTOL` of :func:`risk_threshold`, so that brute and exact accept exactly the
+    plans the evaluator accepts (their own sums round differently).
+    """
+    return bool(evaluate_rates(problem, rates).feasible)
 
 
 def check_class(n_e: Any, N_e: Any) -> tuple[int, int]:

@@ -13,17 +13,21 @@ import sys
 import time
 
 import numpy as np
+from numpy.typing import NDArray
 
-from optnav._validate import integer
-from optnav.errors import InfeasibleError, ProblemTooLargeError
+from optnav._validate import integer, time_limit_seconds
+from optnav.errors import InfeasibleError, ProblemTooLargeError, TimeLimitError
 from optnav.evaluate import piece_risk
-from optnav.plan import Plan
+from optnav.plan import Plan, Status
 from optnav.problem import DistanceProblem
+from optnav.solvers._deadline import Deadline
 from optnav.solvers.discrete.common import (
+    BOUNDARY_RTOL,
     DISTANCE_SLACK,
-    RISK_SLACK,
+    evaluator_accepts,
     plan_from_rates,
     rate_grid,
+    risk_threshold,
     sample_layout,
 )
 
@@ -31,8 +35,31 @@ __all__ = ["DEFAULT_MAX_CANDIDATES", "solve_brute"]
 
 #: Default refusal threshold; (2n_e+1)^N_e above this raises ProblemTooLargeError.
 DEFAULT_MAX_CANDIDATES = 10**8
-#: Floats held per chunk and array; bounds memory (a few arrays of this size, well under 1 GiB).
-_CHUNK_FLOATS = 2**22
+#: Floats held per chunk and array; bounds memory (a few arrays of this size, well under 1 GiB)
+#: and the time between two deadline checks (one chunk evaluates ``P`` at this many samples:
+#: about 0.1 s for the costliest models at N = 1e5).
+_CHUNK_FLOATS = 2**21
+
+
+def _best_in_chunk(problem: DistanceProblem, rates: NDArray[np.float64], value: NDArray[np.float64],
+                   risk: NDArray[np.float64], ok: NDArray[np.bool_], above: float) -> int:
+    """Row of the best candidate of a chunk whose value exceeds ``above``, or -1.
+
+    Rows clearly within the budget count as feasible; rows within :data:`BOUNDARY_RTOL` of it
+    are decided by the evaluator (best value first), so brute accepts exactly its plans.
+    """
+    thr = risk_threshold(problem)
+    sure = ok & (risk <= thr * (1 - BOUNDARY_RTOL))
+    near = ok & ~sure & (risk <= thr * (1 + BOUNDARY_RTOL))
+    best = np.where(sure, value, -np.inf)
+    i = int(np.argmax(best))
+    best_v = max(float(best[i]), above) if sure.any() else above
+    found = i if sure.any() and best[i] > above else -1
+    cand = np.flatnonzero(near & (value > best_v))
+    for j in cand[np.argsort(-value[cand], kind="stable")]:
+        if evaluator_accepts(problem, rates[j]):
+            return int(j)
+    return found
 
 
 def solve_brute(
@@ -41,10 +68,35 @@ def solve_brute(
     N_e: int,
     *,
     max_candidates: int | None = None,
+    time_limit: float | None = None,
     progress: bool | None = None,
 ) -> Plan:
-    """Complete search of the class (eqs. 11-14). See :func:`optnav.solve_discrete`."""
+    """Complete search of the class (eqs. 11-14). See :func:`optnav.solve_discrete`.
+
+    Parameters
+    ----------
+    problem : DistanceProblem
+    n_e, N_e : int
+        The class.
+    max_candidates : int, optional
+        Refusal threshold on ``(2 n_e + 1) ** N_e`` (default :data:`DEFAULT_MAX_CANDIDATES`).
+    time_limit : float, optional
+        Seconds (``time.perf_counter()``), counted from the call. Checked before every chunk
+        of candidates (a chunk holds at most 2**21 sample values, well under a second). At
+        the deadline the best feasible profile of the chunks searched is returned with status
+        ``BRACKETED`` and ``upper_bound = inf`` (a partial enumeration bounds nothing); with
+        none yet, :class:`~optnav.errors.TimeLimitError`. The final verification of the plan
+        (one evaluation) is not covered.
+    progress : bool, optional
+        Progress bar (default: on a terminal for more than 5e6 profiles).
+
+    Raises
+    ------
+    TimeLimitError
+        At the deadline with no feasible profile found yet.
+    """
     start = time.perf_counter()
+    deadline = Deadline(time_limit_seconds(time_limit))
     K = 2 * n_e + 1
     if max_candidates is None:
         limit = DEFAULT_MAX_CANDIDATES
@@ -77,8 +129,12 @@ def solve_brute(
         from tqdm.auto import tqdm
 
         bar = tqdm(total=count, unit="profile", unit_scale=True, desc="brute", leave=False)
+    searched, stopped = 0, False
     try:
         for lo in range(0, count, chunk):
+            if deadline.expired():
+                stopped = True
+                break
             idx = np.arange(lo, min(lo + chunk, count), dtype=np.int64)
             digits = (idx[:, None] // powers) % K
             rates = grid[digits]
@@ -100,24 +156,36 @@ def solve_brute(
                 value[ok] = problem.reception(samples).sum(axis=1)
                 risk[ok] = piece_risk(problem, k_ok[:, :-1], k_ok[:, 1:], de).sum(axis=1)
                 min_risk = min(min_risk, float(risk[ok].min()))
-            feas = ok & (risk <= problem.eps * (1 + RISK_SLACK))
-            n_feasible += int(feas.sum())
-            if feas.any():
-                masked = np.where(feas, value, -np.inf)
-                i = int(np.argmax(masked))
-                if masked[i] > best_value:
-                    best_value, best_index = float(masked[i]), int(idx[i])
+            n_feasible += int((ok & (risk <= risk_threshold(problem))).sum())
+            i = _best_in_chunk(problem, rates, value, risk, ok, best_value)
+            if i >= 0:
+                best_value, best_index = float(value[i]), int(idx[i])
+            searched += idx.size
             if bar is not None:
                 bar.update(idx.size)
     finally:
         if bar is not None:
             bar.close()
+    seconds = time.perf_counter() - start
+    if stopped and best_index < 0:
+        raise TimeLimitError("brute", deadline.limit, seconds,
+                             f"{searched} of {count} profiles searched, none feasible yet")
     if best_index < 0:
         raise InfeasibleError(problem.eps, min_risk, f"rate profiles with n_e={n_e}, N_e={N_e}")
     digits = (best_index // powers) % K
+    info = {"candidates": count, "feasible": n_feasible, "searched": searched}
+    if stopped:
+        info["stopped"] = "time limit"
+        return plan_from_rates(
+            problem, grid[digits], method="brute", n_e=n_e, N_e=N_e, seconds=seconds,
+            claimed_value=best_value, status=Status.BRACKETED, upper_bound=math.inf,
+            iterations=searched, info=info,
+            message=(f"time limit reached after {seconds:.3g} s: {searched} of {count} profiles "
+                     f"searched, {n_feasible} feasible; best so far, no bound"),
+        )
     return plan_from_rates(
         problem, grid[digits], method="brute", n_e=n_e, N_e=N_e,
-        seconds=time.perf_counter() - start, claimed_value=best_value,
+        seconds=seconds, claimed_value=best_value,
         iterations=count, message=f"complete search of {count} profiles, {n_feasible} feasible",
-        info={"candidates": count, "feasible": n_feasible},
+        info=info,
     )

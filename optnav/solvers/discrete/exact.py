@@ -57,10 +57,17 @@ from numpy.typing import NDArray
 
 from optnav._types import FloatArray, IntArray
 from optnav._validate import integer, time_limit_seconds
-from optnav.errors import InfeasibleError
+from optnav.errors import InfeasibleError, TimeLimitError
 from optnav.plan import Plan, Status
 from optnav.problem import DistanceProblem
-from optnav.solvers.discrete.common import RISK_SLACK, check_class, plan_from_rates
+from optnav.solvers._deadline import Deadline, DeadlineReached
+from optnav.solvers.discrete.common import (
+    BOUNDARY_RTOL,
+    check_class,
+    evaluator_accepts,
+    plan_from_rates,
+    risk_threshold,
+)
 from optnav.solvers.discrete.kernels import (
     HAVE_NUMBA,
     admissible_max_abs,
@@ -88,6 +95,34 @@ _COMPACT = 2**22
 
 class _Limit(Exception):
     """Internal: a time or label limit was hit."""
+
+
+class _Acceptance:
+    """Which paths the solver may return: exactly those the independent evaluator accepts.
+
+    The search itself runs with the loose budget :attr:`loose` (``eps * (1 + RISK_SLACK) *
+    (1 + BOUNDARY_RTOL)``), so that no path the evaluator accepts is pruned by the solver's
+    own rounding; a path whose own risk is within the band around the evaluator's threshold
+    is decided by the evaluator (:func:`~.common.evaluator_accepts`), the others by their
+    own risk. Every bound is taken for the loose budget, hence valid for the accepted paths.
+    """
+
+    def __init__(self, problem: DistanceProblem, rates: FloatArray) -> None:
+        self.problem = problem
+        self.rates = rates
+        thr = risk_threshold(problem)
+        self.sure = thr * (1 - BOUNDARY_RTOL)
+        self.loose = thr * (1 + BOUNDARY_RTOL)
+        self.checked = 0
+
+    def __call__(self, ks: Any, risk: float) -> bool:
+        """Whether the path with rate indices ``ks`` (N_e,) and own risk ``risk`` is feasible."""
+        if risk <= self.sure:
+            return True
+        if not risk <= self.loose:
+            return False
+        self.checked += 1
+        return evaluator_accepts(self.problem, self.rates[np.asarray(ks, dtype=np.int64)])
 
 
 @dataclasses.dataclass
@@ -176,18 +211,21 @@ class _Search:
         lam_star: float,
         incumbent: float,
         scale: float,
-        deadline: float,
+        deadline: Deadline,
         max_labels: int,
         progress: Any,
         min_risk_suffix: FloatArray,
         min_risk_prefix: FloatArray,
+        accept: _Acceptance,
     ) -> None:
         self.st = st
         self.eps = eps
         self.eps_tol = eps_tol
+        self.accept = accept
         self.lams = lams
-        self.Gt = st.lagrangian_backward(lams)  # completions: bounds and incumbents
-        self.Ft = st.lagrangian_forward(lams)  # prefixes: bounds and incumbents
+        # completions and prefixes: bounds and incumbents (DeadlineReached past the deadline)
+        self.Gt = st.lagrangian_backward(lams, deadline)
+        self.Ft = st.lagrangian_forward(lams, deadline)
         # bound tables laid out (layer, level, multiplier) so a label's row is contiguous
         self.G = np.ascontiguousarray(self.Gt.score.transpose(1, 2, 0))
         self.F = np.ascontiguousarray(self.Ft.score.transpose(1, 2, 0))
@@ -222,7 +260,7 @@ class _Search:
 
     def _check_limits(self, extra: int) -> None:
         """Raise ``_Limit`` past the deadline or the label cap (``extra`` labels pending)."""
-        if time.perf_counter() > self.deadline:
+        if self.deadline.expired():
             raise _Limit("time limit")
         if self.labels_created + extra > self.max_labels:
             raise _Limit("label limit")
@@ -293,7 +331,7 @@ class _Search:
         else:
             ks = self.st.forward_completion(table, li, side.layer, m) + self.backward_path(side, idx)
         v, r, adm = self.st.path_totals(np.asarray(ks, dtype=np.int64))
-        if adm and r <= self.eps_tol and v > self.incumbent:
+        if adm and v > self.incumbent and self.accept(ks, r):
             self.incumbent, self.incumbent_path = v, ks
             self.improvements += 1
 
@@ -433,8 +471,11 @@ class _Search:
             index = int(par[index])
         return ks
 
-    def combine(self, fwd: _Side, bwd: _Side) -> tuple[float, int, int]:
-        """Best pair (forward label, backward label) at the same level within the budget."""
+    def combine(self, fwd: _Side, bwd: _Side, cap: float | None = None
+                ) -> tuple[float, int, int]:
+        """Best pair (forward label, backward label) at the same level with total risk within
+        ``cap`` (default: the search budget)."""
+        cap = self.eps_tol if cap is None else cap
         best, bf, bb = -np.inf, -1, -1
         if fwd.size == 0 or bwd.size == 0:
             return best, bf, bb
@@ -447,7 +488,7 @@ class _Search:
         for a, b in zip(fi, bi, strict=True):
             fs, fe, bs, be = f_start[a], f_end[a], b_start[b], b_end[b]
             rb = bwd.risk[bs:be]
-            pos = np.searchsorted(rb, self.eps_tol - fwd.risk[fs:fe], side="right") - 1
+            pos = np.searchsorted(rb, cap - fwd.risk[fs:fe], side="right") - 1
             ok = pos >= 0
             if not ok.any():
                 continue
@@ -501,32 +542,37 @@ def _least_risk_path(st: StageTables, min_choice: ChoiceArray) -> IntArray:
     return ksm
 
 
-def _dual(st: StageTables, eps: float, eps_tol: float, min_choice: ChoiceArray,
-          deadline: float) -> DualBound:
-    """Minimise the Lagrangian dual ``g(lam) = max_path [value - lam*(risk - eps)]`` exactly.
+def _dual(st: StageTables, eps_tol: float, min_choice: ChoiceArray, deadline: Deadline,
+          accept: _Acceptance) -> DualBound:
+    """Minimise the Lagrangian dual ``g(lam) = max_path [value - lam*(risk - eps_tol)]`` exactly.
 
     ``g`` is the upper envelope of one line per path; starting from the best unconstrained path
-    (risk above ``eps``) and the least-risk path (feasible), each step evaluates ``g`` by dynamic
-    programming at the intersection of the current two lines and keeps the new path on the
-    side of ``eps`` it falls; it stops when the new path lies on the intersection (or at the
-    deadline: every ``g`` evaluated is a valid bound).
+    (risk above the budget) and the least-risk path (feasible), each step evaluates ``g`` by
+    dynamic programming at the intersection of the current two lines and keeps the new path
+    on the side of the budget it falls; it stops when the new path lies on the intersection
+    (or at the deadline: every ``g`` evaluated is a valid bound).
 
     Parameters
     ----------
     st : StageTables
-    eps, eps_tol : float
-        The budget and the budget with its feasibility slack.
+    eps_tol : float
+        The search budget (the evaluator's threshold with the boundary band,
+        :attr:`_Acceptance.loose`): every bound holds for all paths within it.
     min_choice : (N_e, M) int ndarray
         First edges of least-risk completions (from :meth:`StageTables.min_risk_backward`).
-    deadline : float
-        ``time.perf_counter()`` value after which no further step is started.
+    deadline : Deadline
+        Checked before every step and inside each programme (by chunks of layers); the first
+        programme (``lam = 0``) raises ``DeadlineReached``, later ones stop the search.
+    accept : _Acceptance
+        Decides which incumbents are feasible.
 
     Returns
     -------
     DualBound
     """
-    ks0, v0, r0 = st.lagrangian_path(0.0)
-    if r0 <= eps_tol:
+    eps = eps_tol
+    ks0, v0, r0 = st.lagrangian_path(0.0, deadline)
+    if r0 <= eps_tol and accept(ks0, r0):
         return DualBound(lam=0.0, bound=v0, path=ks0, value=v0, risk=r0, steps=1, optimal=True,
                          stopped=False)
     ksm = _least_risk_path(st, min_choice)
@@ -537,16 +583,18 @@ def _dual(st: StageTables, eps: float, eps_tol: float, min_choice: ChoiceArray,
     for _ in range(200):
         if lo[1] - hi[1] <= 0:
             break
-        if time.perf_counter() > deadline:
+        lam = max(0.0, (lo[0] - hi[0]) / (lo[1] - hi[1]))
+        try:
+            deadline.check("Lagrangian dual")
+            ks, v, r = st.lagrangian_path(lam, deadline)
+        except DeadlineReached:
             stopped = True
             break
-        lam = max(0.0, (lo[0] - hi[0]) / (lo[1] - hi[1]))
-        ks, v, r = st.lagrangian_path(lam)
         steps += 1
         g = v - lam * (r - eps)
         if g < bound:
             bound, best_lam = g, lam
-        if r <= eps_tol and v > inc[1]:
+        if r <= eps_tol and v > inc[1] and accept(ks, r):
             inc = (ks, v, r)
         line = hi[0] - lam * (hi[1] - eps)
         if g <= line + 1e-13 * max(1.0, abs(line)):
@@ -570,28 +618,41 @@ class _Prepared:
     dual: DualBound
     scale: float
     info: dict[str, Any]
+    accept: _Acceptance
 
 
-def _prepare(problem: DistanceProblem, n_e: int, N_e: int, deadline: float) -> _Prepared:
+def _prepare(problem: DistanceProblem, n_e: int, N_e: int, deadline: Deadline,
+             partial: dict[str, Any]) -> _Prepared:
     """Stage tables, least-risk programmes, the restriction to useful levels and the dual.
+
+    ``partial`` receives what is known when the deadline interrupts the set-up: the stage
+    tables (``"st"``) and, once the least-risk programme has run, the least-risk path
+    (``"least"``: rate indices (N_e,) and its value), a feasible plan.
 
     Raises
     ------
     InfeasibleError
         When no profile of the class meets the budget.
+    DeadlineReached
+        When the deadline passes before the first Lagrangian programme is complete.
     """
-    st = build_stages(problem, n_e, N_e)
+    st = build_stages(problem, n_e, N_e, deadline)
+    partial["st"] = st
     eps = problem.eps
-    eps_tol = eps * (1 + RISK_SLACK)
-    Rsuf, min_choice = st.min_risk_backward()
+    accept = _Acceptance(problem, st.rates)
+    eps_tol = accept.loose
+    Rsuf, min_choice = st.min_risk_backward(deadline)
     min_risk = float(Rsuf[0, st.start])
-    if not min_risk <= eps_tol:
+    ksm = _least_risk_path(st, min_choice)
+    if not (min_risk <= eps_tol and accept(ksm, min_risk)):
         raise InfeasibleError(eps, min_risk, f"rate profiles with n_e={n_e}, N_e={N_e}")
+    partial["least"] = (ksm, st.path_totals(ksm)[0])
     # levels no feasible profile visits (least risk to get there and to finish > eps) are
     # left out of every Lagrangian programme: the bounds stay valid and get cheaper
-    Rpre = st.min_risk_forward()
+    Rpre = st.min_risk_forward(deadline)
     st = st.restrict(Rpre + Rsuf <= eps_tol * (1 + 1e-12))
-    dual = _dual(st, eps, eps_tol, min_choice, deadline)
+    partial["st"] = st
+    dual = _dual(st, eps_tol, min_choice, deadline, accept)
     if HAVE_NUMBA:
         pat_max, risk_max = admissible_max_abs(st.patterns, st.admissible, st.risk)
         value_scale = float(np.asarray(pat_max)[st.pattern].sum())
@@ -610,7 +671,7 @@ def _prepare(problem: DistanceProblem, n_e: int, N_e: int, deadline: float) -> _
         "min_risk": min_risk,
     }
     return _Prepared(st=st, eps_tol=eps_tol, Rsuf=Rsuf, Rpre=Rpre, dual=dual, scale=scale,
-                     info=info)
+                     info=info, accept=accept)
 
 
 def _run_search(search: _Search, fwd: _Side, bwd: _Side, N_e: int, progress: bool | None) -> str:
@@ -648,12 +709,17 @@ def _best_path(search: _Search, fwd: _Side, bwd: _Side, dual: DualBound,
         ks_best = np.asarray(search.incumbent_path, dtype=np.int64)
         v_best = search.incumbent
     if not stopped:
-        best, bf, bb = search.combine(fwd, bwd)
-        if bf >= 0 and best > v_best:
-            ks_best = np.asarray(
-                search.forward_path(fwd, bf) + search.backward_path(bwd, bb), dtype=np.int64
-            )
-            v_best = best
+        cap = search.eps_tol
+        for _ in range(8):  # a pair the evaluator rejects is excluded by a lower cap
+            best, bf, bb = search.combine(fwd, bwd, cap)
+            if bf < 0 or not best > v_best:
+                break
+            ks = np.asarray(search.forward_path(fwd, bf) + search.backward_path(bwd, bb),
+                            dtype=np.int64)
+            r = float(fwd.risk[bf] + bwd.risk[bb])
+            if search.accept(ks, r):
+                return ks, best
+            cap = min(cap, r) * (1 - 1e-15)
     return ks_best, v_best
 
 
@@ -687,10 +753,18 @@ def solve_exact(
     n_e, N_e : int
         The class: rates ``j*h/n_e``, ``|j| <= n_e``, constant on ``N_e`` equal intervals.
     time_limit : float, optional
-        Seconds; when exceeded the best plan found is returned as ``BRACKETED``. The limit is
-        checked between steps of the Lagrangian dual and between blocks of labels; the set-up
-        (stage tables, the least-risk programme and one Lagrangian programme, each
-        ``O(n_e^2 N_e^2)``) always runs, so very large classes can overrun it.
+        Seconds (``time.perf_counter()``), counted from the call, set-up included. The
+        deadline is checked between chunks of the value tables (2**20 evaluations of ``P``),
+        between chunks of layers of every dynamic programme (the numba kernels run a few
+        layers per call, :func:`~optnav.solvers._deadline.stage_chunk`), between steps of the
+        Lagrangian dual and between blocks of labels. At the deadline the best plan found is
+        returned as ``BRACKETED``: with the rigorous dual bound once the first Lagrangian
+        programme is complete, with ``upper_bound = inf`` before (the least-risk path is
+        then the plan); before the least-risk programme has a path,
+        :class:`~optnav.errors.TimeLimitError`. Not covered: numba's compilation of the
+        kernels on their first call in a process (about 1-2 s; cached on disk afterwards),
+        the piece-risk table of the edges (one vectorised call) and the final verification
+        of the plan.
     max_labels : int, optional
         Cap on the labels held (default :data:`DEFAULT_MAX_LABELS`); when exceeded the plan is
         ``BRACKETED``.
@@ -707,12 +781,18 @@ def solve_exact(
     ------
     InfeasibleError
         When no profile of the class meets the budget, with the exact least risk of the class.
+    TimeLimitError
+        When the deadline passes before any feasible path is known.
     """
     t0 = time.perf_counter()
     n_e, N_e = check_class(n_e, N_e)
     limit, label_cap = _check_options(time_limit, max_labels)
-    deadline = t0 + limit
-    prep = _prepare(problem, n_e, N_e, deadline)
+    deadline = Deadline(limit)
+    partial: dict[str, Any] = {}
+    try:
+        prep = _prepare(problem, n_e, N_e, deadline, partial)
+    except DeadlineReached as exc:
+        return _setup_expired(problem, n_e, N_e, partial, deadline, t0, exc.where)
     st, dual, info = prep.st, prep.dual, prep.info
 
     def plan(ks: IntArray, value: float, status: Status, upper: float | None, message: str,
@@ -727,20 +807,28 @@ def solve_exact(
         info.update(labels=0, peak_labels=0)
         return plan(dual.path, dual.value, Status.OPTIMAL, None,
                     "unconstrained optimum meets the budget", time.perf_counter() - t0)
-    if dual.stopped or time.perf_counter() > deadline:
+
+    def dual_bracket(where: str) -> Plan:
         info.update(labels=0, peak_labels=0, stopped="time limit")
         seconds = time.perf_counter() - t0
         return plan(dual.path, dual.value, Status.BRACKETED, info["dual_bound"],
-                    f"time limit reached after {seconds:.3g} s (in the Lagrangian dual); "
+                    f"time limit reached after {seconds:.3g} s (in the {where}); "
                     "best plan with the dual bound", seconds)
+
+    if dual.stopped or deadline.expired():
+        return dual_bracket("Lagrangian dual")
     lams = np.unique(np.asarray(LAMBDA_FACTORS) * dual.lam)
-    search = _Search(st, problem.eps, prep.eps_tol, lams, dual.lam, dual.value, prep.scale,
-                     deadline, label_cap, progress, prep.Rsuf, prep.Rpre)
+    try:
+        search = _Search(st, prep.eps_tol, prep.eps_tol, lams, dual.lam, dual.value, prep.scale,
+                         deadline, label_cap, progress, prep.Rsuf, prep.Rpre, prep.accept)
+    except DeadlineReached as exc:
+        return dual_bracket(exc.where)
     fwd = search.forward_start()
     bwd = search.backward_start()
     stopped = _run_search(search, fwd, bwd, N_e, progress)
     ks_best, v_best = _best_path(search, fwd, bwd, dual, stopped)
     info.update(_search_info(search, fwd))
+    info["boundary_checks"] = prep.accept.checked
     v_chk, _, _ = st.path_totals(ks_best)
     seconds = time.perf_counter() - t0
     if stopped:
@@ -755,3 +843,28 @@ def solve_exact(
     return plan(ks_best, v_chk, Status.OPTIMAL, None,
                 f"label search met at layer {fwd.layer}; {search.labels_created} labels",
                 seconds, search.labels_created)
+
+
+def _setup_expired(problem: DistanceProblem, n_e: int, N_e: int, partial: dict[str, Any],
+                   deadline: Deadline, t0: float, where: str) -> Plan:
+    """The plan when the deadline interrupts the set-up: the least-risk path, if known, as
+    ``BRACKETED`` with ``upper_bound = inf`` (no bound is known yet).
+
+    Raises
+    ------
+    TimeLimitError
+        When not even the least-risk path is known.
+    """
+    seconds = time.perf_counter() - t0
+    if "least" not in partial:
+        raise TimeLimitError("exact", deadline.limit, seconds, f"stopped in the {where}")
+    ks, value = partial["least"]
+    st = partial["st"]
+    return plan_from_rates(
+        problem, st.rates[ks], method="exact", n_e=n_e, N_e=N_e, seconds=seconds,
+        claimed_value=value, status=Status.BRACKETED, upper_bound=np.inf,
+        message=(f"time limit reached after {seconds:.3g} s (in the {where}); the least-risk "
+                 "path, no bound yet"),
+        info={"candidates": (2 * n_e + 1) ** N_e, "stopped": "time limit", "labels": 0,
+              "peak_labels": 0},
+    )

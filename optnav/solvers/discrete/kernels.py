@@ -48,19 +48,18 @@ def _dest(m: int, k: int, n_e: int, M: int) -> int:
 
 @jit
 def lagrangian_path_kernel(patterns: FloatArray, pattern: IntArray, risk0: FloatArray,
-                           n_e: int, lam: float, lo: IntArray, hi: IntArray
-                           ) -> np.ndarray:
-    """Backward programme of ``sum(value - lam*risk)`` for one multiplier.
+                           n_e: int, lam: float, lo: IntArray, hi: IntArray, G: FloatArray,
+                           choice: np.ndarray, i_lo: int, i_hi: int) -> None:
+    """Backward programme of ``sum(value - lam*risk)`` for one multiplier, intervals
+    ``i_hi - 1`` down to ``i_lo`` (a chunk: the caller checks its deadline in between).
 
-    Returns the maximising first rate index of every (interval, level), shape (N_e, M),
-    int16 (0 outside the bands), as ``StageTables.lagrangian_path`` computes it.
+    ``G`` (M,) holds the completion scores of layer ``i_hi`` on entry (zeros at ``N_e``) and
+    of layer ``i_lo`` on return; ``choice`` (N_e, M) int16 (zeros outside the bands, as
+    ``StageTables.lagrangian_path`` makes it) receives the maximising first rate indices.
     """
-    N_e = pattern.size
     M, K = risk0.shape
-    G = np.zeros(M)
     Gn = np.empty(M)
-    choice = np.zeros((N_e, M), dtype=np.int16)
-    for i in range(N_e - 1, -1, -1):
+    for i in range(i_hi - 1, i_lo - 1, -1):
         pat = patterns[pattern[i]]
         Gn[:] = -np.inf
         for m in range(lo[i], hi[i]):
@@ -73,24 +72,23 @@ def lagrangian_path_kernel(patterns: FloatArray, pattern: IntArray, risk0: Float
                     bk = k
             choice[i, m] = bk
             Gn[m] = best
-        G, Gn = Gn, G
-    return choice
+        G[:] = Gn
 
 
 @jit
 def lagrangian_backward_kernel(patterns: FloatArray, pattern: IntArray, risk0: FloatArray,
                                n_e: int, lams: FloatArray, lo: IntArray, hi: IntArray,
                                G: FloatArray, Gv: FloatArray, Gr: FloatArray,
-                               choice: np.ndarray) -> None:
+                               choice: np.ndarray, i_lo: int, i_hi: int) -> None:
     """Fill the backward tables ``G``, ``Gv``, ``Gr`` (nl, N_e + 1, M) and ``choice``
-    (nl, N_e, M) in place (initialised by the caller as ``StageTables.lagrangian_backward``
-    does: ``G`` -inf with a zero last layer, ``Gv``, ``Gr``, ``choice`` zero)."""
-    N_e = pattern.size
+    (nl, N_e, M) in place for intervals ``i_hi - 1`` down to ``i_lo`` (initialised by the
+    caller as ``StageTables.lagrangian_backward`` does: ``G`` -inf with a zero last layer,
+    ``Gv``, ``Gr``, ``choice`` zero)."""
     M, K = risk0.shape
     nl = lams.size
     best = np.empty(nl)
     bk = np.zeros(nl, dtype=np.int64)
-    for i in range(N_e - 1, -1, -1):  # every multiplier in one pass over the edges
+    for i in range(i_hi - 1, i_lo - 1, -1):  # every multiplier in one pass over the edges
         pat = patterns[pattern[i]]
         for m in range(lo[i], hi[i]):
             for k in range(K):
@@ -115,16 +113,16 @@ def lagrangian_backward_kernel(patterns: FloatArray, pattern: IntArray, risk0: F
 def lagrangian_forward_kernel(patterns: FloatArray, pattern: IntArray, risk0: FloatArray,
                               pred: IntArray, valid: np.ndarray, lams: FloatArray,
                               lo: IntArray, hi: IntArray, F: FloatArray, Fv: FloatArray,
-                              Fr: FloatArray, choice: np.ndarray) -> None:
+                              Fr: FloatArray, choice: np.ndarray, i_lo: int, i_hi: int) -> None:
     """Fill the forward tables ``F``, ``Fv``, ``Fr`` (nl, N_e + 1, M) and ``choice``
-    (nl, N_e, M) in place (initialised as ``StageTables.lagrangian_forward`` does); the band
-    of layer ``i + 1`` is ``lo[i + 1]:hi[i + 1]``."""
-    N_e = pattern.size
+    (nl, N_e, M) in place for intervals ``i_lo .. i_hi - 1`` (initialised as
+    ``StageTables.lagrangian_forward`` does); the band of layer ``i + 1`` is
+    ``lo[i + 1]:hi[i + 1]``."""
     K = risk0.shape[1]
     nl = lams.size
     best = np.empty(nl)
     bk = np.zeros(nl, dtype=np.int64)
-    for i in range(N_e):  # every multiplier in one pass over the edges (read once)
+    for i in range(i_lo, i_hi):  # every multiplier in one pass over the edges (read once)
         pat = patterns[pattern[i]]
         for m in range(lo[i + 1], hi[i + 1]):
             for k in range(K):
@@ -148,16 +146,14 @@ def lagrangian_forward_kernel(patterns: FloatArray, pattern: IntArray, risk0: Fl
 
 
 @jit
-def min_risk_backward_kernel(risk: FloatArray, n_e: int, N_e: int
-                             ) -> tuple[FloatArray, np.ndarray]:
-    """Least risk to the end from every (layer, level), (N_e + 1, M), and the first rate of a
-    minimising completion, (N_e, M) int16 (the first minimiser on ties), as
-    ``StageTables.min_risk_backward`` computes them."""
+def min_risk_backward_kernel(risk: FloatArray, n_e: int, R: FloatArray, choice: np.ndarray,
+                             i_lo: int, i_hi: int) -> None:
+    """Least risk to the end from every (layer, level), ``R`` (N_e + 1, M), and the first rate
+    of a minimising completion, ``choice`` (N_e, M) int16 (the first minimiser on ties), as
+    ``StageTables.min_risk_backward`` computes them, filled in place for the layers
+    ``i_hi - 1`` down to ``i_lo`` (``R`` inf with a zero last layer on the first call)."""
     M, K = risk.shape
-    R = np.full((N_e + 1, M), np.inf)
-    R[N_e, :] = 0.0
-    choice = np.zeros((N_e, M), dtype=np.int16)
-    for i in range(N_e - 1, -1, -1):
+    for i in range(i_hi - 1, i_lo - 1, -1):
         for m in range(M):
             best = np.inf
             bk = 0
@@ -168,19 +164,17 @@ def min_risk_backward_kernel(risk: FloatArray, n_e: int, N_e: int
                     bk = k
             choice[i, m] = bk
             R[i, m] = best
-    return R, choice
 
 
 @jit
-def min_risk_forward_kernel(edge: FloatArray, pred: IntArray, start: int, N_e: int
-                            ) -> FloatArray:
-    """Least risk from ``d0`` to every (layer, level), (N_e + 1, M); ``edge`` (M, K) is the
-    risk of the edge ending at a level (``inf`` where none), as
+def min_risk_forward_kernel(edge: FloatArray, pred: IntArray, R: FloatArray, i_lo: int,
+                            i_hi: int) -> None:
+    """Least risk from ``d0`` to every (layer, level), ``R`` (N_e + 1, M), filled in place for
+    the layers ``i_lo + 1 .. i_hi`` (``R`` inf but 0 at ``d0`` in layer 0 on the first call);
+    ``edge`` (M, K) is the risk of the edge ending at a level (``inf`` where none), as
     ``StageTables.min_risk_forward`` computes it."""
     M, K = edge.shape
-    R = np.full((N_e + 1, M), np.inf)
-    R[0, start] = 0.0
-    for i in range(N_e):
+    for i in range(i_lo, i_hi):
         for m in range(M):
             best = R[i, pred[m, 0]] + edge[m, 0]
             for k in range(1, K):
@@ -188,7 +182,6 @@ def min_risk_forward_kernel(edge: FloatArray, pred: IntArray, start: int, N_e: i
                 if w < best:
                     best = w
             R[i + 1, m] = best
-    return R
 
 
 @jit

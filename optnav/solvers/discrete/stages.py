@@ -28,6 +28,7 @@ from optnav._types import FloatArray, IntArray
 from optnav.errors import ProblemTooLargeError
 from optnav.evaluate import piece_risk
 from optnav.problem import DistanceProblem
+from optnav.solvers._deadline import Deadline, stage_chunk
 from optnav.solvers.discrete.common import DISTANCE_SLACK, rate_grid, sample_layout
 from optnav.solvers.discrete.kernels import (
     HAVE_NUMBA,
@@ -41,6 +42,20 @@ from optnav.solvers.discrete.kernels import (
 ChoiceArray = NDArray[np.integer[Any]]
 
 __all__ = ["MAX_TABLE_ENTRIES", "LagrangianTable", "StageTables", "build_stages"]
+
+
+def _layer_chunks(n: int, work_per_layer: float, backward: bool) -> list[tuple[int, int]]:
+    """``(i_lo, i_hi)`` ranges covering the ``n`` intervals, each about
+    :data:`~optnav.solvers._deadline.CHUNK_WORK` operations, in the programme's order."""
+    step = stage_chunk(work_per_layer, n)
+    out = [(a, min(n, a + step)) for a in range(0, n, step)]
+    return out[::-1] if backward else out
+
+
+def _check(deadline: Deadline | None, where: str) -> None:
+    """:meth:`Deadline.check` when there is a deadline."""
+    if deadline is not None:
+        deadline.check(where)
 
 #: Largest number of (pattern, level, rate) value entries tabulated (8 bytes each); the
 #: Lagrangian tables and temporaries are a small multiple of ``levels x rates`` on top.
@@ -187,13 +202,16 @@ class StageTables:
         return [pat[None] - lam * self.risk0[None] for pat in self.patterns]
 
     # -- label-free dynamic programmes -----------------------------------------------------
-    def lagrangian_backward(self, lams: FloatArray) -> LagrangianTable:
+    def lagrangian_backward(self, lams: FloatArray, deadline: Deadline | None = None
+                            ) -> LagrangianTable:
         """Best ``sum(value - lams[l]*risk)`` from each level of each layer to the end.
 
         Parameters
         ----------
         lams : (nl,) ndarray
             Multipliers ``lambda >= 0``.
+        deadline : Deadline, optional
+            Checked between chunks of layers (raises ``DeadlineReached``).
 
         Returns
         -------
@@ -210,13 +228,16 @@ class StageTables:
         G[:, N_e, :] = 0.0
         if HAVE_NUMBA:
             lo, hi = self.band_limits()
-            lagrangian_backward_kernel(self.patterns, self.pattern, self.risk0, self.n_e, lams,
-                                       lo, hi, G, Gv, Gr, choice)
+            for i_lo, i_hi in _layer_chunks(N_e, nl * M * self.n_rates, backward=True):
+                _check(deadline, "Lagrangian backward programme")
+                lagrangian_backward_kernel(self.patterns, self.pattern, self.risk0, self.n_e,
+                                           lams, lo, hi, G, Gv, Gr, choice, i_lo, i_hi)
             return LagrangianTable(score=G, value=Gv, risk=Gr, choice=choice)
         rows = np.arange(M)[None, :]
         lidx = np.arange(nl)[:, None]
         weights = self.pattern_weights(lams)
         for i in range(N_e - 1, -1, -1):
+            _check(deadline, "Lagrangian backward programme")
             b = self.band(i)  # only levels reachable from d0 at layer i are ever queried
             r = rows[:, b]
             w = weights[self.pattern[i]][:, b] + G[:, i + 1, :][:, self.dest[b]]
@@ -238,8 +259,10 @@ class StageTables:
         pred = np.clip(raw, 0, M - 1)
         return pred, inside & self.admissible[pred, np.arange(K)[None, :]]
 
-    def lagrangian_forward(self, lams: FloatArray) -> LagrangianTable:
-        """Best ``sum(value - lams[l]*risk)`` from ``d0`` to each level of each layer.
+    def lagrangian_forward(self, lams: FloatArray, deadline: Deadline | None = None
+                           ) -> LagrangianTable:
+        """Best ``sum(value - lams[l]*risk)`` from ``d0`` to each level of each layer
+        (``deadline`` as for :meth:`lagrangian_backward`).
 
         Returns
         -------
@@ -258,8 +281,10 @@ class StageTables:
         pred, valid = self.predecessors
         if HAVE_NUMBA:
             lo, hi = self.band_limits()
-            lagrangian_forward_kernel(self.patterns, self.pattern, self.risk0, pred, valid, lams,
-                                      lo, hi, F, Fv, Fr, choice)
+            for i_lo, i_hi in _layer_chunks(N_e, nl * M * self.n_rates, backward=False):
+                _check(deadline, "Lagrangian forward programme")
+                lagrangian_forward_kernel(self.patterns, self.pattern, self.risk0, pred, valid,
+                                          lams, lo, hi, F, Fv, Fr, choice, i_lo, i_hi)
             return LagrangianTable(score=F, value=Fv, risk=Fr, choice=choice)
         kidx = np.broadcast_to(np.arange(self.n_rates)[None, :], pred.shape)
         rows = np.arange(M)[None, :]
@@ -267,6 +292,7 @@ class StageTables:
         # weights by end level (nl, M, K), -inf where no admissible edge ends there
         weights = [np.where(valid[None], w[:, pred, kidx], -np.inf) for w in self.pattern_weights(lams)]
         for i in range(N_e):
+            _check(deadline, "Lagrangian forward programme")
             b = self.band(i + 1)  # levels reachable at layer i + 1
             cand = F[:, i, :][:, pred[b]] + weights[self.pattern[i]][:, b]
             ch = np.argmax(cand, axis=2)
@@ -295,18 +321,25 @@ class StageTables:
             m -= k - self.n_e
         return ks[::-1]
 
-    def lagrangian_path(self, lam: float) -> tuple[IntArray, float, float]:
-        """A path maximising ``sum(value - lam*risk)``: its rate indices, value and risk."""
+    def lagrangian_path(self, lam: float, deadline: Deadline | None = None
+                        ) -> tuple[IntArray, float, float]:
+        """A path maximising ``sum(value - lam*risk)``: its rate indices, value and risk
+        (``deadline`` checked between chunks of layers)."""
         M, N_e = self.n_levels, self.N_e
         if HAVE_NUMBA:
             lo, hi = self.band_limits()
-            choice = lagrangian_path_kernel(self.patterns, self.pattern, self.risk0, self.n_e,
-                                            float(lam), lo, hi)
+            G = np.zeros(M)
+            choice = np.zeros((N_e, M), dtype=np.int16)
+            for i_lo, i_hi in _layer_chunks(N_e, M * self.n_rates, backward=True):
+                _check(deadline, "Lagrangian programme")
+                lagrangian_path_kernel(self.patterns, self.pattern, self.risk0, self.n_e,
+                                       float(lam), lo, hi, G, choice, i_lo, i_hi)
             return self._trace(choice)
         G = np.zeros(M)
         choice = np.zeros((N_e, M), dtype=np.int16)
         weights = [w[0] for w in self.pattern_weights(np.array([lam]))]
         for i in range(N_e - 1, -1, -1):
+            _check(deadline, "Lagrangian programme")
             b = self.band(i)
             w = weights[self.pattern[i]][b] + G[self.dest[b]]
             choice[i, b] = np.argmax(w, axis=1)
@@ -326,8 +359,10 @@ class StageTables:
         v, r, _ = self.path_totals(ks)
         return ks, v, r
 
-    def min_risk_backward(self) -> tuple[FloatArray, ChoiceArray]:
-        """``R[i, m]``: smallest risk from level ``m`` at layer ``i`` to the end, and the argmin rates.
+    def min_risk_backward(self, deadline: Deadline | None = None
+                          ) -> tuple[FloatArray, ChoiceArray]:
+        """``R[i, m]``: smallest risk from level ``m`` at layer ``i`` to the end, and the argmin
+        rates (``deadline`` checked between chunks of layers).
 
         Returns
         -------
@@ -337,20 +372,24 @@ class StageTables:
             Rate index of a minimising first edge.
         """
         M, N_e = self.n_levels, self.N_e
-        if HAVE_NUMBA:
-            Rk, ck = min_risk_backward_kernel(self.risk, self.n_e, N_e)
-            return Rk, ck
         R = np.full((N_e + 1, M), np.inf)
         R[N_e] = 0.0
         choice = np.zeros((N_e, M), dtype=np.int16)
+        if HAVE_NUMBA:
+            for i_lo, i_hi in _layer_chunks(N_e, M * self.n_rates, backward=True):
+                _check(deadline, "least-risk programme")
+                min_risk_backward_kernel(self.risk, self.n_e, R, choice, i_lo, i_hi)
+            return R, choice
         for i in range(N_e - 1, -1, -1):
+            _check(deadline, "least-risk programme")
             w = self.risk + R[i + 1][self.dest]
             choice[i] = np.argmin(w, axis=1)
             R[i] = w[np.arange(M), choice[i]]
         return R, choice
 
-    def min_risk_forward(self) -> FloatArray:
-        """``R[i, m]``: smallest risk from ``d0`` to level ``m`` at layer ``i`` (``+inf``: unreachable).
+    def min_risk_forward(self, deadline: Deadline | None = None) -> FloatArray:
+        """``R[i, m]``: smallest risk from ``d0`` to level ``m`` at layer ``i`` (``+inf``:
+        unreachable; ``deadline`` checked between chunks of layers).
 
         Returns
         -------
@@ -362,13 +401,18 @@ class StageTables:
         pred, valid = self.predecessors
         edge = np.where(valid, self.risk[pred, np.arange(self.n_rates)[None, :]], np.inf)
         if HAVE_NUMBA:
-            return np.asarray(min_risk_forward_kernel(edge, pred, self.start, N_e))
+            for i_lo, i_hi in _layer_chunks(N_e, M * self.n_rates, backward=False):
+                _check(deadline, "least-risk programme")
+                min_risk_forward_kernel(edge, pred, R, i_lo, i_hi)
+            return R
         for i in range(N_e):
+            _check(deadline, "least-risk programme")
             R[i + 1] = np.min(R[i][pred] + edge, axis=1)
         return R
 
 
-def build_stages(problem: DistanceProblem, n_e: int, N_e: int) -> StageTables:
+def build_stages(problem: DistanceProblem, n_e: int, N_e: int,
+                 deadline: Deadline | None = None) -> StageTables:
     """Tabulate value, risk and admissibility of every (interval, level, rate) edge.
 
     Uses the same sample layout as the complete search (:func:`.common.sample_layout`: a sample
@@ -380,6 +424,9 @@ def build_stages(problem: DistanceProblem, n_e: int, N_e: int) -> StageTables:
     problem : DistanceProblem
     n_e, N_e : int
         The class.
+    deadline : Deadline, optional
+        Checked between chunks of the value tables (at most 2**20 evaluations of ``P``
+        each); raises ``DeadlineReached``.
 
     Returns
     -------
@@ -443,7 +490,8 @@ def build_stages(problem: DistanceProblem, n_e: int, N_e: int) -> StageTables:
         )
     patterns = np.zeros((len(offsets), M, K))
     for p, off in enumerate(offsets):
-        for chunk in np.array_split(off, max(1, off.size * M * K // 2**22)):
+        for chunk in np.array_split(off, max(1, off.size * M * K // 2**20)):
+            _check(deadline, "stage tables")
             if chunk.size:
                 pts = a[:, :, None] + e[:, :, None] * chunk[None, None, :]
                 patterns[p] += problem.reception(pts).sum(axis=2)
