@@ -401,3 +401,46 @@ def test_closed_loop_with_estimation_runs():
     cfg = optnav.scenario(3, K=1, closed_loop=ClosedLoopConfig(estimation=True))
     s = optnav.simulate(cfg, seed=4).summary()
     assert s["finite"] and s["estimator_updates"] >= 0 and s["min_distance"] > 0
+
+
+@pytest.mark.parametrize(
+    "k, period, seed",
+    [(1, None, 5), (3, None, 5), (3, 1.0, 5), (2, 1.0, 0)],
+)
+def test_compiled_loops_match_python_loops(monkeypatch: pytest.MonkeyPatch, k: int, period: float | None,
+                                           seed: int) -> None:
+    """The compiled Euler loops (steer and the closed loop's window) give the scalar Python loops'
+    outputs up to floating-point rounding (docs/simulation.md, section 10)."""
+    from optnav.simulation import _kernels
+    from optnav.simulation.feedback import ClosedLoopConfig
+
+    cfg = optnav.scenario(k, noise_period=period).replace(K=2, closed_loop=ClosedLoopConfig())
+    monkeypatch.setattr(_kernels, "PYTHON_LOOP", True)
+    ref = optnav.simulate(cfg, seed)
+    monkeypatch.setattr(_kernels, "PYTHON_LOOP", False)
+    fast = optnav.simulate(cfg, seed)
+    for col in ("d", "x_usv", "y_usv", "theta_usv", "v_usv", "v_cmd", "x_auv", "d_nl1"):
+        np.testing.assert_allclose(fast.columns[col], ref.columns[col], rtol=0, atol=1e-9, err_msg=col)
+    np.testing.assert_allclose(fast.traces["d"], ref.traces["d"], rtol=0, atol=1e-9)
+    s_ref, s_fast = ref.summary(), fast.summary()
+    for key in ("messages_expected_nl1_nl2", "messages_expected_nl1", "min_distance", "time_saturated"):
+        assert s_fast[key] == pytest.approx(s_ref[key], rel=1e-9, abs=1e-12), key
+    assert s_fast["replans"] == s_ref["replans"]
+    assert s_fast["replan_solves"] == s_ref["replan_solves"]
+    for w_ref, w_fast in zip(s_ref["windows"], s_fast["windows"], strict=True):
+        assert w_fast["risk_realised"] == pytest.approx(w_ref["risk_realised"], rel=1e-9)
+        assert w_fast["risk_measured"] == pytest.approx(w_ref["risk_measured"], rel=1e-9)
+        assert w_fast["barrier_seconds"] == pytest.approx(w_ref["barrier_seconds"], abs=0.5)
+
+
+def test_open_loop_compiled_steer_is_bitwise_python(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Scenario I's open loop (the pinned regression run) gives the same bits with both loops."""
+    from optnav.simulation import _kernels
+
+    cfg = optnav.scenario(1).replace(K=2, closed_loop=None)
+    monkeypatch.setattr(_kernels, "PYTHON_LOOP", False)
+    fast = optnav.simulate(cfg, 0)
+    monkeypatch.setattr(_kernels, "PYTHON_LOOP", True)
+    ref = optnav.simulate(cfg, 0)
+    for col in COLUMNS:
+        np.testing.assert_array_equal(fast.columns[col], ref.columns[col], err_msg=col)

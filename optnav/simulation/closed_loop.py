@@ -49,6 +49,8 @@ from optnav.navigation.ratebound import SpeedRateBound
 from optnav.navigation.tracking import SpeedTracker, horizon_reference
 from optnav.plan import Plan
 from optnav.problem import DistanceProblem
+from optnav.simulation import _kernels
+from optnav.simulation._kernels import STEER_PAR, steer_steps
 from optnav.simulation.budget import risk_range
 from optnav.simulation.inloop import ClosedLoop
 from optnav.simulation.noise import RunNoise
@@ -205,6 +207,11 @@ def _json_ready(x: Any) -> Any:
     if isinstance(x, np.bool_):
         return bool(x)
     return x
+
+
+def _as_list(x: Any) -> list[float]:
+    """``x`` as a list of Python floats (lists pass unchanged: the scalar loops index them)."""
+    return x if isinstance(x, list) else np.asarray(x, dtype=float).tolist()
 
 
 def _check_planner(planner: Any) -> str:
@@ -443,10 +450,13 @@ class _Run:
         ``d`` and ``d_next`` are the distances (m) at the start and end of each of its steps.
         """
         half = 0.5 * self.dt
-        acc = 0.0
-        for a, b in zip(self._risk_rate(d), self._risk_rate(d_next), strict=True):
-            acc += half * a
-            acc += half * b
+        ra, rb = np.asarray(self._risk_rate(d)), np.asarray(self._risk_rate(d_next))
+        if ra.size != rb.size:
+            raise ValueError(f"close_window: {ra.size} start distances, {rb.size} end distances")
+        # acc += half * C(d_k); acc += half * C(d_next_k), step by step: cumsum keeps that order
+        terms = np.empty(2 * ra.size + 1)
+        terms[0], terms[1::2], terms[2::2] = 0.0, half * ra, half * rb
+        acc = float(np.cumsum(terms)[-1])
         self.spent.append(acc)
         self.windows[-1]["risk_realised"] = acc
 
@@ -476,6 +486,40 @@ class _Run:
     # -- integration ------------------------------------------------------------------------------
     def steer(self, a: int, b: int) -> dict[str, list[float]]:
         """Integrate what does not depend on the plans over steps ``a .. b-1`` (eqs. 1, 3, 8-10).
+
+        The compiled kernel :func:`optnav.simulation._kernels.steer_steps` (the same operations
+        in the same order as :meth:`steer_python`, which ``OPTNAV_PYTHON_LOOP=1`` selects);
+        the same values as :meth:`steer_python`, as 1-D arrays instead of lists.
+        """
+        if _kernels.PYTHON_LOOP:
+            return self.steer_python(a, b)
+        cfg, st, dt = self.cfg, self.state, self.dt
+        heading_rate(0.0, 0.0, 1.0, cfg.boundary_layer)  # the Python law's typed error for a bad phi
+        wa, wu, wm = self.noise.segment(a, b)
+        vals = {
+            "dt": dt, "n": self.n_steps, "th0": self.theta0, "phi": cfg.boundary_layer, "v": self.v,
+            "zs": self.zs, "W_a": cfg.auv.W_max, "W_s": cfg.usv.W_max, "Zlo": -cfg.auv.Z_max,
+            "Zhi": -cfg.auv.Z_min, "wave_a": cfg.wave_amplitude, "wave_w": cfg.wave_frequency,
+            "wave_p": cfg.wave_phase, "vb_cmd": self.v_align if a < self.i_t0 else self.v,
+        }
+        par = np.array([float(vals[k]) for k in STEER_PAR])
+        state = np.array([st.xa, st.ya, st.za, st.tha, st.ths, st.xb, st.yb])
+        none = np.zeros((4, 0))
+        out = np.empty((12, b - a + 1))
+        m = steer_steps(
+            a, b, par, state, none if wa is None else np.asarray(wa, dtype=float), wa is not None,
+            none if wu is None else np.asarray(wu, dtype=float), wu is not None,
+            np.zeros(0) if wm is None else np.asarray(wm, dtype=float), wm is not None, out,
+        )
+        keys = ("tha", "ths", "xa", "ya", "za", "cos", "sin", "dv", "xb", "yb", "vb", "db")
+        res: dict[str, Any] = {
+            key: out[r, : m + 1 if key in ("xa", "ya", "za") else m] for r, key in enumerate(keys)
+        }
+        st.xa, st.ya, st.za, st.tha, st.ths, st.xb, st.yb = (float(x) for x in state)
+        return res
+
+    def steer_python(self, a: int, b: int) -> dict[str, list[float]]:
+        """:meth:`steer` in scalar Python (the reference of the kernel).
 
         The AUV under NL1 (speed ``v``, heading law (10), depth held in the band of eq. 2), the
         USV heading under law (8) and the NL1 baseline USV (the AUV's speed, no distance
@@ -589,7 +633,7 @@ class _Run:
         side = win.side if win is not None else 1.0
         wu = self.noise.segment(a, b)[1]
         wu0, wu1 = (wu[0], wu[1]) if wu is not None else ([], [])
-        xa_l, ya_l, za_l, cs_l, ss_l, dv_l = (ol[k] for k in ("xa", "ya", "za", "cos", "sin", "dv"))
+        xa_l, ya_l, za_l, cs_l, ss_l, dv_l = (_as_list(ol[k]) for k in ("xa", "ya", "za", "cos", "sin", "dv"))
         out: dict[str, list[Any]] = {k: [] for k in ("d", "xs", "ys", "v_usv", "v_cmd", "sat", "d_next")}
         d_l, xs_l, ys_l, vu_l = out["d"], out["xs"], out["ys"], out["v_usv"]
         vc_l, sat_l, dn_l = out["v_cmd"], out["sat"], out["d_next"]

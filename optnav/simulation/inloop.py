@@ -17,6 +17,8 @@ from optnav.navigation.control import heading_rate
 from optnav.navigation.estimation import AuvEstimator
 from optnav.navigation.guidance import los_heading, nl2_speed_heading
 from optnav.navigation.safety import barrier_speed_bounds, filter_speed
+from optnav.simulation import _kernels
+from optnav.simulation._kernels import PAR, new_out, window_steps
 from optnav.simulation.feedback import Replanner, clip, replan_due, risk_rate, safety_margin, sample_knots
 
 __all__ = ["ClosedLoop"]
@@ -99,8 +101,95 @@ class ClosedLoop:
         win.e[j:] = rates
 
     # -- the window ---------------------------------------------------------------------------
-    def drive(self, a: int, b: int, ol: dict[str, list[float]], win: Any) -> dict[str, list[Any]]:
-        """The closed loop over steps ``a .. b-1`` of window ``win`` (same outputs as ``_Run.drive``)."""
+    def drive(self, a: int, b: int, ol: dict[str, list[float]], win: Any) -> dict[str, Any]:
+        """The closed loop over steps ``a .. b-1`` of window ``win`` (same outputs as ``_Run.drive``).
+
+        Without estimation the steps between re-plan instants run in the compiled kernel
+        :func:`optnav.simulation._kernels.window_steps` (:meth:`drive_compiled`); with it, or
+        with ``OPTNAV_PYTHON_LOOP=1`` in the environment, in the scalar Python loop
+        :meth:`drive_python`. Both give the same outputs up to floating-point rounding.
+        """
+        if self.est is None and not _kernels.PYTHON_LOOP:
+            return self.drive_compiled(a, b, ol, win)
+        return self.drive_python(a, b, ol, win)
+
+    def _par(self, win: Any) -> np.ndarray:
+        """The constants of :func:`window_steps` (order :data:`PAR`) for this run."""
+        run, cl, cfg = self.run, self.cl, self.run.cfg
+        vals = {
+            "dt": run.dt, "n": run.n_steps, "v": run.v, "th0": run.theta0, "c0": run.c0, "s0": run.s0,
+            "h": cfg.h, "V_lo": run.V_lo, "V_hi": run.V_hi, "W_s": cfg.usv.W_max, "phi": cfg.boundary_layer,
+            "kfb": cl.feedback_gain, "gamma": cl.barrier_gain, "beta": self.beta,
+            "los": 0.0 if cl.lookahead is None else 1.0,
+            "L": 1.0 if cl.lookahead is None else cl.lookahead, "cross_ref": cl.cross_ref,
+            "max_angle": cl.max_angle, "safety": 1.0 if cl.safety else 0.0, "d_safe": self.d_safe,
+            "retreating": 0.0, "zs": run.zs,
+        }
+        return np.array([float(vals[k]) for k in PAR])
+
+    def drive_compiled(self, a: int, b: int, ol: dict[str, list[float]], win: Any) -> dict[str, Any]:
+        """:meth:`drive_python` with the steps between re-plan instants in the compiled kernel."""
+        run, cl, cfg = self.run, self.cl, self.run.cfg
+        st, dt, m = run.state, run.dt, b - a
+        if cfg.boundary_layer < 0 or not math.isfinite(cfg.boundary_layer):
+            heading_rate(0.0, 0.0, 1.0, cfg.boundary_layer)  # the typed error of the Python law
+        wu = run.noise.segment(a, b)[1]
+        arr = {k: np.asarray(ol[k], dtype=float) for k in ("xa", "ya", "za", "tha", "dv")}
+        none = np.zeros(0)
+        wu0, wu1, wu2 = (np.asarray(wu[c], dtype=float) for c in range(3)) if wu is not None else (none,) * 3
+        ths2 = st.ths2 if st.ths2 == st.ths2 else float(ol["ths"][0])
+        state = np.array([st.xs, st.ys, ths2, st.w_r, st.vs_act])
+        eps_w = run.windows[-1].get("eps_used", math.nan)
+        eps_w = math.inf if eps_w != eps_w else eps_w
+        rp = self.replanner
+        w0 = run.windows[-1]
+        rp.retreating = w0.get("eps_planned", math.inf) <= w0.get("r_min", -math.inf) * (1 + 1e-9)
+        par = self._par(win)
+        out = new_out(m)
+        j0 = a - win.start
+        rs = self.replan_steps  # local steps k with replan_due(j0 + k, rs), then m
+        due = ([] if rs <= 0 else list(range(max(1, -(-j0 // rs)) * rs - j0, m, rs))) + [m]
+        spent, sat_steps, bar_steps, replans, k, k_end = 0.0, 0, 0, 0, 0, m
+        zs, last = run.zs, run.n_steps - a  # local index of the final step (recorded, not integrated)
+        while k < min(m, last + 1):
+            if k > 0 or due[0] == 0:  # a re-plan instant: measure, maybe re-plan
+                rx, ry, rz = state[0] - arr["xa"][k], state[1] - arr["ya"][k], zs - arr["za"][k]
+                d_m = math.sqrt(rx * rx + ry * ry + rz * rz)
+                off = abs(d_m - win.D[j0 + k])
+                if cl.replan_tolerance == 0.0 or rp.retreating or off > cl.replan_tolerance:
+                    self._replan(win, j0 + k, d_m, eps_w - spent)
+                    replans += 1
+            k1 = next(x for x in due if x > k)
+            par[PAR.index("retreating")] = 1.0 if rp.retreating else 0.0
+            k_end, s1, b1 = window_steps(
+                k, k1, a, j0, par, state, arr["xa"], arr["ya"], arr["za"], arr["tha"], arr["dv"],
+                wu0, wu1, wu2, wu is not None, win.D, win.e, out,
+            )
+            sat_steps += s1
+            bar_steps += b1
+            stepped = out[8, k : min(k1, last)]
+            if stepped.size:  # spent += dt C(d_m) step by step (cumsum keeps the loop's order)
+                spent = float(np.cumsum(np.concatenate(([spent], dt * self._risk_rates(stepped))))[-1])
+            k = k_end
+        keys = ("d", "xs", "ys", "v_usv", "v_cmd", "sat", "ths", "d_next")
+        res: dict[str, Any] = {key: out[r, :k_end] for r, key in enumerate(keys)}
+        res["sat"] = res["sat"] != 0.0
+        res["d_next"] = out[7, : min(k_end, last)]
+        st.xs, st.ys, st.ths2, st.w_r, st.vs_act = (float(x) for x in state)
+        run.sat_steps += sat_steps
+        self.barrier_steps += bar_steps
+        run.windows[-1].update(replans=replans, barrier_seconds=bar_steps * dt, risk_measured=spent)
+        return res
+
+    def _risk_rates(self, d: np.ndarray) -> np.ndarray:
+        """:func:`risk_rate` of every distance in ``d`` (m), 1/s."""
+        cfg = self.run.cfg
+        with np.errstate(divide="ignore", invalid="ignore"):
+            r = np.where(d > 0, np.asarray(cfg.risk(np.where(d > 0, d, 1.0)), dtype=float), math.inf)
+        return np.where(d >= cfg.D2, 0.0, r)
+
+    def drive_python(self, a: int, b: int, ol: dict[str, list[float]], win: Any) -> dict[str, list[Any]]:
+        """The closed loop over steps ``a .. b-1`` in scalar Python (the reference of the kernel)."""
         run, cl = self.run, self.cl
         cfg, st, dt, n, v, zs = run.cfg, run.state, run.dt, run.n_steps, run.v, run.zs
         c0, s0, th0, h = run.c0, run.s0, run.theta0, cfg.h
@@ -108,11 +197,13 @@ class ClosedLoop:
         kfb, gamma, beta, L = cl.feedback_gain, cl.barrier_gain, self.beta, cl.lookahead
         D_l, e_l, est = win.D_list, win.e_list, self.est
         wu = run.noise.segment(a, b)[1]
-        xa_l, ya_l, za_l, tha_l, dv_l = (ol[k] for k in ("xa", "ya", "za", "tha", "dv"))
+        xa_l, ya_l, za_l, tha_l, dv_l = (
+            np.asarray(ol[k], dtype=float).tolist() for k in ("xa", "ya", "za", "tha", "dv")
+        )
         keys = ("d", "xs", "ys", "v_usv", "v_cmd", "sat", "d_next", "ths")
         out: dict[str, list[Any]] = {k: [] for k in keys}
         xs, ys, w_r = st.xs, st.ys, st.w_r
-        ths2 = st.ths2 if st.ths2 == st.ths2 else ol["ths"][0]
+        ths2 = st.ths2 if st.ths2 == st.ths2 else float(ol["ths"][0])
         eps_w = run.windows[-1].get("eps_used", math.nan)
         eps_w = math.inf if eps_w != eps_w else eps_w
         spent, sat_steps, bar_steps, replans = 0.0, 0, 0, 0
