@@ -37,8 +37,8 @@ __all__ = ["DEFAULT_MAX_CANDIDATES", "solve_brute"]
 DEFAULT_MAX_CANDIDATES = 10**8
 #: Floats held per chunk and array; bounds memory (a few arrays of this size, well under 1 GiB)
 #: and the time between two deadline checks (one chunk evaluates ``P`` at this many samples:
-#: about 0.1 s for the costliest models at N = 1e5).
-_CHUNK_FLOATS = 2**21
+#: about 0.16 s for the costliest fuzz model, an acoustic preset at 0.6 us a value under load).
+_CHUNK_FLOATS = 2**18
 
 
 def _best_in_chunk(problem: DistanceProblem, rates: NDArray[np.float64], value: NDArray[np.float64],
@@ -82,7 +82,7 @@ def solve_brute(
         Refusal threshold on ``(2 n_e + 1) ** N_e`` (default :data:`DEFAULT_MAX_CANDIDATES`).
     time_limit : float, optional
         Seconds (``time.perf_counter()``), counted from the call. Checked before every chunk
-        of candidates (a chunk holds at most 2**21 sample values, well under a second). At
+        of candidates (a chunk holds at most 2**18 sample values, well under a second). At
         the deadline the best feasible profile of the chunks searched is returned with status
         ``BRACKETED`` and ``upper_bound = inf`` (a partial enumeration bounds nothing); with
         none yet, :class:`~optnav.errors.TimeLimitError`. The final verification of the plan

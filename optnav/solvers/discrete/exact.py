@@ -58,6 +58,7 @@ from numpy.typing import NDArray
 from optnav._types import FloatArray, IntArray
 from optnav._validate import integer, time_limit_seconds
 from optnav.errors import InfeasibleError, TimeLimitError
+from optnav.evaluate import evaluate_rates
 from optnav.plan import Plan, Status
 from optnav.problem import DistanceProblem
 from optnav.solvers._deadline import Deadline, DeadlineReached
@@ -625,9 +626,9 @@ def _prepare(problem: DistanceProblem, n_e: int, N_e: int, deadline: Deadline,
              partial: dict[str, Any]) -> _Prepared:
     """Stage tables, least-risk programmes, the restriction to useful levels and the dual.
 
-    ``partial`` receives what is known when the deadline interrupts the set-up: the stage
-    tables (``"st"``) and, once the least-risk programme has run, the least-risk path
-    (``"least"``: rate indices (N_e,) and its value), a feasible plan.
+    ``partial`` receives what is known when the deadline interrupts the set-up: once the
+    least-risk programme has run (on the risk tables, before the value tables), the rates
+    (N_e,) of the least-risk path (``"least"``), a feasible plan.
 
     Raises
     ------
@@ -636,22 +637,26 @@ def _prepare(problem: DistanceProblem, n_e: int, N_e: int, deadline: Deadline,
     DeadlineReached
         When the deadline passes before the first Lagrangian programme is complete.
     """
-    st = build_stages(problem, n_e, N_e, deadline)
-    partial["st"] = st
     eps = problem.eps
-    accept = _Acceptance(problem, st.rates)
+
+    def risk_ready(st0: StageTables) -> None:  # before the value tables: feasibility first
+        accept = _Acceptance(problem, st0.rates)
+        Rsuf, min_choice = st0.min_risk_backward(deadline)
+        min_risk = float(Rsuf[0, st0.start])
+        ksm = _least_risk_path(st0, min_choice)
+        if not (min_risk <= accept.loose and accept(ksm, min_risk)):
+            raise InfeasibleError(eps, min_risk, f"rate profiles with n_e={n_e}, N_e={N_e}")
+        partial.update(least=st0.rates[ksm], accept=accept, Rsuf=Rsuf, min_choice=min_choice,
+                       min_risk=min_risk)
+
+    st = build_stages(problem, n_e, N_e, deadline, risk_ready=risk_ready)
+    accept, Rsuf, min_choice = partial["accept"], partial["Rsuf"], partial["min_choice"]
+    min_risk = partial["min_risk"]
     eps_tol = accept.loose
-    Rsuf, min_choice = st.min_risk_backward(deadline)
-    min_risk = float(Rsuf[0, st.start])
-    ksm = _least_risk_path(st, min_choice)
-    if not (min_risk <= eps_tol and accept(ksm, min_risk)):
-        raise InfeasibleError(eps, min_risk, f"rate profiles with n_e={n_e}, N_e={N_e}")
-    partial["least"] = (ksm, st.path_totals(ksm)[0])
     # levels no feasible profile visits (least risk to get there and to finish > eps) are
     # left out of every Lagrangian programme: the bounds stay valid and get cheaper
     Rpre = st.min_risk_forward(deadline)
     st = st.restrict(Rpre + Rsuf <= eps_tol * (1 + 1e-12))
-    partial["st"] = st
     dual = _dual(st, eps_tol, min_choice, deadline, accept)
     if HAVE_NUMBA:
         pat_max, risk_max = admissible_max_abs(st.patterns, st.admissible, st.risk)
@@ -754,7 +759,7 @@ def solve_exact(
         The class: rates ``j*h/n_e``, ``|j| <= n_e``, constant on ``N_e`` equal intervals.
     time_limit : float, optional
         Seconds (``time.perf_counter()``), counted from the call, set-up included. The
-        deadline is checked between chunks of the value tables (2**20 evaluations of ``P``),
+        deadline is checked between chunks of the value tables (2**18 evaluations of ``P``),
         between chunks of layers of every dynamic programme (the numba kernels run a few
         layers per call, :func:`~optnav.solvers._deadline.stage_chunk`), between steps of the
         Lagrangian dual and between blocks of labels. At the deadline the best plan found is
@@ -858,11 +863,11 @@ def _setup_expired(problem: DistanceProblem, n_e: int, N_e: int, partial: dict[s
     seconds = time.perf_counter() - t0
     if "least" not in partial:
         raise TimeLimitError("exact", deadline.limit, seconds, f"stopped in the {where}")
-    ks, value = partial["least"]
-    st = partial["st"]
+    rates = partial["least"]
     return plan_from_rates(
-        problem, st.rates[ks], method="exact", n_e=n_e, N_e=N_e, seconds=seconds,
-        claimed_value=value, status=Status.BRACKETED, upper_bound=np.inf,
+        problem, rates, method="exact", n_e=n_e, N_e=N_e, seconds=seconds,
+        claimed_value=evaluate_rates(problem, rates).value, status=Status.BRACKETED,
+        upper_bound=np.inf,
         message=(f"time limit reached after {seconds:.3g} s (in the {where}); the least-risk "
                  "path, no bound yet"),
         info={"candidates": (2 * n_e + 1) ** N_e, "stopped": "time limit", "labels": 0,

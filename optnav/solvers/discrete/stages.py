@@ -19,6 +19,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -412,7 +413,8 @@ class StageTables:
 
 
 def build_stages(problem: DistanceProblem, n_e: int, N_e: int,
-                 deadline: Deadline | None = None) -> StageTables:
+                 deadline: Deadline | None = None,
+                 risk_ready: Callable[[StageTables], None] | None = None) -> StageTables:
     """Tabulate value, risk and admissibility of every (interval, level, rate) edge.
 
     Uses the same sample layout as the complete search (:func:`.common.sample_layout`: a sample
@@ -425,8 +427,12 @@ def build_stages(problem: DistanceProblem, n_e: int, N_e: int,
     n_e, N_e : int
         The class.
     deadline : Deadline, optional
-        Checked between chunks of the value tables (at most 2**20 evaluations of ``P``
+        Checked between chunks of the value tables (at most 2**18 evaluations of ``P``
         each); raises ``DeadlineReached``.
+    risk_ready : callable, optional
+        Called with the tables before the (costlier) value tables are computed: everything
+        but ``patterns`` is final (``patterns`` is then zeros of shape (1, M, K)), so the
+        least-risk programmes can run, and find a feasible path, first.
 
     Returns
     -------
@@ -488,9 +494,16 @@ def build_stages(problem: DistanceProblem, n_e: int, N_e: int,
             f"the lattice has {M} levels x {K} rates x {len(offsets)} sample patterns; "
             "use a coarser class or the continuous solver",
         )
+    risk0 = np.where(adm, risk, 0.0)
+    if risk_ready is not None:
+        risk_ready(StageTables(
+            n_e=n_e, N_e=N_e, level_min=int(L[0]), distance=D, start=start, rates=rates,
+            admissible=adm, dest=dest, risk=risk, patterns=np.zeros((1, M, K)),
+            pattern=np.zeros(N_e, dtype=np.int64), risk0=risk0,
+        ))
     patterns = np.zeros((len(offsets), M, K))
     for p, off in enumerate(offsets):
-        for chunk in np.array_split(off, max(1, off.size * M * K // 2**20)):
+        for chunk in np.array_split(off, max(1, off.size * M * K // 2**18)):
             _check(deadline, "stage tables")
             if chunk.size:
                 pts = a[:, :, None] + e[:, :, None] * chunk[None, None, :]
@@ -499,5 +512,5 @@ def build_stages(problem: DistanceProblem, n_e: int, N_e: int,
     return StageTables(
         n_e=n_e, N_e=N_e, level_min=int(L[0]), distance=D, start=start, rates=rates,
         admissible=adm, dest=dest, risk=risk, patterns=patterns, pattern=pattern,
-        risk0=np.where(adm, risk, 0.0),
+        risk0=risk0,
     )
