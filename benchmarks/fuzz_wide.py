@@ -538,7 +538,9 @@ def summarise(
     ratios: dict[str, list[float]] = collections.defaultdict(list)
     for index in sorted(done):
         for rec in done[index]["records"]:
-            counts[f"{rec['stage'].split('@')[0].split(':')[0]}:{rec['outcome']}"] += 1
+            method = rec["stage"].split(":")[0]
+            method = method.split("@")[0] + ("@units" if "@" in method else "")  # a unit copy's calls
+            counts[f"{method}:{rec['outcome']}"] += 1
             if rec.get("ratio") is not None and not rec["outcome"].startswith("deadline_overrun"):
                 ratios[rec["stage"].split("@")[0]].append(float(rec["ratio"]))
             name = category(rec["outcome"])
