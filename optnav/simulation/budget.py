@@ -174,8 +174,17 @@ _KINDS: dict[str, tuple[Callable[..., EpsPolicy], str]] = {
 }
 
 
+def _kinds() -> dict[str, tuple[Callable[..., EpsPolicy], str]]:
+    """:data:`_KINDS` plus ``"joint"`` (:class:`optnav.simulation.mission.JointBudget`, imported
+    here: mission.py imports this module)."""
+    from optnav.simulation.mission import JointBudget
+
+    return {**_KINDS, "joint": (JointBudget, "total")}
+
+
 def policy_from_spec(spec: str | Mapping[str, Any] | EpsPolicy) -> EpsPolicy:
-    """Build a policy from ``"fixed:0.95"``, ``"fraction:0.5"``, ``"mission:9.5"`` or a dict.
+    """Build a policy from ``"fixed:0.95"``, ``"fraction:0.5"``, ``"mission:9.5"``,
+    ``"joint:27.5"`` (the mission planned jointly, :mod:`optnav.simulation.mission`) or a dict.
 
     Raises
     ------
@@ -184,23 +193,24 @@ def policy_from_spec(spec: str | Mapping[str, Any] | EpsPolicy) -> EpsPolicy:
     """
     if isinstance(spec, (FixedEps, FractionEps, MissionBudget)):
         return spec
+    kinds = _kinds()
     if isinstance(spec, Mapping):
         data = dict(spec)
         name = data.pop("policy", None)
-        if name not in _KINDS:
-            raise InvalidParameterError("eps_policy", spec, f"policy must be one of {sorted(_KINDS)}")
-        cls, _ = _KINDS[name]
+        if name not in kinds:
+            raise InvalidParameterError("eps_policy", spec, f"policy must be one of {sorted(kinds)}")
+        cls, _ = kinds[name]
         try:
             return cls(**data)
         except TypeError as exc:
             raise InvalidParameterError("eps_policy", spec, f"has invalid keys ({exc})") from exc
     if isinstance(spec, str):
         name, _, value = spec.partition(":")
-        if name not in _KINDS:
+        if name not in kinds:
             raise InvalidParameterError(
-                "eps_policy", spec, f"must be one of {sorted(_KINDS)} as 'name:value'"
+                "eps_policy", spec, f"must be one of {sorted(kinds)} as 'name:value'"
             )
-        cls, _ = _KINDS[name]
+        cls, _ = kinds[name]
         if not value:
             return cls()
         try:

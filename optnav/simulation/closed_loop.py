@@ -53,6 +53,7 @@ from optnav.simulation import _kernels
 from optnav.simulation._kernels import STEER_PAR, steer_steps
 from optnav.simulation.budget import risk_range
 from optnav.simulation.inloop import ClosedLoop
+from optnav.simulation.mission import JointBudget, MissionState, mission_eps
 from optnav.simulation.noise import RunNoise
 from optnav.simulation.scenarios import ScenarioConfig
 from optnav.solvers import METHODS, solve
@@ -422,10 +423,17 @@ class _Run:
                 reception=cfg.reception, risk=cfg.risk, rate_bound=rb,
             )
             r_min, r_max = risk_range(base)
-            eps = float(cfg.eps_policy.choose(k, cfg.K, r_min, r_max, self.spent))
+            m_note = ""
+            if isinstance(cfg.eps_policy, JointBudget):  # the mission planned jointly (mission.py)
+                state = self.__dict__.setdefault("mission", MissionState())
+                eps, m_note = mission_eps(cfg.eps_policy, base, k, cfg.K, r_min, self.spent, state)
+                info.update(joint_value=state.values_joint[-1] if state.values_joint else math.nan)
+            else:
+                eps = float(cfg.eps_policy.choose(k, cfg.K, r_min, r_max, self.spent))
             reserve = 0.0 if self.loop is None else self.loop.replanner.reserve(cfg.T, d)
             eps_plan = max(eps - reserve, r_min * (1 + 1e-9))
             plan, eps_used, note = self._solve(base.replace(eps=eps_plan))
+            note = "; ".join(x for x in (m_note, note) if x)
             # closed loop: the window commits to at least the retreat's risk plus the noise reserve
             eps_used = max(eps, eps_used, eps_plan + reserve)
             info.update(eps_planned=eps_plan, reserve=reserve)
