@@ -277,6 +277,7 @@ def run_case(case: dict[str, Any], methods: list[str], send: Send) -> list[dict[
             plans[method] = result
         if units is not None:
             out.extend(_unit_records(case, method, rec, units, family, send))
+        send(("partial", out))  # kept by the parent if a later stage hangs
     from benchmarks.fuzz import _cross_check
 
     out.extend(_cross_check(plans))
@@ -378,6 +379,8 @@ def _handle(w: Worker, msg: tuple[Any, ...]) -> list[dict[str, Any]] | None:
     elif msg[0] == "start":
         w.stage, w.started = msg[1], time.perf_counter()
         w.deadline = w.started + float(msg[2])
+    elif msg[0] == "partial":
+        w.records = list(msg[1])
     elif msg[0] == "done":
         w.ready = True
         return list(msg[1])
@@ -437,7 +440,7 @@ def _replace(pool: list[Worker], w: Worker, methods: list[str], case_fn: CaseFn,
     seconds = time.perf_counter() - w.started
     w.kill()
     if w.case is not None:
-        on_result(w.case, [{"stage": w.stage.split(":")[0] if outcome == "crash" else w.stage,
+        on_result(w.case, [*w.records, {"stage": w.stage.split(":")[0] if outcome == "crash" else w.stage,
                             "outcome": outcome, "seconds": seconds,
                             "detail": f"{outcome} in stage {w.stage!r} after {seconds:.1f} s"}])
     elif outcome == "timeout":

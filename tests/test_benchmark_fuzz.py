@@ -299,10 +299,13 @@ def test_unit_comparison(base, copy, family, outcome):
 
 
 def _fake_solver(case, methods, send):
-    """A stand-in for run_case: case 1 hangs (a sleep past its kill time), case 3 kills its process."""
+    """A stand-in for run_case: case 1 hangs (a sleep past its kill time) after one finished
+    stage, case 3 kills its process."""
     import os
     import time
 
+    if case["index"] == 1:
+        send(("partial", [{"stage": "first", "outcome": "plan"}]))
     send(("start", "fake", 0.3))
     if case["index"] == 1:
         time.sleep(600)
@@ -319,7 +322,7 @@ def test_a_hanging_solver_is_killed_and_the_campaign_goes_on(tmp_path):
 
     cases = ({"index": i} for i in range(5))
     fuzz_wide.execute(cases, ["exact"], case_fn=_fake_solver, warm=False, on_result=on_result)
-    assert results == {0: ["plan"], 1: ["timeout"], 2: ["plan"], 3: ["crash"], 4: ["plan"]}
+    assert results == {0: ["plan"], 1: ["plan", "timeout"], 2: ["plan"], 3: ["crash"], 4: ["plan"]}
 
 
 def test_wide_campaign_journal_and_resume(tmp_path):
