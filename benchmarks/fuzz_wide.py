@@ -225,8 +225,11 @@ def _bracket(rec: dict[str, Any]) -> tuple[float, float] | None:
     return rec["value"], rec["upper_bound"]
 
 
-def compare_units(base: dict[str, Any], copy: dict[str, Any], family: str) -> dict[str, Any]:
-    """``unit_ok`` or ``unit_disagreement`` (or ``unit_skipped``) of a copy against its base."""
+def compare_units(base: dict[str, Any], copy: dict[str, Any], family: str, s: float = 1.0) -> dict[str, Any]:
+    """``unit_ok`` or ``unit_disagreement`` (or ``unit_skipped``) of a copy against its base.
+
+    ``s`` is the copy's time factor: an InfeasibleError's ``min_risk`` scales with it.
+    """
     stage = copy["stage"]
     out = {"stage": stage, "outcome": "unit_ok"}
     kind_a, kind_b = base["outcome"].split(":")[0], copy["outcome"].split(":")[0]
@@ -238,6 +241,11 @@ def compare_units(base: dict[str, Any], copy: dict[str, Any], family: str) -> di
         if late and "typed_error:TimeLimitError" in (base["outcome"], copy["outcome"]):
             return {**out, "outcome": "unit_skipped", "detail": f"deadline: {what}"}
         return {**out, "outcome": "unit_disagreement", "detail": what}
+    ra, rb = base.get("min_risk"), copy.get("min_risk")
+    if ra is not None and rb is not None and math.isfinite(ra) and math.isfinite(rb):
+        if abs(rb - s * ra) > UNIT_RTOL[family] * max(abs(rb), abs(s * ra)):
+            return {**out, "outcome": "unit_disagreement",
+                    "detail": f"min_risk {ra!r} vs {rb!r} in the copy (time factor {s:g})"}
     a, b = _bracket(base), _bracket(copy)
     if a is None or b is None:
         return out
@@ -295,10 +303,10 @@ def _unit_records(case: dict[str, Any], method: str, base: dict[str, Any], units
     except Exception as exc:
         rec = {"stage": stage, "outcome": f"typed_error:{type(exc).__name__}" if isinstance(exc, OptnavError)
                else f"untyped_error:{type(exc).__name__}", "detail": _brief(exc)}
-        return [rec, compare_units(base, rec, family)]
+        return [rec, compare_units(base, rec, family, units[2])]
     rec, _ = run_method(problem, method, copy, send, stage)
     late = overrun(rec)
-    return [rec, *([late] if late else []), compare_units(base, rec, family)]
+    return [rec, *([late] if late else []), compare_units(base, rec, family, units[2])]
 
 
 # -- workers ---------------------------------------------------------------------------------------

@@ -51,7 +51,7 @@ def _probe(case: dict[str, Any], methods: list[str], send: Any) -> list[dict[str
         m, s = next((u[1], u[2]) for u in UNIT_CHANGES if u[0] == label)
         copy = unit_copy(case, label, m, s)
         crec, _ = run_method(build_problem(copy), method, copy, send, f"{method}@{label}")
-        out += [crec, compare_units(rec, crec, optnav.METHODS[method].family)]
+        out += [crec, compare_units(rec, crec, optnav.METHODS[method].family, s)]
     from benchmarks.fuzz_wide import overrun
 
     out += [r for r in (overrun(x) for x in list(out)) if r]

@@ -292,10 +292,15 @@ def test_wide_classification():
         (_rec(outcome="typed_error:ScaleError"), _rec(outcome="typed_error:ScaleError"), "continuous",
          "unit_ok"),
         (_rec(), _rec(outcome="timeout"), "discrete", "unit_skipped"),
+        (_rec(outcome="typed_error:InfeasibleError", min_risk=2.0),
+         _rec(outcome="typed_error:InfeasibleError", min_risk=7200 * (1 + 1e-12)), "discrete", "unit_ok"),
+        (_rec(outcome="typed_error:InfeasibleError", min_risk=2.0),
+         _rec(outcome="typed_error:InfeasibleError", min_risk=2.0), "discrete", "unit_disagreement"),
     ],
 )
 def test_unit_comparison(base, copy, family, outcome):
-    assert fuzz_wide.compare_units(base, {**copy, "stage": "exact@len*1e3"}, family)["outcome"] == outcome
+    got = fuzz_wide.compare_units(base, {**copy, "stage": "exact@time*3600"}, family, 3600.0)
+    assert got["outcome"] == outcome
 
 
 def _fake_solver(case, methods, send):
