@@ -526,6 +526,10 @@ def campaign(family: str, cases: int, *, seed: int = 0, out: Path = DEFAULT_OUT,
     done = read_journal(path) if resume else {}
     if not resume and path.exists():
         path.unlink()
+    if warm:  # in the parent too: workers fork with the package imported and compiled
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            _warm_up(methods)
     todo = (wide_case(seed, i) for i in range(cases) if i not in done)
     count, t0 = [len(done)], time.perf_counter()
     with open(path, "a", encoding="utf-8") as fh:
@@ -612,13 +616,19 @@ def _plot_wide(result: dict[str, Any], path: Path) -> None:
 
 
 def _commit() -> str:
+    """HEAD's short hash, and the package files changed in the working tree (a shared tree)."""
     import subprocess
 
-    try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+    def git(*args: str) -> str:
+        return subprocess.run(["git", *args], capture_output=True, text=True,
                               cwd=Path(__file__).resolve().parent, check=False).stdout.strip()
+
+    try:
+        head = git("rev-parse", "--short", "HEAD")
+        dirty = [line[3:] for line in git("status", "--porcelain", "--", "optnav").splitlines()]
     except OSError:
         return ""
+    return head + (f" + uncommitted {', '.join(dirty)}" if dirty else "")
 
 
 def reproducers(result: dict[str, Any]) -> list[dict[str, Any]]:
@@ -669,9 +679,10 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.cases < 1:
         parser.error("--cases must be >= 1")
+    started = _commit()  # the code the workers fork from (warmed up in the parent first)
     result = campaign(args.family, args.cases, seed=args.seed, out=args.out, workers=args.workers,
                       resume=args.resume, progress=args.progress)
-    write_summary(result, args.out, _commit())
+    write_summary(result, args.out, started)
     print(f"wide fuzz, {args.family}: {result['cases']} cases (seed {args.seed})")
     for name, count in result["categories"].items():
         print(f"{count:8d}  {name}")
