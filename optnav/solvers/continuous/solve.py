@@ -22,6 +22,7 @@ from optnav.evaluate import evaluate_path
 from optnav.plan import Plan, Status
 from optnav.problem import DistanceProblem
 from optnav.solvers import registry
+from optnav.solvers._deadline import Deadline, DeadlineReached
 from optnav.solvers.continuous.backends.result import LocalResult
 from optnav.solvers.continuous.backends.warm import (
     estimate_multiplier,
@@ -158,21 +159,34 @@ def _warm_route(p: DistanceProblem, x: FloatArray, lam: float, inner_tol: float,
     return y, res.lam, res.nit
 
 
-def _discrete_start(problem: DistanceProblem) -> tuple[FloatArray | None, str]:
-    """Samples (N+1,) of the discrete (5, 5) optimum and a note (``None`` if it fails)."""
+def _discrete_start(problem: DistanceProblem, deadline: Deadline | None = None
+                    ) -> tuple[FloatArray | None, str]:
+    """Samples (N+1,) of the discrete (5, 5) optimum and a note (``None`` if it fails).
+
+    Under a ``deadline`` the exact solver gets the time that remains as its own
+    ``time_limit`` (a bracketed plan is still an admissible start; none when no time is
+    left or it has no plan by then).
+    """
+    options: dict[str, Any] = {}
+    if deadline is not None and not deadline.unlimited:
+        left = deadline.remaining()
+        if not left > 0:
+            return None, "no discrete start (time limit)"
+        options["time_limit"] = left
     try:
-        plan = registry.solve(problem, method="exact", n_e=5, N_e=5)
+        plan = registry.solve(problem, method="exact", n_e=5, N_e=5, **options)
     except OptnavError as exc:
         return None, f"no discrete start ({type(exc).__name__})"
     return np.asarray(plan.distance, dtype=float), f"discrete exact (5,5) start {plan.value:.10g}"
 
 
-def _fallback_start(problem: DistanceProblem, x_start: FloatArray | None) -> tuple[FloatArray, str]:
+def _fallback_start(problem: DistanceProblem, x_start: FloatArray | None,
+                    deadline: Deadline | None = None) -> tuple[FloatArray, str]:
     """An admissible point of the reduced problem when no local backend succeeded."""
     candidates: list[tuple[FloatArray, str]] = []
     if x_start is not None:
         candidates.append((np.asarray(x_start, dtype=float), "the given start"))
-    xd, note = _discrete_start(problem)
+    xd, note = _discrete_start(problem, deadline)
     if xd is not None:
         candidates.append((xd, note))
     candidates.append((retreat_profile(problem), "the least-risk retreat profile"))
@@ -217,7 +231,18 @@ def solve_continuous(
     max_iterations : int, default 200
         Convex-concave iterations, or multiplier values for Newton.
     time_limit : float, optional
-        Seconds; the best plan so far is returned (status ``BRACKETED``) when it runs out.
+        Seconds (``time.perf_counter()``), counted from the call. Checked cooperatively: in
+        the band DP start (between chunks of stages of its numba kernel), before every local
+        backend and inside their iterations (Clarabel and SCS also get the time left as
+        their own limit), by the discrete (5, 5) start (the time left is its
+        ``time_limit``) and by the certificate (no bound is started past it; the band bound
+        stops between chunks of stages). Past it the best admissible profile so far (at
+        worst the least-risk retreat, always admissible) is certified with the bounds
+        already computed plus the cheap split-tangent bound, and returned ``BRACKETED``
+        (``upper_bound = inf`` if no bound applies; ``OPTIMAL`` only if the bound still
+        proves ``tol``). Not covered: numba's compilation on the first call in a process,
+        a single lattice or grid programme (N <= 2000) already running, and the final
+        verification (a few O(N) evaluations).
     start : Plan or (N+1,) array_like, optional
         An admissible profile to start from; by default the best discrete plan (5, 5) for
         the convex-concave loop.
@@ -313,6 +338,9 @@ def _local_solve(
     order = [name, *[b for b in _FALLBACK[name] if b != name]] if fallbacks else [name]
     errors: list[str] = []
     for b in order:
+        if time.perf_counter() > deadline:  # no backend is started past the deadline
+            errors.append(f"{b}: not started (time limit)")
+            break
         try:
             res = BACKENDS[b](p, x_start, inner_tol, max_iterations, deadline)
         except (SolverError, InvalidParameterError) as exc:
@@ -328,11 +356,19 @@ def _local_solve(
     # discrete optimum's samples, whose tents are no riskier than its straight pieces; else
     # the least-risk retreat) and still certify it. Never called optimal unless the bound
     # proves it.
-    x, note = _fallback_start(p, x_start)
+    x, note = _fallback_start(p, x_start, _as_deadline(deadline))
     info["fallback_start"] = note
     info["backends"].append({"backend": "fallback", "status": note})
     info["fallbacks"] = errors
     return x, None, 0, errors
+
+
+def _as_deadline(deadline: float) -> Deadline:
+    """The float ``time.perf_counter()`` deadline as a :class:`Deadline`."""
+    out = Deadline(math.inf)
+    out.limit = deadline - out.start if math.isfinite(deadline) else math.inf
+    out.at = deadline
+    return out
 
 
 def _value(p: DistanceProblem, x: FloatArray) -> float:
@@ -347,7 +383,7 @@ def _dp_route(p: DistanceProblem, inner_tol: float, max_iterations: int, deadlin
     Returns the (repaired) samples (N+1,), the multiplier (``None`` when Newton failed,
     then the samples are the DP start itself) and the Newton steps.
     """
-    x_dp, lam_dp = dp_start(p)
+    x_dp, lam_dp = dp_start(p, deadline=_as_deadline(deadline))
     x_dp = repair(p, x_dp)
     info["start"] = f"band DP start (grid r/2, lam {lam_dp:.6g})"
     info["dp_multiplier"] = lam_dp
@@ -359,6 +395,44 @@ def _dp_route(p: DistanceProblem, inner_tol: float, max_iterations: int, deadlin
     if _value(p, x) < _value(p, x_dp):
         return x_dp, lam_dp, its
     return x, lam, its
+
+
+def _primal(
+    p: DistanceProblem, name: str, backend: str, x_given: FloatArray | None, lam_given: float,
+    inner_tol: float, max_iterations: int, deadline: float, info: dict[str, Any],
+) -> tuple[FloatArray, float | None, int, list[str]]:
+    """The primal phase: warm start, band DP route, or local solve with fallbacks.
+
+    Returns the samples (N+1,), the multiplier (``None`` if unknown), the iterations and
+    the backends' errors.
+
+    Raises
+    ------
+    DeadlineReached
+        When the deadline passes before the band DP has any within-budget profile.
+    """
+    dp: tuple[FloatArray, float | None, int] | None = None
+    lam: float | None = None
+    errors: list[str] = []
+    x_start: FloatArray | None = None
+    if x_given is not None and backend == "auto":
+        warm = _warm_route(p, x_given, lam_given, inner_tol, deadline, info)
+        if warm is not None:
+            return warm[0], warm[1], warm[2], errors
+    elif x_given is not None:
+        x_start = _admissible_start(p, x_given, info)
+    if x_start is None and backend == "auto" and HAVE_BAND and p.N <= 20_000:
+        dp = _dp_route(p, inner_tol, max_iterations, deadline, info)
+        if dp[1] is not None:  # Newton polished the DP start: done
+            return dp[0], dp[1], dp[2], errors
+    if x_start is None and name != "newton" and p.N <= 20_000:
+        x_start, info["start"] = _discrete_start(p, _as_deadline(deadline))
+    x, lam, iterations, errors = _local_solve(p, name, x_start, inner_tol, max_iterations,
+                                              deadline, info)
+    if dp is not None and _value(p, dp[0]) > _value(p, repair(p, np.asarray(x, float))):
+        x, lam, iterations = dp[0], info.get("dp_multiplier"), dp[2]
+        info["primal"] = "band DP start (better than the local backends)"
+    return x, lam, iterations, errors
 
 
 def _solve_continuous(
@@ -381,29 +455,13 @@ def _solve_continuous(
     x_given, lam_given = _as_samples(p, start)
     name = _auto_backend(p) if backend == "auto" else backend
     inner_tol = min(1e-6, max(1e-12, 1e-2 * tol))
-    dp: tuple[FloatArray, float | None, int] | None = None
-    warm = None
-    lam: float | None = None
-    errors: list[str] = []
-    x_start: FloatArray | None = None
-    if x_given is not None and backend == "auto":
-        warm = _warm_route(p, x_given, lam_given, inner_tol, deadline, info)
-        if warm is not None:
-            x, lam, iterations = warm
-    elif x_given is not None:
-        x_start = _admissible_start(p, x_given, info)
-    if warm is None and x_start is None and backend == "auto" and HAVE_BAND and p.N <= 20_000:
-        dp = _dp_route(p, inner_tol, max_iterations, deadline, info)
-        if dp[1] is not None:  # Newton polished the DP start: done
-            x, lam, iterations = dp
-    if warm is None and (dp is None or dp[1] is None):
-        if x_start is None and name != "newton" and p.N <= 20_000:
-            x_start, info["start"] = _discrete_start(p)
-        x, lam, iterations, errors = _local_solve(p, name, x_start, inner_tol, max_iterations,
-                                                  deadline, info)
-        if dp is not None and _value(p, dp[0]) > _value(p, repair(p, np.asarray(x, float))):
-            x, lam, iterations = dp[0], info.get("dp_multiplier"), dp[2]
-            info["primal"] = "band DP start (better than the local backends)"
+    try:
+        x, lam, iterations, errors = _primal(p, name, backend, x_given, lam_given, inner_tol,
+                                             max_iterations, deadline, info)
+    except DeadlineReached as exc:  # no admissible profile but the least-risk one yet
+        x, lam, iterations, errors = retreat_profile(p), None, 0, []
+        info["start"] = f"the least-risk retreat profile (time limit in the {exc.where})"
+        info["backends"].append({"backend": "retreat", "status": "time limit"})
     x = repair(p, np.asarray(x, dtype=float))
     lam_v = float(lam) if lam is not None and math.isfinite(lam) and lam >= 0 else math.nan
     cert = certify(p, x, lam_v, tol=tol, deadline=deadline)
@@ -412,8 +470,12 @@ def _solve_continuous(
     info["bounds"] = [{"method": b.method, "value": b.value, "lam": b.lam, "detail": b.detail}
                       for b in cert.bounds]
     upper = cert.upper_bound
+    expired = time.perf_counter() > deadline
+    if expired:
+        info["stopped"] = "time limit"
     if math.isnan(upper):
-        status = Status.LOCAL
+        # past the deadline a plan without any bound is still a bracket: [value, inf]
+        status, upper = (Status.BRACKETED, math.inf) if expired else (Status.LOCAL, upper)
     elif (upper - cert.value) / max(abs(cert.value), 1e-300) <= tol:
         status = Status.OPTIMAL
     else:
@@ -422,6 +484,8 @@ def _solve_continuous(
     msg = "; ".join(str(e["status"]) for e in info["backends"])
     if errors:
         msg += " | fallback after: " + "; ".join(errors)
+    if expired:
+        msg += f" | time limit {limit:.4g} s reached"
     return _plan(p, cert.x, t0, status, upper, iterations, msg, info, tol)
 
 

@@ -230,13 +230,19 @@ def ccp_clarabel(
         its += 1
         data = _linearise(p, s, form, ascent.x)
         q = np.concatenate([-p.reception.derivative(ascent.x), np.zeros(n)])
+        if math.isfinite(deadline):  # Clarabel's own limit: one subproblem cannot overrun
+            settings.time_limit = max(1e-3, deadline - time.perf_counter())
         if solver is None:
             solver = clarabel.DefaultSolver(P, q, form.A, form.b, form.cones, settings)
         else:
+            if math.isfinite(deadline):
+                solver.update(settings=settings)
             solver.update(q=q, A=data, b=form.b)
         sol = solver.solve()
         status = str(sol.status)
         statuses.append(status)
+        if status == "MaxTime":
+            break  # the deadline: the ascent keeps its best admissible iterate (not converged)
         if status not in ("Solved", "AlmostSolved"):
             raise SolverError("clarabel", status, "convex-concave subproblem not solved")
         v = np.asarray(sol.x, dtype=float)

@@ -33,13 +33,24 @@ from optnav.solvers.continuous.reduction import apex, rate_limit
 __all__ = ["ccp"]
 
 
-def _solve(prob: object, solver: str) -> str:
-    """Solve one cvxpy subproblem; its status, or a :class:`SolverError` when not solved."""
+#: The conic solvers' own time-limit options (seconds), as cvxpy passes them on.
+_TIME_OPTION = {"CLARABEL": "time_limit", "SCS": "time_limit_secs"}
+
+
+def _solve(prob: object, solver: str, deadline: float = math.inf) -> str:
+    """Solve one cvxpy subproblem; its status, or a :class:`SolverError` when not solved.
+
+    A finite ``deadline`` (``time.perf_counter()`` value) becomes the conic solver's own
+    time limit, so that one subproblem cannot overrun it.
+    """
     import cvxpy as cp
 
     assert isinstance(prob, cp.Problem)
+    options: dict[str, float] = {}
+    if math.isfinite(deadline) and solver in _TIME_OPTION:
+        options[_TIME_OPTION[solver]] = max(1e-3, deadline - time.perf_counter())
     try:
-        prob.solve(solver=solver, ignore_dpp=True)
+        prob.solve(solver=solver, ignore_dpp=True, **options)
     except cp.error.SolverError as exc:
         raise SolverError(solver.lower(), "solver-error", str(exc)) from exc
     status = str(prob.status)
@@ -115,7 +126,12 @@ def ccp(
         risk_major = (lin_const + 2.0 * (Cm @ m_expr) + w @ negG) / h
         grad = p.reception.derivative(ascent.x)
         prob = cp.Problem(cp.Maximize(grad @ x), [*base, risk_major <= p.eps])
-        status = _solve(prob, solver)
+        try:
+            status = _solve(prob, solver, deadline)
+        except SolverError:
+            if time.perf_counter() > deadline:
+                break  # the solver's time limit: keep the best admissible iterate
+            raise
         statuses.append(status)
         x_new = np.asarray(x.value, dtype=float)
         dual = prob.constraints[-1].dual_value

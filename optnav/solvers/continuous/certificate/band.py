@@ -35,6 +35,7 @@ from numpy.typing import NDArray
 
 from optnav._types import FloatArray, IntArray
 from optnav.problem import DistanceProblem
+from optnav.solvers._deadline import Deadline, stage_chunk
 from optnav.solvers._jit import HAVE_NUMBA, jit
 from optnav.solvers.continuous.reduction import antiderivative, rate_limit
 
@@ -74,16 +75,17 @@ class Grid:
 
 
 @jit
-def _grid_dp(Pg: FloatArray, Gh: FloatArray, j0: int, K: int, N: int, lam: float,
-             h: float, back: NDArray[np.int8]) -> FloatArray:  # pragma: no cover - numba kernel
-    """Forward DP of ``L_lam`` over grid profiles; ``back[k, j]`` the best offset into ``j``."""
+def _grid_dp(Pg: FloatArray, Gh: FloatArray, j0: int, K: int, k_lo: int, k_hi: int,
+             lam: float, h: float, back: NDArray[np.int8], V: FloatArray,
+             W: FloatArray) -> None:  # pragma: no cover - numba kernel
+    """Forward DP of ``L_lam`` over grid profiles for the stages ``k_lo .. k_hi - 1`` (a
+    chunk; ``V`` (M,) holds the scores of stage ``k_lo - 1`` on entry, ``-inf`` but
+    ``Pg[j0]`` at ``j0`` before stage 1, and of stage ``k_hi - 1`` on return; ``W`` (M,) is
+    work space, ``-inf`` initially); ``back[k, j]`` the best offset into ``j``."""
     M = Pg.size
     ninf = -np.inf
-    V = np.full(M, ninf)
-    W = np.full(M, ninf)
-    V[j0] = Pg[j0]
     scale = lam / h
-    for k in range(1, N + 1):
+    for k in range(k_lo, k_hi):
         lo = max(0, j0 - k * K)
         hi = min(M - 1, j0 + k * K)
         plo = max(0, j0 - (k - 1) * K)
@@ -104,10 +106,16 @@ def _grid_dp(Pg: FloatArray, Gh: FloatArray, j0: int, K: int, N: int, lam: float
             back[k, j] = barg
         for j in range(lo, hi + 1):
             V[j] = W[j]
-    return V
 
 
-def grid_path(p: DistanceProblem, lam: float, K: int) -> tuple[FloatArray, float]:
+def _check(deadline: Deadline | None, where: str) -> None:
+    """:meth:`Deadline.check` when there is a deadline."""
+    if deadline is not None:
+        deadline.check(where)
+
+
+def grid_path(p: DistanceProblem, lam: float, K: int,
+              deadline: Deadline | None = None) -> tuple[FloatArray, float]:
     """The profile maximising ``L_lam`` over the grid ``d0 + j r/K`` within ``[D1, D2]``.
 
     Parameters
@@ -117,6 +125,9 @@ def grid_path(p: DistanceProblem, lam: float, K: int) -> tuple[FloatArray, float
         Multiplier, units of ``P`` per unit of risk (``>= 0``).
     K : int
         Grid cells per rate step ``r = h*delta`` (``1 <= K <= 60``).
+    deadline : Deadline, optional
+        Checked between chunks of stages (:func:`~optnav.solvers._deadline.stage_chunk`:
+        about 4e6 inner steps each); raises ``DeadlineReached``.
 
     Returns
     -------
@@ -132,7 +143,13 @@ def grid_path(p: DistanceProblem, lam: float, K: int) -> tuple[FloatArray, float
     Pg = np.asarray(p.reception(pts), dtype=float)
     Gh = np.asarray(antiderivative(p, half), dtype=float)
     back = np.zeros((p.N + 1, g.M), dtype=np.int8)
-    V = _grid_dp(Pg, Gh, g.j0, K, p.N, float(lam), p.h, back)
+    V = np.full(g.M, -np.inf)
+    W = np.full(g.M, -np.inf)
+    V[g.j0] = Pg[g.j0]
+    step = stage_chunk(g.M * (2 * K + 1), p.N)
+    for k_lo in range(1, p.N + 1, step):
+        _check(deadline, "band DP start")
+        _grid_dp(Pg, Gh, g.j0, K, k_lo, min(p.N + 1, k_lo + step), float(lam), p.h, back, V, W)
     j = int(np.argmax(V))
     value = float(V[j])
     idx = np.empty(p.N + 1, dtype=np.int64)
@@ -175,17 +192,18 @@ def _band_max(V: FloatArray, K: int, lo: int, hi: int, out: FloatArray,
 
 
 @jit
-def _bound_dp(U: FloatArray, pair: IntArray, j0: int, K: int, v0: float) -> float:
+def _bound_dp(U: FloatArray, pair: IntArray, j0: int, K: int, V: FloatArray, k_lo: int,
+              k_hi: int) -> None:
     """``max sum_k U[pair[k], j_k]`` over grid index paths with ``|j_k - j_{k-1}| <= K``,
-    ``j_0 = j0`` contributing ``v0``. ``pair`` has one entry per stage ``1..N``."""
+    stages ``k_lo .. k_hi - 1`` (a chunk): ``V`` (M,) holds the best sums of stage
+    ``k_lo - 1`` on entry (``-inf`` but ``v0`` at ``j0`` before stage 1: ``j_0 = j0``
+    contributes ``v0``) and of stage ``k_hi - 1`` on return. ``pair`` has one entry per
+    stage ``1..N``."""
     M = U.shape[1]
-    N = pair.size
-    V = np.full(M, -np.inf)
-    V[j0] = v0
     out = np.empty(M)
     pre = np.empty(M + 2 * K)
     suf = np.empty(M + 2 * K)
-    for k in range(1, N + 1):
+    for k in range(k_lo, k_hi):
         plo = max(0, j0 - (k - 1) * K)
         phi = min(M - 1, j0 + (k - 1) * K)
         _band_max(V, K, plo, phi, out, pre, suf)
@@ -194,11 +212,6 @@ def _bound_dp(U: FloatArray, pair: IntArray, j0: int, K: int, v0: float) -> floa
         hi = min(M - 1, j0 + k * K)
         for j in range(M):
             V[j] = out[j] + row[j] if lo <= j <= hi else -np.inf
-    best = -np.inf
-    for j in range(M):
-        if V[j] > best:
-            best = V[j]
-    return best
 
 
 def _A(p: DistanceProblem, x: FloatArray, t: float) -> FloatArray:
@@ -271,7 +284,7 @@ def _split_codes(p: DistanceProblem, x: FloatArray, Q: int) -> IntArray:
 
 
 def band_bound(p: DistanceProblem, lam: float, x_split: FloatArray, K: int,
-               Q: int = 4096) -> float:
+               Q: int = 4096, deadline: Deadline | None = None) -> float:
     """Rigorous upper bound ``lam*eps + max sum_k phi_k(x_k)`` on the continuous optimum.
 
     Parameters
@@ -287,6 +300,9 @@ def band_bound(p: DistanceProblem, lam: float, x_split: FloatArray, K: int,
     Q : int
         Split times are rounded to multiples of ``delta/Q`` (any value is valid); stages with
         equal (incoming, outgoing) split share their cell bounds.
+    deadline : Deadline, optional
+        Checked between cell tables and between chunks of stages of the DP; raises
+        ``DeadlineReached`` (no partial DP is a bound).
 
     Returns
     -------
@@ -304,6 +320,8 @@ def band_bound(p: DistanceProblem, lam: float, x_split: FloatArray, K: int,
     uniq, pair = np.unique(code, return_inverse=True)
     U = np.empty((uniq.size, grid.M))
     for i, c in enumerate(uniq):
+        if i % 64 == 0:
+            _check(deadline, "band bound")
         qi, qo = divmod(int(c), Q + 2)
         t_in = p.delta - qi * p.delta / Q
         t_out = (qo - 1) * p.delta / Q if qo > 0 else 0.0
@@ -314,7 +332,14 @@ def band_bound(p: DistanceProblem, lam: float, x_split: FloatArray, K: int,
     # few ulps; the N-term sums of the DP add at most N * 2^-53 of the absolute total.
     rel = 1e-14 if p.risk.exact_integral else 4e-12
     Gmax = float(np.max(np.abs(antiderivative(p, np.array([p.D1, p.D2]))))) + 1e-300
-    best = float(_bound_dp(U, pair.astype(np.int64), grid.j0, grid.K, v0))
+    V = np.full(grid.M, -np.inf)
+    V[grid.j0] = v0
+    pairs = pair.astype(np.int64)
+    step = stage_chunk(grid.M * 8, N)
+    for k_lo in range(1, N + 1, step):
+        _check(deadline, "band bound")
+        _bound_dp(U, pairs, grid.j0, grid.K, V, k_lo, min(N + 1, k_lo + step))
+    best = float(np.max(V))
     absmax = float(np.max(np.abs(U))) + abs(v0)
     margin = N * (rel * lam * 4.0 * Gmax / p.h + 2.3e-16 * absmax) + N * N * 1.2e-16 * absmax
     return best + lam * p.eps + margin
@@ -329,22 +354,27 @@ def band_search(p: DistanceProblem, x: FloatArray, lam: float, value: float, tol
     the last gap. Returns ``(bound, K of the last evaluation)``; every evaluation is a
     valid bound and the smallest is returned.
     """
-    import time
+    from optnav.solvers import _deadline
 
     K = K0
     best = math.inf
     last_gap = math.inf
+    stop = Deadline(math.inf)
+    stop.at = deadline  # the caller's deadline, a reading of the deadline clock
     while True:
-        t = time.perf_counter()
-        b = band_bound(p, lam, x, K, Q=_q_for(p, x, K))
+        t = _deadline.clock()
+        try:
+            b = band_bound(p, lam, x, K, Q=_q_for(p, x, K), deadline=stop)
+        except _deadline.DeadlineReached:
+            return best, K  # every completed evaluation is a bound; inf when none
         best = min(best, b)
         gap = (best - value) / max(abs(value), 1e-300)
-        spent = time.perf_counter() - t
+        spent = _deadline.clock() - t
         if gap <= tol or K >= K_max or gap > 0.5 * last_gap:
             return best, K  # met, or the gap is not the grid's (a duality gap)
         last_gap = gap
         K_new = min(K_max, max(2 * K, math.ceil(K * math.sqrt(gap / (0.3 * tol)))))
-        if time.perf_counter() + spent * (K_new / K) ** 1.2 > deadline:
+        if _deadline.clock() + spent * (K_new / K) ** 1.2 > deadline:
             return best, K
         if K_new > 4 * K and gap < 100 * tol:
             K_new = 4 * K
@@ -364,32 +394,43 @@ def _q_for(p: DistanceProblem, x: FloatArray, K: int, cap: float = 3e7) -> int:
     return Q
 
 
-def dp_start(p: DistanceProblem, K: int = 2, iterations: int = 30) -> tuple[FloatArray, float]:
+def dp_start(p: DistanceProblem, K: int = 2, iterations: int = 30,
+             deadline: Deadline | None = None) -> tuple[FloatArray, float]:
     """The grid maximiser of ``L_lam`` within budget at the multiplier found by bisection.
 
     The risk of the grid maximiser falls as ``lam`` grows; bisection on ``log lam`` brackets
     the budget and the within-budget end is returned with its multiplier. It is a global
     start: every grid profile competes, whatever the shape of ``P`` and ``C``.
+
+    ``deadline`` is checked inside every grid DP (by chunks of stages): once it has passed,
+    the within-budget end found so far is returned (unspliced), and ``DeadlineReached`` is
+    raised when there is none yet.
     """
+    from optnav.solvers._deadline import DeadlineReached
     from optnav.solvers.continuous.reduction import total_risk
 
     lo, hi = 0.0, 1.0
-    x_hi, _ = grid_path(p, hi, K)
+    x_hi, _ = grid_path(p, hi, K, deadline)
     for _ in range(60):
         if total_risk(p, x_hi) <= p.eps:
             break
         lo, hi = hi, 4.0 * hi
-        x_hi, _ = grid_path(p, hi, K)
-    for _ in range(iterations):
-        mid = 0.5 * (lo + hi) if lo == 0.0 or hi / lo > 4 else math.sqrt(lo * hi)
-        xm, _ = grid_path(p, mid, K)
-        if total_risk(p, xm) <= p.eps:
-            hi, x_hi = mid, xm
-        else:
-            lo = mid
-        if hi - lo <= 1e-7 * hi:
-            break
-    x_lo, _ = grid_path(p, lo, K) if lo > 0.0 else grid_path(p, 0.0, K)
+        x_hi, _ = grid_path(p, hi, K, deadline)
+    if not total_risk(p, x_hi) <= p.eps:
+        return x_hi, hi  # the caller repairs it (as before)
+    try:
+        for _ in range(iterations):
+            mid = 0.5 * (lo + hi) if lo == 0.0 or hi / lo > 4 else math.sqrt(lo * hi)
+            xm, _ = grid_path(p, mid, K, deadline)
+            if total_risk(p, xm) <= p.eps:
+                hi, x_hi = mid, xm
+            else:
+                lo = mid
+            if hi - lo <= 1e-7 * hi:
+                break
+        x_lo, _ = grid_path(p, lo, K, deadline) if lo > 0.0 else grid_path(p, 0.0, K, deadline)
+    except DeadlineReached:
+        return x_hi, hi
     return _splice(p, x_lo, x_hi), hi
 
 

@@ -24,6 +24,7 @@ from optnav.solvers.continuous.certificate.band import HAVE_NUMBA as HAVE_BAND
 from optnav.solvers.continuous.certificate.band import band_search
 from optnav.solvers.continuous.certificate.bound import Bound
 from optnav.solvers.continuous.certificate.grid import budget_grid_bound, grid_bound
+from optnav.solvers.continuous.certificate.lagrange import lagrange_certify
 from optnav.solvers.continuous.certificate.lattice import HAVE_NUMBA, lattice_budget
 from optnav.solvers.continuous.certificate.tangent import split_tangent_bound
 from optnav.solvers.continuous.reduction import rate_limit, repair
@@ -79,8 +80,11 @@ def certify(problem: DistanceProblem, x: FloatArray, lam: float, *, tol: float,
     tol : float
         Target relative gap: no further bound is tried once it is met.
     deadline : float
-        ``time.perf_counter()`` value after which the multiplier searches stop early (every
-        value they have evaluated is still a valid bound).
+        ``time.perf_counter()`` value after which no further bound is started (the cheap
+        split-tangent bound always runs), the band DP stops between chunks of stages and
+        the multiplier searches stop early (every value they have evaluated is still a valid
+        bound). A single lattice or grid programme already running is not interrupted
+        (N <= 2000 only, a fraction of a second each).
 
     Returns
     -------
@@ -91,17 +95,26 @@ def certify(problem: DistanceProblem, x: FloatArray, lam: float, *, tol: float,
     bounds: list[Bound] = []
     value = math.fsum(p.reception(x))
     primal = ""
+
+    def live() -> bool:  # past the deadline only the cheap tangent bound is computed
+        return time.perf_counter() <= deadline
+
     if math.isfinite(lam):
         bounds.append(split_tangent_bound(p, x, lam))
         best = min(b.value for b in bounds)
-        if _gap(best, value) > tol and HAVE_BAND and lam >= 0.0:
+        if _gap(best, value) > tol and HAVE_BAND and lam >= 0.0 and live():
             band, K = band_search(p, x, lam, value, tol, deadline)
             bounds.append(Bound(band, "band-dp", lam, f"K={K}"))
             best = min(best, band)
-        if _gap(best, value) > tol and N <= 2000:
+        if _gap(best, value) > tol and N <= 2000 and live():
             bounds.append(_grid_search(p, lam, deadline))
     best = min((b.value for b in bounds), default=math.inf)
-    if _gap(best, value) > tol and N <= 200 and HAVE_NUMBA:
+    if _gap(best, value) > tol and N > 200 and HAVE_BAND and time.perf_counter() <= deadline:
+        lg = lagrange_certify(p, x, value, tol=tol, lam=lam, deadline=deadline)  # long horizons
+        bounds.append(lg.bound)
+        x, value, primal = (lg.x, lg.value, lg.primal) if lg.value > value else (x, value, primal)
+        best = min(best, lg.bound.value)
+    if _gap(best, value) > tol and N <= 200 and HAVE_NUMBA and live():
         xl, vl = _lattice_primal(p)
         if xl is not None and vl > value:
             x, value = xl, vl
@@ -110,7 +123,7 @@ def certify(problem: DistanceProblem, x: FloatArray, lam: float, *, tol: float,
         bounds.append(_lattice_search(p, lam, value, deadline, lam_max=max(lams, default=0.0)))
         best = min(b.value for b in bounds)
     lattice_ran = any(b.method == "budget-lattice" and math.isfinite(b.value) for b in bounds)
-    if _gap(best, value) > tol and N <= 200 and not lattice_ran:
+    if _gap(best, value) > tol and N <= 200 and not lattice_ran and live():
         side = min(400, int(math.sqrt(2e7 / N / 5.0)))  # cells * buckets * N ~ 2e7 at most
         bounds.append(budget_grid_bound(p, cells=max(50, side), buckets=max(250, 5 * side)))
     return Certificate(bounds=tuple(bounds), x=x, value=value, primal=primal)
@@ -205,7 +218,7 @@ def _lattice_search(p: DistanceProblem, lam: float, value: float, deadline: floa
     # steep kinks): try a few multipliers just below it on the fine lattice
     fine, fine_l = math.inf, best_l
     for f in (1.0, 0.9, 0.8):
-        if f < 1.0 and time.perf_counter() > deadline:
+        if time.perf_counter() > deadline:  # then the coarse bound stands
             break
         v = run(f * best_l, K, B)
         if v < fine:
