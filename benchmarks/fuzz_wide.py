@@ -324,9 +324,20 @@ def _warm_up(methods: list[str]) -> None:
             pass
 
 
+def _die_with_parent() -> None:
+    """Linux: the kernel kills this worker when its parent dies (no orphaned solves)."""
+    try:
+        import ctypes
+
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+
 def _worker(conn: Connection, methods: list[str], case_fn: CaseFn, warm: bool) -> None:
     """Worker loop: receive a case, run it, send progress and the records; ``None`` ends it."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides
+    _die_with_parent()
     warnings.simplefilter("ignore")
     if warm:
         _warm_up(methods)
@@ -677,6 +688,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
     parser.add_argument("--progress", action="store_true")
     args = parser.parse_args(argv)
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))  # stop the workers on the way out
     if args.cases < 1:
         parser.error("--cases must be >= 1")
     started = _commit()  # the code the workers fork from (warmed up in the parent first)
