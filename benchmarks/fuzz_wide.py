@@ -687,13 +687,26 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--resume", action="store_true", help="continue the journal of this family and seed")
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
     parser.add_argument("--progress", action="store_true")
+    parser.add_argument("--report", action="store_true",
+                        help="run nothing: rebuild the summary files from the journal (a stopped run)")
     args = parser.parse_args(argv)
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))  # stop the workers on the way out
     if args.cases < 1:
         parser.error("--cases must be >= 1")
-    started = _commit()  # the code the workers fork from (warmed up in the parent first)
-    result = campaign(args.family, args.cases, seed=args.seed, out=args.out, workers=args.workers,
-                      resume=args.resume, progress=args.progress)
+    path = journal_path(args.out, args.family, args.seed)
+    meta = path.with_suffix(".meta.json")
+    if args.report:
+        result = summarise(read_journal(path), family=args.family, seed=args.seed,
+                           methods=methods_of(args.family))
+        started = json.loads(meta.read_text())["commit"] if meta.exists() else ""
+    else:
+        started = _commit()  # the code the workers fork from (warmed up in the parent first)
+        args.out.mkdir(parents=True, exist_ok=True)
+        meta.write_text(json.dumps({"commit": started, "cases": args.cases, "seed": args.seed,
+                                    "workers": args.workers, "started_utc": time.strftime("%H:%M:%S",
+                                                                                          time.gmtime())}))
+        result = campaign(args.family, args.cases, seed=args.seed, out=args.out, workers=args.workers,
+                          resume=args.resume, progress=args.progress)
     write_summary(result, args.out, started)
     print(f"wide fuzz, {args.family}: {result['cases']} cases (seed {args.seed})")
     for name, count in result["categories"].items():
