@@ -602,6 +602,12 @@ def write_summary(result: dict[str, Any], out: Path, commit: str = "") -> Path:
     return Path(out) / f"{name}.json"
 
 
+def _colour(outcome: str) -> str:
+    """Red for a defect, orange for a wall-clock-only overrun (the load), blue otherwise."""
+    name = category(outcome)
+    return "tab:blue" if name is None else "tab:orange" if name.endswith("wall_clock_only") else "tab:red"
+
+
 def _plot_wide(result: dict[str, Any], path: Path) -> None:
     import matplotlib
 
@@ -614,12 +620,12 @@ def _plot_wide(result: dict[str, Any], path: Path) -> None:
     fig, ax = plt.subplots(figsize=(9, 0.3 * len(items) + 1.5))
     labels = [k for k, _ in items]
     ax.barh(labels, [v for _, v in items],
-            color=["tab:red" if category(k.split(":", 1)[1]) else "tab:blue" for k in labels])
+            color=[_colour(k.split(":", 1)[1]) for k in labels])
     ax.invert_yaxis()
     ax.set_xscale("log")
     ax.set_xlabel("outcomes per method (log scale)")
     ax.set_title(f"wide fuzz, {result['family']}: {result['cases']} cases, seed {result['seed']}; "
-                 "red = defect")
+                 "red = defect, orange = load")
     fig.tight_layout()
     with atomic_write(path, "wb") as fh:
         fig.savefig(fh, format="png", dpi=90)
