@@ -16,11 +16,14 @@ replace it with a counter (expiry at the ``k``-th check, independent of the mach
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 
-__all__ = ["CHUNK_WORK", "Deadline", "DeadlineReached", "clock", "stage_chunk"]
+__all__ = ["CHUNK_WORK", "Deadline", "DeadlineReached", "ambient", "clock", "stage_chunk",
+           "within"]
 
 #: The clock every deadline reads, seconds (monkeypatched by the tests).
 clock: Callable[[], float] = time.perf_counter
@@ -94,3 +97,24 @@ def stage_chunk(work_per_stage: float, stages: int) -> int:
     """
     per = max(1.0, float(work_per_stage))
     return int(max(1, min(max(stages, 1), CHUNK_WORK // per)))
+
+
+#: The deadline of the solver call in progress, for kernels reached through code that passes
+#: none (e.g. certificate modules calling the band DP); ``None`` outside a call.
+_AMBIENT: contextvars.ContextVar[Deadline | None] = contextvars.ContextVar("optnav_deadline",
+                                                                          default=None)
+
+
+def ambient(deadline: Deadline | None = None) -> Deadline | None:
+    """``deadline`` if given, else the deadline of the solver call in progress (or ``None``)."""
+    return deadline if deadline is not None else _AMBIENT.get()
+
+
+@contextlib.contextmanager
+def within(deadline: Deadline) -> Iterator[Deadline]:
+    """Make ``deadline`` the :func:`ambient` one for the duration of a ``with`` block."""
+    token = _AMBIENT.set(deadline)
+    try:
+        yield deadline
+    finally:
+        _AMBIENT.reset(token)

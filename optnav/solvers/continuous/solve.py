@@ -22,7 +22,7 @@ from optnav.evaluate import evaluate_path
 from optnav.plan import Plan, Status
 from optnav.problem import DistanceProblem
 from optnav.solvers import registry
-from optnav.solvers._deadline import Deadline, DeadlineReached
+from optnav.solvers._deadline import Deadline, DeadlineReached, within
 from optnav.solvers.continuous.backends.result import LocalResult
 from optnav.solvers.continuous.backends.warm import (
     estimate_multiplier,
@@ -464,7 +464,12 @@ def _solve_continuous(
         info["backends"].append({"backend": "retreat", "status": "time limit"})
     x = repair(p, np.asarray(x, dtype=float))
     lam_v = float(lam) if lam is not None and math.isfinite(lam) and lam >= 0 else math.nan
-    cert = certify(p, x, lam_v, tol=tol, deadline=deadline)
+    try:  # band DPs reached without a deadline of their own check this one
+        with within(_as_deadline(deadline)):
+            cert = certify(p, x, lam_v, tol=tol, deadline=deadline)
+    except DeadlineReached as exc:  # again past the deadline: the cheap bounds only
+        info["certificate"] = f"time limit in the {exc.where}"
+        cert = certify(p, x, lam_v, tol=tol, deadline=-math.inf)
     if cert.primal:
         info["primal"] = cert.primal
     info["bounds"] = [{"method": b.method, "value": b.value, "lam": b.lam, "detail": b.detail}

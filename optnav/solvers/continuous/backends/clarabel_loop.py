@@ -230,14 +230,18 @@ def ccp_clarabel(
         its += 1
         data = _linearise(p, s, form, ascent.x)
         q = np.concatenate([-p.reception.derivative(ascent.x), np.zeros(n)])
-        if math.isfinite(deadline):  # Clarabel's own limit: one subproblem cannot overrun
-            settings.time_limit = max(1e-3, deadline - time.perf_counter())
         if solver is None:
             solver = clarabel.DefaultSolver(P, q, form.A, form.b, form.cones, settings)
         else:
-            if math.isfinite(deadline):
-                solver.update(settings=settings)
             solver.update(q=q, A=data, b=form.b)
+        if math.isfinite(deadline):
+            # Clarabel's own limit, set after its set-up (about 1 s at N = 6e4): one
+            # subproblem cannot overrun the deadline
+            left = deadline - time.perf_counter()
+            if left <= 0 and its > 1:
+                break
+            settings.time_limit = max(1e-3, left)
+            solver.update(settings=settings)
         sol = solver.solve()
         status = str(sol.status)
         statuses.append(status)

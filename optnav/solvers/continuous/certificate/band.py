@@ -35,7 +35,7 @@ from numpy.typing import NDArray
 
 from optnav._types import FloatArray, IntArray
 from optnav.problem import DistanceProblem
-from optnav.solvers._deadline import Deadline, stage_chunk
+from optnav.solvers._deadline import Deadline, ambient, stage_chunk
 from optnav.solvers._jit import HAVE_NUMBA, jit
 from optnav.solvers.continuous.reduction import antiderivative, rate_limit
 
@@ -65,6 +65,11 @@ class Grid:
         lo = math.ceil((p.D1 - p.d0) / self.s - 1e-12)
         hi = math.ceil((p.D2 - p.d0) / self.s - 1e-12)
         hi = max(hi, 0)
+        # Only d0 +- N*K steps are reachable: without this clip a tiny h*delta against
+        # D2 - D1 made the grid (and the DP) as large as (D2 - D1)/(h*delta/K) (2e8 points at
+        # h = 1e-6 on the paper's window, a hang).
+        lo = max(lo, -p.N * self.K)
+        hi = min(hi, p.N * self.K)
         self.base = p.d0 + lo * self.s
         self.j0 = -lo
         self.M = hi - lo + 1
@@ -109,7 +114,9 @@ def _grid_dp(Pg: FloatArray, Gh: FloatArray, j0: int, K: int, k_lo: int, k_hi: i
 
 
 def _check(deadline: Deadline | None, where: str) -> None:
-    """:meth:`Deadline.check` when there is a deadline."""
+    """:meth:`Deadline.check` of ``deadline``, else of the solver call's ambient deadline
+    (:func:`optnav.solvers._deadline.ambient`), when there is one."""
+    deadline = ambient(deadline)
     if deadline is not None:
         deadline.check(where)
 
@@ -127,7 +134,8 @@ def grid_path(p: DistanceProblem, lam: float, K: int,
         Grid cells per rate step ``r = h*delta`` (``1 <= K <= 60``).
     deadline : Deadline, optional
         Checked between chunks of stages (:func:`~optnav.solvers._deadline.stage_chunk`:
-        about 4e6 inner steps each); raises ``DeadlineReached``.
+        about 4e6 inner steps each); raises ``DeadlineReached``. Without one, the deadline
+        of the solver call in progress is checked (``optnav.solvers._deadline.ambient``).
 
     Returns
     -------
