@@ -53,7 +53,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg,
     p.add_argument("--tol", type=float, default=None, help="relative gap target (continuous; default 1e-6)")
     p.add_argument("--max-candidates", type=int, default=None, help="brute's refusal threshold")
     p.add_argument("--time-limit", type=float, default=None,
-                   help="seconds before the solver returns a bracketed plan (exact, continuous)")
+                   help="seconds before the solver returns its best plan so far, bracketed "
+                        "(every method; exit code 2 when it has none)")
     p.add_argument("--max-labels", type=int, default=None,
                    help="exact: label cap before it returns a bracketed plan")
     p.add_argument("--json", action="store_true", help=argparse.SUPPRESS)  # always JSON
