@@ -684,6 +684,30 @@ EXPECTED = {
 }
 
 
+#: The README table's defect columns (category, heading).
+README_COLUMNS = (("untyped_errors", "untyped"), ("verification_errors", "VerificationError"),
+                  ("inconsistent_infeasibility", "inconsistent infeasibility"),
+                  ("deadline_overruns", "overruns (CPU too)"),
+                  ("deadline_overruns_wall_clock_only", "overruns (wall clock only)"), ("hangs", "hangs"),
+                  ("crashes", "crashes"), ("disagreements", "disagreements"),
+                  ("unit_disagreements", "unit disagreements"))
+
+
+def readme_table(paths: list[Path]) -> str:
+    """A markdown table of the summaries ``fuzz_wide_<family>_seed<S>.json`` (one row each)."""
+    heads = " | ".join(h for _, h in README_COLUMNS)
+    head = f"| family | seed | cases | unit-copy calls | commit | {heads} |"
+    lines = [head, "|---|---:|---:|---:|---|" + "---:|" * len(README_COLUMNS)]
+    for path in paths:
+        data = json.loads(Path(path).read_text())
+        meta, rows = data["meta"], data["rows"]
+        copies = sum(r["count"] for r in rows if "@units:unit_" in r["category"])
+        cells = " | ".join(str(meta["categories"].get(k, 0)) for k, _ in README_COLUMNS)
+        lines.append(f"| {meta['family']} | {meta['seed']} | {meta['cases']} | {copies} | "
+                     f"{meta.get('commit', '')} | {cells} |")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--family", choices=("discrete", "continuous"), required=True)
