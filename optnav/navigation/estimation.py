@@ -7,6 +7,10 @@ heading law (10) towards ``theta0``, from the last heading reported) and grows t
 by the position-rate noise's intensity; each received message reports the AUV's position (std
 ``position_std``), heading and depth, and the modem measures the range (std ``range_std``,
 an extended-Kalman update). Plain scalar Python: it runs at every integrator step.
+
+:func:`risk_error_reserve` turns the filter's covariance into the risk a window must keep back:
+the USV books the risk ``integral C(d_hat) dt`` along its *estimated* distance, while the
+window's budget is checked along the true one.
 """
 
 from __future__ import annotations
@@ -15,7 +19,7 @@ import math
 
 from optnav.navigation.control import heading_rate
 
-__all__ = ["AuvEstimator"]
+__all__ = ["AuvEstimator", "risk_error_reserve"]
 
 
 class AuvEstimator:
@@ -83,3 +87,45 @@ class AuvEstimator:
     def radial_std(self, ux: float, uy: float) -> float:
         """Std (m) of the estimate along the horizontal unit vector ``(ux, uy)``."""
         return math.sqrt(max(ux * ux * self.pxx + 2 * ux * uy * self.pxy + uy * uy * self.pyy, 0.0))
+
+    def radial_diffusion(self, ux: float, uy: float) -> float:
+        """Growth rate (m^2/s) of the estimate's variance along ``(ux, uy)`` between messages."""
+        return ux * ux * self.q_x + uy * uy * self.q_y
+
+
+def risk_error_reserve(
+    est: AuvEstimator, ux: float, uy: float, t: float, tau_m: float, slope: float, z: float
+) -> float:
+    """Risk (s) to keep back for the estimation error over the next ``t`` seconds.
+
+    The radial error ``e = d - d_hat`` of the estimate is modelled as a stationary process of
+    variance ``s^2 = P_r + q_r tau_m / 2`` (``P_r`` the filter's radial variance now, ``q_r``
+    its growth rate between messages, so ``s^2`` is the variance averaged over the mean gap
+    ``tau_m`` between received messages) with correlation time ``tau_m`` (a message resets
+    it): ``std(integral_0^t e) <= s min(t, sqrt(2 tau_m t))``. To first order the booked and
+    the true risk differ by ``|C'(d_low)|`` times that integral (``slope``); the reserve is
+    ``z`` of its std.
+
+    Parameters
+    ----------
+    est : AuvEstimator
+        The filter, at the window's start.
+    ux, uy : float
+        Direction of the AUV from the USV (horizontal components of the unit vector).
+    t : float
+        Seconds ahead (the window), >= 0.
+    tau_m : float
+        Mean seconds between received messages, > 0.
+    slope : float
+        ``|dC/dd|`` at the lowest distance the plan may reach, 1/(m s).
+    z : float
+        Quantile (e.g. the closed loop's per-window ``risk_z``).
+
+    Returns
+    -------
+    float
+        ``z slope s min(t, sqrt(2 tau_m t))``, risk units (seconds).
+    """
+    s2 = est.radial_std(ux, uy) ** 2 + 0.5 * est.radial_diffusion(ux, uy) * tau_m
+    t = max(t, 0.0)
+    return z * abs(slope) * math.sqrt(max(s2, 0.0)) * min(t, math.sqrt(2.0 * tau_m * t))

@@ -45,6 +45,7 @@ from optnav.navigation.control import (
     separation,
     wrap_angle,
 )
+from optnav.navigation.estimation import risk_error_reserve
 from optnav.navigation.ratebound import SpeedRateBound
 from optnav.navigation.tracking import SpeedTracker, horizon_reference
 from optnav.plan import Plan
@@ -398,6 +399,14 @@ class _Run:
             measured at step ``i``, metres.
         """
         cfg, dt, W = self.cfg, self.dt, self.win_steps
+        loop = self.loop
+        est = None if loop is None else loop.est
+        if loop is not None and est is not None:  # Remark 3: the USV plans from its estimate
+            while loop.est_step < i:  # the prediction up to step i (drive fuses its message)
+                est.predict(dt)
+                loop.est_step += 1
+            rz = self.zs - est.z
+            s, cross, d = separation(self.state.xs - est.x, self.state.ys - est.y, rz, self.c0, self.s0)
         rho, side = math.hypot(cross, rz), 1.0 if s >= 0 else -1.0
         tp = time.perf_counter()
         info: dict[str, Any] = {"window": k, "t_start": i * dt, "d0": d, "rho": rho, "side": int(side)}
@@ -431,12 +440,23 @@ class _Run:
             else:
                 eps = float(cfg.eps_policy.choose(k, cfg.K, r_min, r_max, self.spent))
             reserve = 0.0 if self.loop is None else self.loop.replanner.reserve(cfg.T, d)
-            eps_plan = max(eps - reserve, r_min * (1 + 1e-9))
+            est_res = 0.0
+            if loop is not None and est is not None:  # the booked (estimated) risk differs from the true
+                ux, uy = (s * self.c0 - cross * self.s0) / d, (s * self.s0 + cross * self.c0) / d
+                d_low = max(D1p, d - 0.5 * cfg.h * cfg.T)  # the plan's lowest mean distance
+                tau_m = cfg.T / cfg.N / (cfg.p * float(cfg.reception(d_low)))
+                est_res = risk_error_reserve(
+                    est, ux, uy, cfg.T, tau_m, float(cfg.risk.derivative(d_low)), loop.replanner.risk_z
+                )
+            eps_plan = max(eps - reserve, r_min * (1 + 1e-9), 1e-9 * eps)
             plan, eps_used, note = self._solve(base.replace(eps=eps_plan))
             note = "; ".join(x for x in (m_note, note) if x)
             # closed loop: the window commits to at least the retreat's risk plus the noise reserve
-            eps_used = max(eps, eps_used, eps_plan + reserve)
+            # estimation: the window commits to est_res more than the USV steers to (eps_target)
+            eps_used = max(eps, eps_used, eps_plan + reserve) + est_res
             info.update(eps_planned=eps_plan, reserve=reserve)
+            if est is not None:  # the loop steers to less than the window's eps (inloop.py)
+                info.update(reserve_estimation=est_res, eps_target=eps_used - est_res)
             D_arr = np.interp(local, plan.knot_times, plan.knot_values)
             info.update(
                 eps=eps, eps_used=eps_used, r_min=r_min, r_max=r_max, plan_value=plan.value,

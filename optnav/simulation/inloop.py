@@ -139,7 +139,7 @@ class ClosedLoop:
         wu0, wu1, wu2 = (np.asarray(wu[c], dtype=float) for c in range(3)) if wu is not None else (none,) * 3
         ths2 = st.ths2 if st.ths2 == st.ths2 else float(ol["ths"][0])
         state = np.array([st.xs, st.ys, ths2, st.w_r, st.vs_act])
-        eps_w = run.windows[-1].get("eps_used", math.nan)
+        eps_w = run.windows[-1].get("eps_target", run.windows[-1].get("eps_used", math.nan))
         eps_w = math.inf if eps_w != eps_w else eps_w
         rp = self.replanner
         w0 = run.windows[-1]
@@ -204,7 +204,7 @@ class ClosedLoop:
         out: dict[str, list[Any]] = {k: [] for k in keys}
         xs, ys, w_r = st.xs, st.ys, st.w_r
         ths2 = st.ths2 if st.ths2 == st.ths2 else float(ol["ths"][0])
-        eps_w = run.windows[-1].get("eps_used", math.nan)
+        eps_w = run.windows[-1].get("eps_target", run.windows[-1].get("eps_used", math.nan))
         eps_w = math.inf if eps_w != eps_w else eps_w
         spent, sat_steps, bar_steps, replans = 0.0, 0, 0, 0
         free = (-math.inf, math.inf)
