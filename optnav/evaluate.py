@@ -29,6 +29,7 @@ __all__ = [
     "FEASIBILITY_RTOL",
     "RATE_RTOL",
     "Evaluation",
+    "distance_floor",
     "evaluate_path",
     "evaluate_rates",
     "piece_risk",
@@ -120,6 +121,19 @@ def rate_allowance(problem: DistanceProblem, knot_values: ArrayLike, durations: 
     scale = float(np.max(np.abs(v))) if v.size else 0.0
     slack = RATE_ULPS * (float(np.spacing(scale)) + problem.h * float(np.spacing(problem.T)))
     return np.asarray(problem.h * dt * (1.0 + RATE_RTOL) + slack, dtype=float)
+
+
+def distance_floor(problem: DistanceProblem, knot_values: ArrayLike) -> float:
+    """Smallest ``min D`` of a path that passes the ``D >= D1`` check (metres).
+
+    ``D1 * (1 - FEASIBILITY_RTOL) - RATE_ULPS * ulp(max_i |D_i|)``: the relative tolerance of
+    every constraint, less the rounding of the knots themselves (a solver's level
+    ``d0 + j*step`` and the evaluator's ``d0 + sum(e*tau)`` differ by about one ulp of the
+    largest distance, which near ``D1`` can exceed ``1e-12 * D1`` when ``d0 >> D1``).
+    """
+    v = np.asarray(knot_values, dtype=float)
+    scale = float(np.max(np.abs(v))) if v.size else 0.0
+    return problem.D1 * (1 - FEASIBILITY_RTOL) - RATE_ULPS * float(np.spacing(scale))
 
 
 def piece_risk(problem: DistanceProblem, a: ArrayLike, b: ArrayLike, duration: ArrayLike) -> FloatArray:
@@ -267,7 +281,7 @@ def evaluate_path(
     violations: list[str] = []
     if abs(v[0] - problem.d0) > 1e-9 * problem.d0:
         violations.append(f"D(0)={v[0]:.12g} differs from d0={problem.d0:.12g}")
-    if min_d < problem.D1 * (1 - tol):
+    if min_d < distance_floor(problem, v):
         violations.append(f"min D={min_d:.12g} < D1={problem.D1:.12g}")
     excess = np.abs(steps) - rate_allowance(problem, v, dt)
     if np.any(excess > 0):

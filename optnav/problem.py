@@ -21,7 +21,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from optnav._types import FloatArray
 from optnav._validate import integer, real
-from optnav.errors import InvalidParameterError, ProblemTooLargeError
+from optnav.errors import InvalidParameterError, ProblemTooLargeError, ScaleError
 from optnav.models import (
     Model,
     ReceptionModel,
@@ -31,12 +31,23 @@ from optnav.models import (
     model_from_dict,
 )
 
-__all__ = ["MAX_SAMPLES", "DistanceProblem", "RateBound", "paper_problem"]
+__all__ = ["MAX_SAMPLES", "MIN_RATE_STEP", "MIN_RATE_STEP_ULPS", "DistanceProblem", "RateBound",
+           "paper_problem"]
 
 
 #: Largest ``N`` accepted: every solver and the evaluator hold arrays of ``N + 1`` floats (80 MB
 #: each at this size); larger requests raise ProblemTooLargeError instead of exhausting memory.
 MAX_SAMPLES = 10**7
+
+
+#: Smallest rate step ``h * delta`` the solvers accept, in units in the last place of the
+#: largest reachable distance ``d_max = d0 + h*T``: below it the samples, stored as doubles,
+#: cannot resolve one step (the evaluator's rate check allows ``RATE_ULPS = 4`` ulp of rounding
+#: per piece, so at this limit rounding is at most 4e-4 of a step).
+MIN_RATE_STEP_ULPS = 1e4
+#: The same limit as a dimensionless ratio: ``h * delta / d_max >= MIN_RATE_STEP`` (about
+#: 2.2e-12; e.g. ``h >= 1.5e-10 m/s`` at the paper's ``delta = 1 s`` and ``d0 = 50 m``).
+MIN_RATE_STEP = MIN_RATE_STEP_ULPS * float(np.finfo(np.float64).eps)
 
 
 @runtime_checkable
@@ -158,6 +169,36 @@ class DistanceProblem:
     def d_max(self) -> float:
         """Largest reachable distance ``d0 + h*T``, metres."""
         return self.d0 + self.h * self.T
+
+    @property
+    def rate_step_ratio(self) -> float:
+        """``h * delta / d_max``: one sample-to-sample rate step against the largest reachable
+        distance (dimensionless, the same in every unit system)."""
+        return self.h * self.delta / self.d_max
+
+    def check_scale(self) -> None:
+        """Refuse a problem double precision cannot solve reliably, before any work.
+
+        Every solver calls it (through :func:`optnav.solve`, :func:`optnav.solve_discrete`
+        and :func:`optnav.solve_continuous`). The rule: the rate step ``h * delta`` must be at
+        least :data:`MIN_RATE_STEP_ULPS` (1e4) units in the last place of ``d_max = d0 + h*T``,
+        i.e. ``rate_step_ratio >= MIN_RATE_STEP`` (about 2.2e-12). Below it, one step of the
+        samples is lost in their own rounding and no answer could be checked.
+
+        Raises
+        ------
+        ScaleError
+            Naming the ratio ``h*delta/d_max``, its value and the limit.
+        """
+        ratio = self.rate_step_ratio
+        if not ratio >= MIN_RATE_STEP:
+            raise ScaleError(
+                "h*delta/d_max", ratio,
+                f"must be >= {MIN_RATE_STEP:.3g} ({MIN_RATE_STEP_ULPS:g} units in the last place): "
+                "double precision cannot resolve one rate step h*delta against the distances; "
+                "raise h or lengthen the sampling interval T/N",
+                context=f"h={self.h!r}, delta={self.delta!r}, d_max={self.d_max!r}",
+            )
 
     def risk_rate(self, d: ArrayLike) -> FloatArray:
         """``C(d)`` with the problem's cut-off: zero at ``d >= D2``.

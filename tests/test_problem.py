@@ -102,8 +102,9 @@ def test_problem_is_immutable():
     (dict(n_e=True), InvalidParameterError, r"n_e must be a positive integer"),
     (dict(method="dijkstra"), InvalidParameterError, r"method must be one of \['brute', 'exact'"),
     (dict(method=None), InvalidParameterError, r"method must be one of"),
-    (dict(method="brute", time_limit=1.0), InvalidParameterError,
-     r"time_limit is not an option of method 'brute'"),
+    # brute takes a time_limit now (cb244f5); max_labels is still exact's alone
+    (dict(method="brute", max_labels=10), InvalidParameterError,
+     r"max_labels is not an option of method 'brute'"),
     (dict(method="exact", max_candidates=10), InvalidParameterError,
      r"max_candidates is not an option of method 'exact'"),
     (dict(method="exact", colour="red"), InvalidParameterError, r"colour is not an option"),

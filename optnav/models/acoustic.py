@@ -484,7 +484,9 @@ class AcousticReception(ReceptionModel):
     def __call__(self, d: ArrayLike) -> FloatArray:
         x = np.asarray(d, dtype=np.float64)
         snr = self.snr_db(x)
-        ber = bit_error_rate(10.0 ** (snr / 10.0) * self._ebn0_factor, self.modulation)
+        with np.errstate(over="ignore"):  # an SNR beyond 3000 dB is inf: BER 0, P = 1
+            gamma = 10.0 ** (snr / 10.0) * self._ebn0_factor
+        ber = bit_error_rate(gamma, self.modulation)
         with np.errstate(divide="ignore"):
             p = np.exp(self.packet_bits * np.log1p(-ber))
         if self.detection_threshold_db is not None:

@@ -14,12 +14,16 @@ __all__ = ["ReciprocalReception", "ReciprocalRisk"]
 
 
 class ReciprocalReception(ReceptionModel):
-    """The paper's reception model ``P(d) = 1 / (offset + d)`` (convex, decreasing).
+    """The paper's reception model ``P(d) = scale / (offset + d)`` (convex, decreasing).
 
     Parameters
     ----------
     offset : float, default 1.2
-        Metres; the paper uses 1.2. ``P`` is a probability for ``d >= 1 - offset``.
+        Metres; the paper uses 1.2. ``P`` is a probability for ``d >= scale - offset``.
+    scale : float, default 1.0
+        Metres; the paper's model has 1. Changing the unit of length multiplies both
+        ``offset`` and ``scale`` by the same factor and leaves ``P`` the same function of the
+        physical distance (in kilometres the paper's model is ``0.001 / (0.0012 + d)``).
     """
 
     kind: ClassVar[str] = "reciprocal"
@@ -28,26 +32,29 @@ class ReciprocalReception(ReceptionModel):
     exact_integral = True
     monotone_curvature = True
 
-    def __init__(self, offset: float = 1.2) -> None:
+    def __init__(self, offset: float = 1.2, scale: float = 1.0) -> None:
         self.offset = _check_positive("reception.offset", offset)
+        self.scale = _check_positive("reception.scale", scale)
 
     def __call__(self, d: ArrayLike) -> FloatArray:
-        return 1.0 / (self.offset + _as_float_array(d))
+        return self.scale / (self.offset + _as_float_array(d))
 
     def derivative(self, d: ArrayLike) -> FloatArray:
-        return -1.0 / (self.offset + _as_float_array(d)) ** 2
+        return -self.scale / (self.offset + _as_float_array(d)) ** 2
 
     def second_derivative(self, d: ArrayLike) -> FloatArray:
         """Second derivative, per square metre."""
-        return 2.0 / (self.offset + _as_float_array(d)) ** 3
+        return 2.0 * self.scale / (self.offset + _as_float_array(d)) ** 3
 
     def integral(self, a: ArrayLike, b: ArrayLike) -> FloatArray:
         lo = self.offset + _as_float_array(a)
-        return np.log1p((self.offset + _as_float_array(b) - lo) / lo)
+        return self.scale * np.log1p((self.offset + _as_float_array(b) - lo) / lo)
 
     def to_dict(self) -> dict[str, Any]:
-        return {"kind": self.kind, "offset": self.offset}
-
+        out: dict[str, Any] = {"kind": self.kind, "offset": self.offset}
+        if self.scale != 1.0:  # the paper's model stays {kind, offset}
+            out["scale"] = self.scale
+        return out
 
 
 class ReciprocalRisk(RiskModel):

@@ -137,10 +137,14 @@ def solve(problem: DistanceProblem, method: str = "continuous", **options: Any) 
     InvalidParameterError
         For an unknown method (listing every registered one) or an option the method does
         not accept (listing those it does).
+    ScaleError
+        When double precision cannot resolve one rate step ``h*delta`` against the distances
+        (:meth:`~optnav.problem.DistanceProblem.check_scale`).
     """
     if not isinstance(problem, DistanceProblem):
         raise InvalidParameterError("problem", problem, "must be a DistanceProblem")
     entry = _lookup(method)
+    problem.check_scale()  # ScaleError before any work (docs/guide/numerics.md)
     for key in options:
         if key not in entry.options:
             raise InvalidParameterError(

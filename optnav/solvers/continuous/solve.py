@@ -279,6 +279,7 @@ def _check_arguments(problem: Any, tol: Any, backend: Any, max_iterations: Any,
     """Validate the arguments of :func:`solve_continuous`; ``tol`` and the time limit (s)."""
     if not isinstance(problem, DistanceProblem):
         raise InvalidParameterError("problem", problem, "must be a DistanceProblem")
+    problem.check_scale()  # ScaleError before any work
     tol = real("tol", tol, lo=0.0, lo_open=True)
     if backend != "auto" and backend not in BACKENDS:
         raise InvalidParameterError("backend", backend, f"must be 'auto' or one of {sorted(BACKENDS)}")

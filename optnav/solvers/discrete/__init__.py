@@ -64,6 +64,7 @@ def solve_discrete(
     """
     if not isinstance(problem, DistanceProblem):
         raise InvalidParameterError("problem", problem, "must be a DistanceProblem")
+    problem.check_scale()  # ScaleError before any work
     n_e, N_e = check_class(n_e, N_e)
     solver = DISCRETE_METHODS.get(method) if isinstance(method, str) else None
     if solver is None:

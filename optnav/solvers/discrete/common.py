@@ -14,8 +14,11 @@ from optnav.evaluate import FEASIBILITY_RTOL, evaluate_rates
 from optnav.plan import Plan, Status
 from optnav.problem import DistanceProblem
 
-#: Solvers accept ``D >= D1 * (1 - DISTANCE_SLACK)`` to absorb rounding of the level arithmetic.
-DISTANCE_SLACK = 1e-10
+#: Solvers accept ``D >= D1 * (1 - DISTANCE_SLACK)``: the evaluator's own relative tolerance
+#: (it was 1e-10, so a level 5e-11 below ``D1`` passed the solver and failed the evaluator);
+#: the evaluator adds a few ulp of the distances (:func:`optnav.evaluate.distance_floor`),
+#: which covers the different rounding of the solvers' level arithmetic.
+DISTANCE_SLACK = FEASIBILITY_RTOL
 #: Solvers accept ``risk <= eps * (1 + RISK_SLACK)``: the evaluator's own tolerance
 #: (:data:`optnav.evaluate.FEASIBILITY_RTOL`), so that no solver has one of its own.
 RISK_SLACK = FEASIBILITY_RTOL
