@@ -117,4 +117,29 @@ def test_policy_tries_the_lagrangian_bound_on_long_horizons():
     cert = certify(p, x0, math.nan, tol=1e-6)
     assert any(b.method == "lagrange" for b in cert.bounds)
     assert cert.value > math.fsum(p.reception(x0))
-    assert (cert.upper_bound - cert.value) / cert.value <= 1e-5
+    assert (cert.upper_bound - cert.value) / cert.value <= 1e-6
+
+
+@settings(max_examples=12, deadline=None, derandomize=True)
+@given(N=st.integers(5, 60), d0=st.floats(20.0, 105.0), frac=st.floats(0.1, 0.9),
+       lam=st.floats(0.05, 3.0), m=st.sampled_from([1, 3, 8]), cut=st.floats(0.0, 1.0))
+def test_tube_bound_dominates_random_admissible_profiles(N, d0, frac, lam, m, cut):
+    """tube bound >= L_lam(x) + lam*eps for rate-admissible x (D2 reachable), whatever the
+    pruning target (paths below it are covered by the largest pruned coarse bound) and the
+    split times (those of an unrelated profile)."""
+    from optnav.solvers.continuous.certificate.tube import tube_bound
+
+    p = long_t(N, frac, d0=d0)
+    rng = np.random.default_rng(N)
+    r = rate_limit(p)
+    Ls = []
+    for _ in range(30):
+        x = np.empty(N + 1)
+        x[0] = p.d0
+        for k in range(1, N + 1):
+            x[k] = min(max(x[k - 1] + rng.uniform(-r, r), p.D1), p.D2 + 5.0)
+        Ls.append(math.fsum(p.reception(x)) - lam * (total_risk(p, x) - p.eps))
+    split = np.maximum(p.d0 + np.cumsum(np.concatenate([[0.0], rng.uniform(-r, r, N)])), p.D1)
+    target = min(Ls) + cut * (max(Ls) - min(Ls))
+    bound, _ = tube_bound(p, lam, split, target, K_c=1, m=m)
+    assert bound >= max(Ls) - 1e-12 * abs(max(Ls))

@@ -12,7 +12,7 @@ of the maximiser falls as ``lam`` grows, so bisection on the budget finds the mu
    (:func:`~optnav.solvers.continuous.certificate.band.grid_path`, a band DP linear in the
    grid size per stage), bisecting on ``log lam`` (one DP per step, the deadline checked
    between steps);
-2. bounds ``g`` rigorously at the bracket's ends with the split-tent band bound
+2. bounds ``g`` rigorously with the two-level split-tent band bound
    (:func:`~optnav.solvers.continuous.certificate.band.band_search`: grid rounding with
    second-order cell corrections from the models' derivative bounds, the budget's
    multiplier, floating-point margins), taking the split times from the Lagrangian
@@ -43,8 +43,9 @@ import numpy as np
 from optnav._types import FloatArray
 from optnav.errors import SolverError
 from optnav.problem import DistanceProblem
-from optnav.solvers.continuous.certificate.band import band_search, grid_path
+from optnav.solvers.continuous.certificate.band import grid_path
 from optnav.solvers.continuous.certificate.bound import Bound
+from optnav.solvers.continuous.certificate.tube import tube_bound, tube_search
 from optnav.solvers.continuous.reduction import rate_limit, repair, total_risk
 
 __all__ = ["DualPoint", "LagrangeResult", "lagrange_certify", "multiplier_search", "splice"]
@@ -216,7 +217,7 @@ def _polish(p: DistanceProblem, x0: FloatArray, lam0: float,
     from optnav.solvers.continuous.backends.newton import solve_budget
 
     try:
-        res = solve_budget(p, start=x0, lam0=lam0, tol=1e-10, max_lam_steps=60,
+        res = solve_budget(p, start=x0, lam0=lam0, tol=1e-10, max_lam_steps=30,
                            deadline=deadline)
     except SolverError:
         return None, math.nan
@@ -250,8 +251,8 @@ def _primal(p: DistanceProblem, x: FloatArray, value: float, over: DualPoint | N
 
 
 def lagrange_certify(p: DistanceProblem, x: FloatArray, value: float, *, tol: float,
-                     lam: float = math.nan, deadline: float = math.inf, K_search: int = 1,
-                     K_max: int = 512) -> LagrangeResult:
+                     lam: float = math.nan, deadline: float = math.inf,
+                     K_search: int = 1) -> LagrangeResult:
     """Lagrangian dual bound at the dual-optimal multiplier, and the best primal met on the way.
 
     Parameters
@@ -262,8 +263,9 @@ def lagrange_certify(p: DistanceProblem, x: FloatArray, value: float, *, tol: fl
     value : float
         Its ``sum P``.
     tol : float
-        Target relative gap; the band bound's grid is refined until it is met (or the next
-        grid would pass ``deadline``, or ``K_max`` cells per rate step).
+        Target relative gap; the fine grid of the tube bound
+        (:func:`~optnav.solvers.continuous.certificate.tube.tube_search`) is refined until it
+        is met (or it stops falling, or the next grid would pass ``deadline``).
     lam : float
         A multiplier guess (the local solver's), ``nan`` if none.
     deadline : float
@@ -271,8 +273,6 @@ def lagrange_certify(p: DistanceProblem, x: FloatArray, value: float, *, tol: fl
         valid when it stops early.
     K_search : int
         Grid cells per rate step of the multiplier search.
-    K_max : int
-        Finest grid of the bound.
 
     Returns
     -------
@@ -284,7 +284,7 @@ def lagrange_certify(p: DistanceProblem, x: FloatArray, value: float, *, tol: fl
         return LagrangeResult(Bound(math.inf, "lagrange", math.nan, "no multiplier bracketed"),
                               x, value, "", dps)
     xb, vb, note, lam_pol = _primal(p, x, value, over, within, deadline)
-    best, best_lam, best_K = math.inf, math.nan, 0
+    best, best_lam, best_K = math.inf, math.nan, ""
     trials: list[tuple[float, FloatArray]] = []
     if math.isfinite(lam_pol) and lam_pol >= 0.0:
         trials.append((lam_pol, xb))
@@ -303,13 +303,15 @@ def lagrange_certify(p: DistanceProblem, x: FloatArray, value: float, *, tol: fl
     for lam_t, x_split in trials:
         if best < math.inf and time.perf_counter() > deadline:
             break
-        b, K = band_search(p, x_split, lam_t, vb, tol, deadline,
-                           K_max=8 if hopeless else K_max)
+        if hopeless:  # the coarse pass alone (the fine one cannot close a duality gap)
+            b, d = tube_bound(p, lam_t, x_split, math.inf, max_cells=0.0)
+        else:
+            b, d = tube_search(p, lam_t, x_split, vb, tol, deadline)
         if b < best:
-            best, best_lam, best_K = b, lam_t, K
+            best, best_lam, best_K = b, lam_t, d
         if (best - vb) / max(abs(vb), 1e-300) <= tol:
             break
     detail = (f"{'duality gap >= ' + format((grid_dual - vb) / vb, '.2e') + '; ' if hopeless else ''}"
               f"lam bracket [{over.lam if over else 0.0:.9g}, {within.lam:.9g}] by {dps} grid "
-              f"DPs (r/{K_search}); band bound K={best_K}")
+              f"DPs (r/{K_search}); tube bound {best_K}")
     return LagrangeResult(Bound(best, "lagrange", best_lam, detail), xb, vb, note, dps)
