@@ -262,3 +262,16 @@ def test_continuous_solver_on_the_acoustic_model(modem_problem):
     brute = optnav.solve_discrete(modem_problem.replace(N=20), 3, 4, method="brute")
     # The continuous supremum is at least the discrete optimum; its bound covers both.
     assert plan.upper_bound >= brute.value - 1e-6
+
+
+@pytest.mark.parametrize("ratio", [1e-15, 1e-12, 1e-9, 1e-6, 1e-3, 1e-1])
+def test_integral_of_a_nearly_flat_interval(ratio: float) -> None:
+    """The acoustic model has no closed-form integral: its quadrature keeps full relative
+    accuracy on intervals ``[a, a(1 + ratio)]`` where ``P`` falls steeply (the reference: an
+    adaptive quadrature to 1e-13 over the same interval)."""
+    model = optnav.AcousticReception.preset("medium-range-telemetry")
+    a = model.range_at(0.5)
+    model.integral(0.5 * a, 2.0 * a)  # a quadrature table covering a cell around a
+    b = a * (1 + ratio)
+    ref = integrate.quad(lambda x: float(model(x)), a, b, epsabs=0.0, epsrel=1e-13)[0]
+    assert float(model.integral(a, b)) == pytest.approx(ref, rel=1e-12)

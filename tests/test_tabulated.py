@@ -206,3 +206,44 @@ def test_unknown_table_key_is_rejected():
         optnav.model_from_dict(
             "reception", {"kind": "table", "distance": [1, 2], "value": [1, 0], "smooth": 1}
         )
+
+
+def _cubic_integral_exact(m: TableRisk, a: float, b: float) -> float:
+    """``integral_a^b`` of the fitted curve in exact rational arithmetic, for ``a, b`` inside
+    one piece: the piece's float coefficients, integrated exactly (the reference)."""
+    from fractions import Fraction
+
+    pp = m._pchip  # the PCHIP curve as a scipy PPoly: c[k, i] (x - x_i)^(3-k)
+    i = int(np.searchsorted(pp.x, a, side="right")) - 1
+    x0 = Fraction(float(pp.x[i]))
+
+    def primitive(x: float) -> Fraction:
+        t = Fraction(x) - x0
+        return sum((Fraction(float(pp.c[k, i])) * t ** (4 - k) / (4 - k) for k in range(4)),
+                   Fraction(0))
+
+    return float(primitive(b) - primitive(a))
+
+
+@pytest.mark.parametrize("ratio", [1e-15, 1e-12, 1e-9, 1e-6, 1e-3])
+@pytest.mark.parametrize("scale", [1e-3, 1.0, 1e9])
+def test_integral_of_a_nearly_flat_interval_is_exact(scale: float, ratio: float) -> None:
+    """Within one piece of the curve a 3-point rule (exact for a cubic) integrates directly:
+    the difference of the antiderivative at two close limits lost ``log10(1/ratio)`` digits."""
+    m = TableRisk(distance=np.array([0.0, 10.0, 30.0, 80.0, 200.0]) * scale,
+                  value=[5.0, 3.0, 1.0, 0.5, 0.1])
+    for a in (20.0 * scale, 45.0 * scale):
+        b = a * (1 + ratio)
+        ref = _cubic_integral_exact(m, a, b)
+        assert float(m.integral(a, b)) == pytest.approx(ref, rel=1e-14)
+        assert float(m.integral(b, a)) == pytest.approx(-ref, rel=1e-14)
+    # beyond the table, where the curve is held, the integral is the held value times b - a
+    a = 250.0 * scale
+    b = a * (1 + ratio)
+    assert float(m.integral(a, b)) == pytest.approx(0.1 * (b - a), rel=1e-15)
+    # arrays mixing near and far limits: each by its own route
+    got = m.integral(np.array([20.0, 5.0]) * scale, np.array([20.0 * (1 + ratio), 150.0]) * scale)
+    assert got[0] == pytest.approx(_cubic_integral_exact(m, 20.0 * scale, 20.0 * scale * (1 + ratio)),
+                                   rel=1e-14)
+    assert got[1] == pytest.approx(float(m._primitive(np.array(150.0 * scale))
+                                         - m._primitive(np.array(5.0 * scale))), rel=1e-13)
