@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 import sys
 import time
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -39,6 +40,60 @@ DEFAULT_MAX_CANDIDATES = 10**8
 #: and the time between two deadline checks (one chunk evaluates ``P`` at this many samples:
 #: about 0.16 s for the costliest fuzz model, an acoustic preset at 0.6 us a value under load).
 _CHUNK_FLOATS = 2**18
+
+
+def _count(n_e: int, N_e: int, max_candidates: Any) -> int:
+    """``(2 n_e + 1) ** N_e``, refused above ``max_candidates`` (default
+    :data:`DEFAULT_MAX_CANDIDATES`) with :class:`~optnav.errors.ProblemTooLargeError`."""
+    K = 2 * n_e + 1
+    if max_candidates is None:
+        limit = DEFAULT_MAX_CANDIDATES
+    else:
+        limit = integer("max_candidates", max_candidates, lo=1)
+    # K**N_e can have millions of digits (seconds to compute): refuse by logarithms first.
+    log_count = N_e * math.log10(K)
+    if log_count > 4000:
+        raise ProblemTooLargeError(
+            "candidate profiles", math.inf, limit,
+            f"(2*n_e+1)**N_e = {K}**{N_e} ~ 10**{log_count:.1f}; use method='exact' or a smaller class",
+        )
+    count = K**N_e
+    if count > limit:
+        raise ProblemTooLargeError(
+            "candidate profiles", count, limit,
+            "pass max_candidates to raise the limit, or use method='exact'",
+        )
+    return count
+
+
+def _evaluate_chunk(problem: DistanceProblem, rates: NDArray[np.float64], seg: NDArray[np.int64],
+                    offset: NDArray[np.float64]
+                    ) -> tuple[NDArray[np.bool_], NDArray[np.float64], NDArray[np.float64]]:
+    """Admissibility, value and risk of a chunk of rate profiles ``rates`` (n, N_e).
+
+    Knots by a cumulative sum, ``P`` at every sample, the exact risk of every piece; value
+    ``-inf`` and risk ``inf`` on inadmissible rows (models are only defined, and validated, on
+    ``[D1, d_max]``: only admissible rows are evaluated). Each is (n,).
+    """
+    n, N_e = rates.shape
+    de = problem.T / N_e
+    knots = np.empty((n, N_e + 1))
+    knots[:, 0] = problem.d0
+    np.cumsum(rates * de, axis=1, out=knots[:, 1:])
+    knots[:, 1:] += problem.d0
+    ok = knots.min(axis=1) >= problem.D1 * (1 - DISTANCE_SLACK)
+    if problem.rate_bound is not None:
+        ok &= np.asarray(
+            problem.rate_bound.admissible(knots[:, :-1], knots[:, 1:], rates), dtype=bool
+        ).all(axis=1)
+    value = np.full(n, -np.inf)
+    risk = np.full(n, np.inf)
+    if ok.any():
+        k_ok, r_ok = knots[ok], rates[ok]
+        samples = k_ok[:, seg] + r_ok[:, seg] * offset
+        value[ok] = problem.reception(samples).sum(axis=1)
+        risk[ok] = piece_risk(problem, k_ok[:, :-1], k_ok[:, 1:], de).sum(axis=1)
+    return ok, value, risk
 
 
 def _best_in_chunk(problem: DistanceProblem, rates: NDArray[np.float64], value: NDArray[np.float64],
@@ -98,25 +153,8 @@ def solve_brute(
     start = time.perf_counter()
     deadline = Deadline(time_limit_seconds(time_limit))
     K = 2 * n_e + 1
-    if max_candidates is None:
-        limit = DEFAULT_MAX_CANDIDATES
-    else:
-        limit = integer("max_candidates", max_candidates, lo=1)
-    # K**N_e can have millions of digits (seconds to compute): refuse by logarithms first.
-    log_count = N_e * math.log10(K)
-    if log_count > 4000:
-        raise ProblemTooLargeError(
-            "candidate profiles", math.inf, limit,
-            f"(2*n_e+1)**N_e = {K}**{N_e} ~ 10**{log_count:.1f}; use method='exact' or a smaller class",
-        )
-    count = K**N_e
-    if count > limit:
-        raise ProblemTooLargeError(
-            "candidate profiles", count, limit,
-            "pass max_candidates to raise the limit, or use method='exact'",
-        )
+    count = _count(n_e, N_e, max_candidates)
     grid = rate_grid(problem, n_e)
-    de = problem.T / N_e
     seg, offset = sample_layout(problem, N_e)
     chunk = max(1, _CHUNK_FLOATS // (problem.N + 1 + N_e))
     powers = K ** np.arange(N_e - 1, -1, -1, dtype=np.int64)
@@ -136,25 +174,9 @@ def solve_brute(
                 stopped = True
                 break
             idx = np.arange(lo, min(lo + chunk, count), dtype=np.int64)
-            digits = (idx[:, None] // powers) % K
-            rates = grid[digits]
-            knots = np.empty((idx.size, N_e + 1))
-            knots[:, 0] = problem.d0
-            np.cumsum(rates * de, axis=1, out=knots[:, 1:])
-            knots[:, 1:] += problem.d0
-            ok = knots.min(axis=1) >= problem.D1 * (1 - DISTANCE_SLACK)
-            if problem.rate_bound is not None:
-                ok &= np.asarray(
-                    problem.rate_bound.admissible(knots[:, :-1], knots[:, 1:], rates), dtype=bool
-                ).all(axis=1)
-            # Models are only defined (and validated) on [D1, d_max]: evaluate admissible rows only.
-            value = np.full(idx.size, -np.inf)
-            risk = np.full(idx.size, np.inf)
+            rates = grid[(idx[:, None] // powers) % K]
+            ok, value, risk = _evaluate_chunk(problem, rates, seg, offset)
             if ok.any():
-                k_ok, r_ok = knots[ok], rates[ok]
-                samples = k_ok[:, seg] + r_ok[:, seg] * offset
-                value[ok] = problem.reception(samples).sum(axis=1)
-                risk[ok] = piece_risk(problem, k_ok[:, :-1], k_ok[:, 1:], de).sum(axis=1)
                 min_risk = min(min_risk, float(risk[ok].min()))
             n_feasible += int((ok & (risk <= risk_threshold(problem))).sum())
             i = _best_in_chunk(problem, rates, value, risk, ok, best_value)
@@ -173,7 +195,7 @@ def solve_brute(
     if best_index < 0:
         raise InfeasibleError(problem.eps, min_risk, f"rate profiles with n_e={n_e}, N_e={N_e}")
     digits = (best_index // powers) % K
-    info = {"candidates": count, "feasible": n_feasible, "searched": searched}
+    info: dict[str, Any] = {"candidates": count, "feasible": n_feasible, "searched": searched}
     if stopped:
         info["stopped"] = "time limit"
         return plan_from_rates(

@@ -828,26 +828,40 @@ def solve_exact(
                          deadline, label_cap, progress, prep.Rsuf, prep.Rpre, prep.accept)
     except DeadlineReached as exc:
         return dual_bracket(exc.where)
+    ks_best, value, upper, stopped, layer = _label_search(search, prep, N_e, progress)
+    seconds = time.perf_counter() - t0
+    if stopped:
+        return plan(ks_best, value, Status.BRACKETED, upper,
+                    f"{stopped} reached after {seconds:.3g} s; best plan with a rigorous bound",
+                    seconds, search.labels_created)
+    return plan(ks_best, value, Status.OPTIMAL, None,
+                f"label search met at layer {layer}; {search.labels_created} labels",
+                seconds, search.labels_created)
+
+
+def _label_search(search: _Search, prep: _Prepared, N_e: int, progress: bool | None
+                  ) -> tuple[IntArray, float, float, str, int]:
+    """Run the label search from both ends and pick the best path.
+
+    Returns its rate indices (N_e,), its value, a rigorous upper bound (meaningful when
+    stopped), the limit that stopped the search (``""``: none) and the meeting layer; fills
+    ``prep.info`` with the label counts.
+    """
     fwd = search.forward_start()
     bwd = search.backward_start()
     stopped = _run_search(search, fwd, bwd, N_e, progress)
-    ks_best, v_best = _best_path(search, fwd, bwd, dual, stopped)
-    info.update(_search_info(search, fwd))
-    info["boundary_checks"] = prep.accept.checked
-    v_chk, _, _ = st.path_totals(ks_best)
-    seconds = time.perf_counter() - t0
+    ks_best, v_best = _best_path(search, fwd, bwd, prep.dual, stopped)
+    prep.info.update(_search_info(search, fwd))
+    prep.info["boundary_checks"] = prep.accept.checked
+    v_chk, _, _ = prep.st.path_totals(ks_best)
+    upper = v_chk
     if stopped:
-        side_bounds = [dual.bound]
+        side_bounds = [prep.dual.bound]
         for side in (fwd, bwd):
             side_bounds.append(max(v_best, float(side.bound.max()) if side.size else -np.inf))
-        upper = min(side_bounds) + BOUND_RTOL * prep.scale
-        info["stopped"] = stopped
-        return plan(ks_best, v_chk, Status.BRACKETED, max(upper, v_chk),
-                    f"{stopped} reached after {seconds:.3g} s; best plan with a rigorous bound",
-                    seconds, search.labels_created)
-    return plan(ks_best, v_chk, Status.OPTIMAL, None,
-                f"label search met at layer {fwd.layer}; {search.labels_created} labels",
-                seconds, search.labels_created)
+        upper = max(min(side_bounds) + BOUND_RTOL * prep.scale, v_chk)
+        prep.info["stopped"] = stopped
+    return ks_best, v_chk, upper, stopped, fwd.layer
 
 
 def _setup_expired(problem: DistanceProblem, n_e: int, N_e: int, partial: dict[str, Any],

@@ -501,6 +501,21 @@ def build_stages(problem: DistanceProblem, n_e: int, N_e: int,
             admissible=adm, dest=dest, risk=risk, patterns=np.zeros((1, M, K)),
             pattern=np.zeros(N_e, dtype=np.int64), risk0=risk0,
         ))
+    patterns = _value_tables(problem, a, e, adm, offsets, deadline)
+    return StageTables(
+        n_e=n_e, N_e=N_e, level_min=int(L[0]), distance=D, start=start, rates=rates,
+        admissible=adm, dest=dest, risk=risk, patterns=patterns, pattern=pattern,
+        risk0=risk0,
+    )
+
+
+def _value_tables(problem: DistanceProblem, a: FloatArray, e: FloatArray,
+                  adm: NDArray[np.bool_], offsets: list[FloatArray],
+                  deadline: Deadline | None) -> FloatArray:
+    """``patterns`` (P, M, K): the sum of ``P`` over the sample offsets of each pattern for the
+    edge from ``D = a`` (M, K) at rate ``e`` (M, K), ``-inf`` where inadmissible; evaluated in
+    chunks of at most 2**18 samples, ``deadline`` checked before each."""
+    M, K = adm.shape
     patterns = np.zeros((len(offsets), M, K))
     for p, off in enumerate(offsets):
         for chunk in np.array_split(off, max(1, off.size * M * K // 2**18)):
@@ -508,9 +523,4 @@ def build_stages(problem: DistanceProblem, n_e: int, N_e: int,
             if chunk.size:
                 pts = a[:, :, None] + e[:, :, None] * chunk[None, None, :]
                 patterns[p] += problem.reception(pts).sum(axis=2)
-    patterns = np.where(adm[None], patterns, -np.inf)
-    return StageTables(
-        n_e=n_e, N_e=N_e, level_min=int(L[0]), distance=D, start=start, rates=rates,
-        admissible=adm, dest=dest, risk=risk, patterns=patterns, pattern=pattern,
-        risk0=risk0,
-    )
+    return np.where(adm[None], patterns, -np.inf)
