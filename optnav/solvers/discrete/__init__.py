@@ -45,13 +45,16 @@ def solve_discrete(
         ``"brute"``: complete search; ``"exact"``: the same optimum without complete search.
     **options
         Method options, e.g. ``max_candidates`` (brute's refusal threshold, default 1e8),
-        ``time_limit`` (exact: seconds before returning a bracketed plan), ``progress``.
+        ``time_limit`` (both methods: seconds, set-up included, before returning the best plan
+        so far as bracketed, or raising :class:`~optnav.errors.TimeLimitError` without one),
+        ``max_labels`` (exact), ``progress``.
 
     Returns
     -------
     Plan
         With ``rates`` (N_e,), ``distance`` (N+1,), status ``"optimal"`` (or ``"bracketed"``
-        with a rigorous ``upper_bound`` when the exact solver hits a limit).
+        with a rigorous ``upper_bound`` when a limit stops the search: ``inf`` when no bound is
+        known yet, e.g. after a partial complete search).
 
     Raises
     ------
@@ -59,6 +62,8 @@ def solve_discrete(
         For invalid ``n_e``, ``N_e`` or ``method``.
     ProblemTooLargeError
         When ``brute`` would enumerate more than ``max_candidates`` profiles.
+    TimeLimitError
+        When ``time_limit`` passes before any feasible profile is known.
     InfeasibleError
         When no profile of the class meets the budget; ``min_risk`` says which budget would.
     """
