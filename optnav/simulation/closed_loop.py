@@ -945,6 +945,16 @@ def simulate(
         Called with the fraction of the run done (0-1) after each segment (the alignment
         phase, each window, the final instant): progress for long runs.
 
+    Notes
+    -----
+    The per-window budget is ``config.eps_policy``; ``eps_policy="joint:<total>"``
+    (:class:`optnav.simulation.mission.JointBudget`) plans the remaining windows as one profile
+    and gives each window its share of a mission budget (docs/simulation.md section 13). With
+    ``config.closed_loop = ClosedLoopConfig(estimation=True)`` the USV knows the AUV only from
+    the received messages and the modem's range (a Kalman filter, the paper's Remark 3): each
+    window is planned from the estimate and its record carries ``reserve_estimation`` and
+    ``eps_target`` (what the USV steers to; the window's ``eps_used`` is that plus the reserve).
+
     Returns
     -------
     SimulationResult
