@@ -17,7 +17,8 @@ serial scheduler: seconds, a smoke test of the pipeline, not a measurement. The 
 numbers come from ``--runs N`` (default 1000) and go to ``benchmarks/results/closed_loop/``
 (``closed_loop.csv``/``.json``, the per-run table ``closed_loop_runs.csv`` and ``closed_loop.png``).
 
-Usage: ``python -m benchmarks.closed_loop [--quick | --full | --runs N] [--out DIR]``.
+Usage: ``python -m benchmarks.closed_loop [--quick | --full | --runs N] [--out DIR]
+[--journal DIR [--resume]]``.
 """
 
 from __future__ import annotations
@@ -44,15 +45,19 @@ QUICK_OVERRIDES: dict[str, Any] = {"K": 1}
 READINGS: dict[str, float | None] = {"step": None, "hold_1s": 1.0}
 
 
-def _sweep(scenarios: tuple[int, ...], runs: int, overrides: dict[str, Any], quick: bool) -> pd.DataFrame:
+def _sweep(scenarios: tuple[int, ...], runs: int, overrides: dict[str, Any], quick: bool,
+           journal: Path | None = None, resume: bool = False) -> pd.DataFrame:
+    """One configuration's sweep; with ``journal`` (a CSV path) finished batches are journalled
+    beside it, so that ``resume`` after an interruption reruns only the missing ones."""
     from optnav.studies.sweeps import sweep
 
     seeds = range(SEED_START, SEED_START + runs)
     if quick:
         return sweep("scenario", scenarios=scenarios, seeds=seeds, batch_size=2,
                      overrides={**overrides, **QUICK_OVERRIDES}, scheduler="serial", progress=False)
+    out: dict[str, Any] = {} if journal is None else {"out": journal, "resume": resume}
     return sweep("scenario", scenarios=scenarios, seeds=seeds, batch_size=25,
-                 overrides=overrides, n_workers=2, progress=False)
+                 overrides=overrides, n_workers=2, progress=False, **out)
 
 
 def _row(name: str, closed: pd.DataFrame, open_: pd.DataFrame | None, wall: float) -> dict[str, Any]:
@@ -73,6 +78,8 @@ def _row(name: str, closed: pd.DataFrame, open_: pd.DataFrame | None, wall: floa
         "time_saturated_median": float(closed["time_saturated"].median()),
         "replan_solves_median": float(closed["replan_solves"].median()),
         "seconds_per_run_median": float(statistics.median(closed["seconds"])),
+        "cpu_seconds_per_run_median": (float(statistics.median(closed["cpu_seconds"]))
+                                       if "cpu_seconds" in closed else float("nan")),
         "sweep_wall_seconds": wall,
     }
     if open_ is not None:
@@ -87,19 +94,26 @@ def _row(name: str, closed: pd.DataFrame, open_: pd.DataFrame | None, wall: floa
     return row
 
 
-def run(out: Path, quick: bool = False, runs: int | None = None) -> list[dict[str, Any]]:
+def run(out: Path, quick: bool = False, runs: int | None = None, journal: Path | None = None,
+        resume: bool = False) -> list[dict[str, Any]]:
     """Run every configuration; write ``closed_loop.csv``/``.json``, the per-run table and the plot.
 
-    Results go to ``out / "closed_loop"`` (``out / "closed_loop_quick"`` with ``quick``).
+    Results go to ``out / "closed_loop"`` (``out / "closed_loop_quick"`` with ``quick``). With
+    ``journal`` (a folder) each sweep keeps its table and journal there (``resume`` continues).
     """
     n = runs if runs is not None else (QUICK_RUNS if quick else RUNS)
     folder = out / ("closed_loop_quick" if quick else "closed_loop")
     rows: list[dict[str, Any]] = []
     tables: list[pd.DataFrame] = []
+
+    def where(name: str) -> Path | None:
+        return None if journal is None else journal / f"{name}.csv"
+
     for reading, period in READINGS.items():
         for k in (2, 3):
-            closed = _sweep((k,), n, {"noise_period": period}, quick)
-            open_ = _sweep((k,), n, {"noise_period": period, "closed_loop": None}, quick)
+            closed = _sweep((k,), n, {"noise_period": period}, quick, where(f"s{k}_{reading}_closed"), resume)
+            open_ = _sweep((k,), n, {"noise_period": period, "closed_loop": None}, quick,
+                           where(f"s{k}_{reading}_open"), resume)
             wall = closed.attrs.get("seconds", 0.0)
             rows.append(_row(f"scenario {k}, noise {reading}", closed, open_, wall))
             tables += [closed.assign(config=f"{k} {reading}", loop="closed"),
@@ -107,14 +121,15 @@ def run(out: Path, quick: bool = False, runs: int | None = None) -> list[dict[st
             print(rows[-1], file=sys.stderr)
     from optnav.simulation.feedback import ClosedLoopConfig
 
-    s1 = _sweep((1,), 1, {"closed_loop": ClosedLoopConfig()}, quick)
+    s1 = _sweep((1,), 1, {"closed_loop": ClosedLoopConfig()}, quick, where("s1_closed"), resume)
     row = _row("scenario 1, closed loop", s1, None, s1.attrs.get("seconds", 0.0))
     row["scenario_1_target_25_5"] = row["messages_mean"] >= 25.5
     rows.append(row)
     folder.mkdir(parents=True, exist_ok=True)
     write_rows(folder, "closed_loop", rows, meta={"seed_start": SEED_START, "runs": n, "quick": quick})
     keep = ["config", "loop", "seed", "min_distance", "risk_ratio_max", "windows_over_eps",
-            "messages_expected_nl1_nl2", "messages_expected_nl1", "d_safe", "seconds"]
+            "messages_expected_nl1_nl2", "messages_expected_nl1", "nl2_ahead", "d_safe", "seconds",
+            "cpu_seconds"]
     per_run = pd.concat(tables, ignore_index=True)
     per_run[[c for c in keep if c in per_run.columns]].to_csv(folder / "closed_loop_runs.csv", index=False)
     _plot(per_run, folder / "closed_loop.png")
@@ -170,8 +185,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--full", action="store_true", help="the published run (default)")
     p.add_argument("--runs", type=int, default=None, help="seeds per configuration (default 1000)")
     p.add_argument("--out", type=Path, default=DEFAULT_OUT)
+    p.add_argument("--journal", type=Path, default=None,
+                   help="folder for each sweep's table and journal (with --resume: continue)")
+    p.add_argument("--resume", action="store_true", help="skip the batches the journals hold")
     args = p.parse_args(argv)
-    for r in run(args.out, quick=args.quick, runs=args.runs):
+    for r in run(args.out, quick=args.quick, runs=args.runs, journal=args.journal, resume=args.resume):
         print(r)
     return 0
 

@@ -971,11 +971,12 @@ def simulate(
         raise InvalidParameterError("config", config, "must be a ScenarioConfig (use optnav.scenario(k))")
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise InvalidParameterError("seed", seed, "must be a non-negative integer")
-    wall0 = time.perf_counter()
+    wall0, cpu0 = time.perf_counter(), time.thread_time()
     run = _Run(config, int(seed), _check_planner(planner), n_e, N_e, dict(planner_options or {}))
     run.run(progress)
     stats = run.summarise(run.count_messages())
     stats["seconds"] = time.perf_counter() - wall0
+    stats["cpu_seconds"] = time.thread_time() - cpu0  # this thread's CPU: robust to the machine's load
     t_tr = np.arange(0, run.n_steps + 1, run.trace_stride, dtype=float) * run.dt
     traces: dict[str, FloatArray] = {"t": t_tr}
     traces.update((k, run.traces[k]) for k in ("theta_auv", "theta_usv", "d", "D_plan"))
