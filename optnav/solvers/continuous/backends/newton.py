@@ -318,7 +318,8 @@ def _bracket(stage: _Stage, lam: float, warm: bool) -> tuple[_End | None, _End |
     factor = 1.0 + 1e-4 if warm else 2.0
     grow = 4.0 if warm else 1.0
     expansions = 0
-    while (lo is None or hi is None) and s.steps < s.max_lam_steps and expansions < 40:
+    while ((lo is None or hi is None) and s.steps < s.max_lam_steps and expansions < 40
+           and time.perf_counter() < s.deadline):
         expansions += 1
         lam = lam * factor if hi is None else lam / factor
         factor = min(factor * grow, 64.0)
@@ -419,12 +420,16 @@ def solve_budget(
     y, mus, lam, floor = _schedule(p, start, lam0, warm_levels)
     search = _Search(p, floor, deadline, max_lam_steps, coarse_its)
     for i, mu in enumerate(mus):
+        if i > 0 and time.perf_counter() > deadline:
+            break  # the deadline: the last stage's feasible maximiser stands (not converged)
         stage = _Stage(search, mu, y)
         lo_, hi_, lam = _bracket(stage, lam, warm=bool(i) or warm_levels is not None)
         if lo_ is None or hi_ is None:
+            late = time.perf_counter() > deadline
             raise SolverError(
-                "newton", "budget-not-met",
-                f"the multiplier search did not bracket the budget (last multiplier {lam:.6g})",
+                "newton", "time-limit" if late else "budget-not-met",
+                f"the multiplier search did not bracket the budget (last multiplier {lam:.6g})"
+                + (" before the deadline" if late else ""),
             )
         lo, hi = _illinois(stage, lo_, hi_, tol if i == len(mus) - 1 else 1e-6)
         lam = hi[0]
