@@ -2,10 +2,12 @@
 
 Each case (:func:`benchmarks.fuzz_wide_cases.wide_case`) runs in a worker **process** through
 every method of one solver family. Before each solver call the worker tells the parent which
-stage starts and how long it may take; the parent kills a worker that outlives that
-(``SIGKILL``: a hang in compiled code cannot block the campaign), records ``timeout`` (a hang)
-for the stage, starts a new worker and goes on. Results are appended to a JSONL journal as they
-finish (one line a case), so ``--resume`` continues a stopped run; the summary
+stage starts and how long it may take (:func:`kill_after`: ``1.1 time_limit + 1 s`` plus
+:data:`HANG_MARGIN`); the parent kills a worker whose CPU time in that stage passes it
+(``SIGKILL``: a hang in compiled code cannot block the campaign) and records ``timeout`` (a
+hang), or whose wall clock passes :data:`WALL_FACTOR` times it with less CPU (``timeout_load``:
+the shared machine's load), then starts a new worker and goes on. Results are appended to a
+JSONL journal as they finish (one line a case), so ``--resume`` continues a stopped run; the summary
 (``fuzz_wide_<family>_seed<S>.csv/.json/.png``) is rebuilt from the journal.
 
 Per solver call: the method's ``time_limit`` (:data:`TIME_LIMITS`, where the method takes one),
@@ -57,6 +59,11 @@ HANG_MARGIN = 10.0
 NO_LIMIT_KILL, BUILD_KILL, CHECK_KILL = 30.0, 30.0, 60.0
 #: Kill time (s) of a new worker's warm-up (imports, JIT caches).
 WARMUP_KILL = 180.0
+#: A call is killed as a hang when its CPU time passes its kill time (Linux: /proc), or its wall
+#: clock passes WALL_FACTOR times it (``timeout_load``: the machine's load, not the solver).
+WALL_FACTOR = 4.0
+#: Seconds between the parent's looks at its workers' CPU times.
+POLL = 0.25
 #: Relative tolerances of a unit-changed copy: continuous bracket overlap, discrete optima.
 UNIT_RTOL = {"continuous": 1e-6, "discrete": 1e-9}
 #: Probability that a case also runs a unit-changed copy.
@@ -71,6 +78,7 @@ CATEGORIES: dict[str, tuple[str, ...]] = {
     "deadline_overruns": ("deadline_overrun",),
     "deadline_overruns_wall_clock_only": ("deadline_overrun_load",),
     "hangs": ("timeout",),
+    "hangs_wall_clock_only": ("timeout_load",),
     "crashes": ("crash",),
     "disagreements": ("disagreement",),
     "unit_disagreements": ("unit_disagreement",),
@@ -364,15 +372,31 @@ class Worker:
         self.proc.start()
         child.close()
         self.case: dict[str, Any] | None = None
-        self.stage, self.started = "warm-up", time.perf_counter()
-        self.deadline = self.started + WARMUP_KILL
         self.records: list[dict[str, Any]] = []
         self.ready = False
+        self.arm("warm-up", WARMUP_KILL)
+
+    def arm(self, stage: str, kill: float) -> None:
+        """``stage`` starts now and may take ``kill`` seconds of CPU (WALL_FACTOR times in wall clock)."""
+        self.stage, self.kill_s = stage, kill
+        self.started, self.cpu0 = time.perf_counter(), _proc_cpu(self.proc.pid)
+        self.deadline = self.started + kill * (WALL_FACTOR if math.isfinite(self.cpu0) else 1.0)
+
+    def cpu(self) -> float:
+        """CPU seconds of the current stage so far (NaN where /proc is absent)."""
+        return _proc_cpu(self.proc.pid) - self.cpu0
+
+    def overdue(self, now: float) -> str | None:
+        """``timeout`` (CPU past the kill time), ``timeout_load`` (wall clock only) or ``None``."""
+        if self.case is None and self.ready:
+            return None
+        if self.cpu() > self.kill_s:
+            return "timeout"
+        return ("timeout_load" if math.isfinite(self.cpu0) else "timeout") if now > self.deadline else None
 
     def give(self, case: dict[str, Any]) -> None:
         self.case, self.records, self.ready = case, [], False
-        self.stage, self.started = "queued", time.perf_counter()
-        self.deadline = self.started + BUILD_KILL
+        self.arm("queued", BUILD_KILL)
         self.conn.send(case)
 
     def kill(self) -> None:
@@ -391,13 +415,22 @@ class Worker:
             self.kill()
 
 
+def _proc_cpu(pid: int | None) -> float:
+    """CPU seconds (user + system, all threads) of process ``pid`` from /proc; NaN elsewhere."""
+    try:
+        with open(f"/proc/{pid}/stat", encoding="ascii") as fh:
+            fields = fh.read().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError, IndexError):
+        return math.nan
+
+
 def _handle(w: Worker, msg: tuple[Any, ...]) -> list[dict[str, Any]] | None:
     """Update ``w`` from one message; the finished case's records on ``done``."""
     if msg[0] == "ready":
         w.ready = True
     elif msg[0] == "start":
-        w.stage, w.started = msg[1], time.perf_counter()
-        w.deadline = w.started + float(msg[2])
+        w.arm(msg[1], float(msg[2]))
     elif msg[0] == "partial":
         w.records = list(msg[1])
     elif msg[0] == "done":
@@ -432,7 +465,7 @@ def execute(cases: Iterable[dict[str, Any]], methods: list[str], *, workers: int
                 return
             if not busy:
                 continue
-            timeout = max(0.0, min(w.deadline for w in busy) - time.perf_counter())
+            timeout = max(0.0, min(POLL, min(w.deadline for w in busy) - time.perf_counter()))
             for conn in wait([w.conn for w in busy], timeout=timeout):
                 w = next(w for w in pool if w.conn is conn)
                 try:
@@ -446,8 +479,9 @@ def execute(cases: Iterable[dict[str, Any]], methods: list[str], *, workers: int
                     on_result(case, records)
             now = time.perf_counter()
             for w in list(pool):
-                if (w.case is not None or not w.ready) and now > w.deadline:
-                    _replace(pool, w, methods, case_fn, warm, on_result, "timeout")
+                late = w.overdue(now)
+                if late is not None:
+                    _replace(pool, w, methods, case_fn, warm, on_result, late)
     finally:
         for w in pool:
             w.stop()
@@ -456,13 +490,14 @@ def execute(cases: Iterable[dict[str, Any]], methods: list[str], *, workers: int
 def _replace(pool: list[Worker], w: Worker, methods: list[str], case_fn: CaseFn, warm: bool,
              on_result: Callable[[dict[str, Any], list[dict[str, Any]]], None], outcome: str) -> None:
     """Kill ``w``, record its case's ``outcome`` at the stage it was in, start a new worker."""
-    seconds = time.perf_counter() - w.started
+    seconds, cpu = time.perf_counter() - w.started, w.cpu()
     w.kill()
     if w.case is not None:
         on_result(w.case, [*w.records, {"stage": w.stage.split(":")[0] if outcome == "crash" else w.stage,
-                            "outcome": outcome, "seconds": seconds,
-                            "detail": f"{outcome} in stage {w.stage!r} after {seconds:.1f} s"}])
-    elif outcome == "timeout":
+                            "outcome": outcome, "seconds": seconds, "cpu_seconds": cpu,
+                            "detail": f"{outcome} in stage {w.stage!r} after {seconds:.1f} s wall, "
+                                      f"{cpu:.1f} s CPU (kill at {w.kill_s:g} s CPU)"}])
+    elif outcome != "crash":
         raise RuntimeError(f"a worker did not start within {WARMUP_KILL:g} s")
     pool[pool.index(w)] = Worker(methods, case_fn, warm)
 
@@ -677,7 +712,8 @@ EXPECTED = {
     "inconsistent_infeasibility": "InfeasibleError only when min_risk > eps and no constant-rate "
                                   "witness meets eps",
     "deadline_overruns": "return (plan, or TimeLimitError) within 1.1 time_limit + 1 s",
-    "hangs": f"return within 1.1 time_limit + 1 s (killed after {HANG_MARGIN:g} s more)",
+    "hangs": f"return within 1.1 time_limit + 1 s (killed after {HANG_MARGIN:g} s more of CPU)",
+    "hangs_wall_clock_only": "the same; killed on the wall clock with less CPU (the load)",
     "crashes": "no crash of the process",
     "disagreements": "consistent optima and bounds across methods",
     "unit_disagreements": "the same outcome, status and value in changed units",
@@ -689,6 +725,7 @@ README_COLUMNS = (("untyped_errors", "untyped"), ("verification_errors", "Verifi
                   ("inconsistent_infeasibility", "inconsistent infeasibility"),
                   ("deadline_overruns", "overruns (CPU too)"),
                   ("deadline_overruns_wall_clock_only", "overruns (wall clock only)"), ("hangs", "hangs"),
+                  ("hangs_wall_clock_only", "hangs (wall clock only)"),
                   ("crashes", "crashes"), ("disagreements", "disagreements"),
                   ("unit_disagreements", "unit disagreements"))
 
@@ -741,7 +778,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"wide fuzz, {args.family}: {result['cases']} cases (seed {args.seed})")
     for name, count in result["categories"].items():
         print(f"{count:8d}  {name}")
-    defects = [k for k in CATEGORIES if k != "deadline_overruns_wall_clock_only"]
+    defects = [k for k in CATEGORIES if not k.endswith("wall_clock_only")]
     return 1 if any(result["categories"][k] for k in defects) else 0
 
 

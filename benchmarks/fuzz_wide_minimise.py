@@ -31,7 +31,7 @@ from benchmarks.fuzz_wide import (
 from benchmarks.fuzz_wide_cases import build_problem, unit_copy
 
 #: Category of a defect (or "deadline_overruns_wall_clock_only", which is the load) to hunt.
-IGNORED = ("deadline_overruns_wall_clock_only",)
+IGNORED = ("deadline_overruns_wall_clock_only", "hangs_wall_clock_only")
 
 
 def _stage_parts(stage: str) -> tuple[str, str | None]:
@@ -175,7 +175,7 @@ def findings(paths: list[Path], *, per_signature: int = 1, minimise_cases: bool 
         rec, case = item["rec"], item["case"]
         method, label = _stage_parts(rec["stage"])
         small = case
-        if minimise_cases and method in optnav.METHODS and category(rec["outcome"]) != "hangs":
+        if minimise_cases and method in optnav.METHODS and not category(rec["outcome"]).startswith("hangs"):
             small = minimise(case, rec["stage"], sig[0])
         out.append({"category": sig[0], "stage": rec["stage"], "count": counts[sig],
                     "journal": item["journal"], "case_index": item["case_index"],

@@ -275,6 +275,7 @@ def test_wide_classification():
     assert fuzz_wide.category("typed_error:VerificationError") == "verification_errors"
     assert fuzz_wide.category("untyped_error:ZeroDivisionError") == "untyped_errors"
     assert fuzz_wide.category("timeout") == "hangs" and fuzz_wide.category("plan") is None
+    assert fuzz_wide.category("timeout_load") == "hangs_wall_clock_only"
     assert fuzz_wide.category("unit_disagreement") == "unit_disagreements"
     assert fuzz_wide.kill_after({"time_limit": 2.0}) == pytest.approx(2.2 + 1 + fuzz_wide.HANG_MARGIN)
 
@@ -304,22 +305,28 @@ def test_unit_comparison(base, copy, family, outcome):
 
 
 def _fake_solver(case, methods, send):
-    """A stand-in for run_case: case 1 hangs (a sleep past its kill time) after one finished
-    stage, case 3 kills its process."""
+    """A stand-in for run_case: case 1 spins past its CPU kill time after one finished stage,
+    case 2 sleeps past its wall-clock kill time, case 3 kills its process."""
     import os
     import time
 
     if case["index"] == 1:
         send(("partial", [{"stage": "first", "outcome": "plan"}]))
-    send(("start", "fake", 0.3))
+    send(("start", "fake", 0.02 if case["index"] == 2 else 0.2))  # seconds of CPU
     if case["index"] == 1:
-        time.sleep(600)
+        while True:  # a hang that burns CPU, as one in compiled code does
+            pass
+    if case["index"] == 2:
+        time.sleep(600)  # no CPU: the load's signature
     if case["index"] == 3:
         os._exit(3)
     return [{"stage": "fake", "outcome": "plan"}]
 
 
-def test_a_hanging_solver_is_killed_and_the_campaign_goes_on(tmp_path):
+def test_a_hanging_solver_is_killed_and_the_campaign_goes_on(monkeypatch):
+    """A CPU hang is killed on its CPU time, a sleep on the wall clock (WALL_FACTOR x its kill
+    time: 1 s here, long enough for the spinning case to reach 0.2 s of CPU on a loaded machine)."""
+    monkeypatch.setattr(fuzz_wide, "WALL_FACTOR", 50.0)
     results = {}
 
     def on_result(case, records):
@@ -327,7 +334,7 @@ def test_a_hanging_solver_is_killed_and_the_campaign_goes_on(tmp_path):
 
     cases = ({"index": i} for i in range(5))
     fuzz_wide.execute(cases, ["exact"], case_fn=_fake_solver, warm=False, on_result=on_result)
-    assert results == {0: ["plan"], 1: ["plan", "timeout"], 2: ["plan"], 3: ["crash"], 4: ["plan"]}
+    assert results == {0: ["plan"], 1: ["plan", "timeout"], 2: ["timeout_load"], 3: ["crash"], 4: ["plan"]}
 
 
 def test_wide_campaign_journal_and_resume(tmp_path):
