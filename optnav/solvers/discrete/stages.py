@@ -477,7 +477,7 @@ def build_stages(problem: DistanceProblem, n_e: int, N_e: int,
     adm = inside.copy()
     if problem.rate_bound is not None:
         adm &= np.asarray(problem.rate_bound.admissible(a, b, e), dtype=bool).reshape(M, K)
-    risk = np.where(adm, piece_risk(problem, a, b, tau), np.inf)
+    risk = _edge_risk(problem, a, b, tau, adm, deadline)
     seg, offset = sample_layout(problem, N_e)
     keys: dict[bytes, int] = {}
     pattern = np.empty(N_e, dtype=np.int64)
@@ -524,3 +524,18 @@ def _value_tables(problem: DistanceProblem, a: FloatArray, e: FloatArray,
                 pts = a[:, :, None] + e[:, :, None] * chunk[None, None, :]
                 patterns[p] += problem.reception(pts).sum(axis=2)
     return np.where(adm[None], patterns, -np.inf)
+
+
+def _edge_risk(problem: DistanceProblem, a: FloatArray, b: FloatArray, tau: float,
+               adm: NDArray[np.bool_], deadline: Deadline | None) -> FloatArray:
+    """Exact risk (M, K) of the edges from ``a`` to ``b`` (M, K), metres, lasting ``tau``
+    seconds (``+inf`` where inadmissible), by chunks of rows of at most 2**18 edges with
+    ``deadline`` checked before each (one vectorised call took 7 s at (100, 100) under load)."""
+    M, K = adm.shape
+    risk = np.empty((M, K))
+    rows = max(1, 2**18 // K)
+    for r0 in range(0, M, rows):
+        _check(deadline, "risk tables")
+        r1 = min(M, r0 + rows)
+        risk[r0:r1] = np.where(adm[r0:r1], piece_risk(problem, a[r0:r1], b[r0:r1], tau), np.inf)
+    return risk
