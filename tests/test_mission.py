@@ -110,3 +110,30 @@ def test_scenario_1_joint_beats_greedy_within_every_window_eps() -> None:
     assert sum(w["risk_realised"] for w in s["windows"]) <= total * (1 + 1e-3)
     assert s["min_distance"] >= 10.0
     assert all(math.isfinite(w["joint_value"]) for w in s["windows"])
+
+
+def test_replanning_re_solves_from_the_measured_distance_with_the_budget_left() -> None:
+    w = paper_problem(d0=30.0)
+    state = MissionState()
+    pol = JointBudget(4.0, replan=True, time_limit=5.0)
+    first, _ = mission_eps(pol, w, 0, 3, risk_range(w)[0], [], state)
+    w1 = paper_problem(d0=float(np.interp(w.T, state.times, state.values)) + 1.0)  # one metre off the plan
+    second, _ = mission_eps(pol, w1, 1, 3, risk_range(w1)[0], [first], state)
+    assert state.solves == 2
+    # the new joint plan covers the two windows left within what is left of the budget
+    assert segment_risk(w1, state.times, state.values, 2 * w.T) <= (4.0 - first) * (1 + 1e-6)
+    assert float(state.values[0]) == pytest.approx(w1.d0)
+    assert 0.0 < second <= 4.0 - first
+
+
+def test_a_failed_joint_solve_falls_back_to_the_even_share(monkeypatch: pytest.MonkeyPatch) -> None:
+    from optnav.errors import TimeLimitError
+    from optnav.simulation import mission
+
+    def fail(*args: object, **kwargs: object) -> None:
+        raise TimeLimitError("continuous", 1.0, 1.2)
+
+    monkeypatch.setattr(mission, "_solve_joint", fail)
+    w = paper_problem(d0=30.0)
+    eps, note = mission_eps(JointBudget(6.0), w, 1, 3, risk_range(w)[0], [1.0], MissionState())
+    assert eps == pytest.approx(2.5) and "TimeLimitError" in note

@@ -231,11 +231,18 @@ def mission_eps(
     floor = r_min * (1 + FEASIBLE_MARGIN)
     note = ""
     if policy.replan or state.times is None:
-        knots = _solve_joint(policy, window, n_left, eps_left, state) if eps_left > floor else None
+        try:
+            knots = _solve_joint(policy, window, n_left, eps_left, state) if eps_left > floor else None
+        except OptnavError as exc:  # e.g. TimeLimitError: no joint plan, the even share instead
+            eps = policy.choose(k, n_windows, r_min, math.inf, spent)
+            state.planned.append(eps)
+            return eps, f"joint solve failed ({type(exc).__name__}): the even share {eps:.6g} of what is left"
         if knots is None:
             state.times = state.values = None
             state.planned.append(floor)
-            return floor, f"mission budget left {eps_left:.6g} below the window's least risk: retreat"
+            return floor, (
+                f"mission budget left {eps_left:.6g} below the least risk of the remaining windows: retreat"
+            )
         state.times, state.values = knots
         eps = segment_risk(window, state.times, state.values, window.T)
     else:
