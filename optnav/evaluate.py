@@ -253,6 +253,20 @@ def evaluate_path(
     Returns
     -------
     Evaluation
+
+    Notes
+    -----
+    The path is feasible when, with ``ulp(x) = numpy.spacing(x)`` and ``M = max_i |D_i|``:
+
+    - ``|D_0 - d0| <= 1e-9 * d0``;
+    - ``min_i D_i >= D1 * (1 - FEASIBILITY_RTOL) - RATE_ULPS * ulp(M)`` (:func:`distance_floor`);
+    - every piece has ``|D_{i+1} - D_i| <= h * dt_i * (1 + RATE_RTOL) + RATE_ULPS * ulp(M)
+      + h * RATE_ULPS * ulp(T)`` (:func:`rate_allowance`);
+    - ``risk <= eps * (1 + FEASIBILITY_RTOL)``;
+    - the problem's ``rate_bound``, if any, admits every piece.
+
+    Every tolerance is relative to the problem's own scales, so the verdict is the same in
+    any units (docs/guide/numerics.md).
     """
     try:
         t = np.asarray(knot_times, dtype=float)
