@@ -137,10 +137,13 @@ class Plan:
 
         Checks feasibility (``D >= D1`` and risk ``<= eps`` within the evaluator's
         ``FEASIBILITY_RTOL = 1e-12`` relative, ``|dD/dt| <= h`` within its ``RATE_RTOL =
-        1e-9``: the documented feasibility tolerances of every plan; the rate bound), that
-        the reported value and risk match the evaluator's to ``rtol``, that the sampled
-        distances match, that discrete rates lie on the grid ``j*h/n_e``, and that
-        ``upper_bound >= value``.
+        1e-9``, each plus the rounding of the knots, a few ulp: the documented feasibility
+        tolerances of every plan, see :func:`~optnav.evaluate.evaluate_path`; the rate
+        bound), that the reported value matches the evaluator's to ``rtol`` relative, the risk
+        to ``rtol`` of ``max(risk, eps)``, that the sampled distances match (``rtol``
+        relative), that discrete rates lie on the grid ``j*h/n_e``, and that
+        ``upper_bound >= value``. Every tolerance is relative, so the verdict does not depend
+        on the units.
         """
         ev = self.evaluate()
         problems = list(ev.violations)
