@@ -468,13 +468,16 @@ def build_stages(problem: DistanceProblem, n_e: int, N_e: int,
     rates = rate_grid(problem, n_e)
     K = rates.size
     js = np.arange(K) - n_e
-    dest_raw = np.arange(M)[:, None] + js[None, :]
-    inside = (dest_raw >= 0) & (dest_raw < M)
-    dest = np.clip(dest_raw, 0, M - 1)
+    _check(deadline, "stage tables")
+    # (M, K) tables built in place: at (100, 100) each is 4e6 entries (32 MB)
+    dest = np.arange(M)[:, None] + js[None, :]
+    adm = (dest >= 0) & (dest < M)  # inside the stored levels
+    np.clip(dest, 0, M - 1, out=dest)
     a = np.broadcast_to(D[:, None], (M, K))
-    b = np.where(inside, D[dest], a)
+    b = D[dest]
+    np.copyto(b, a, where=~adm)
     e = np.broadcast_to(rates[None, :], (M, K))
-    adm = inside.copy()
+    _check(deadline, "stage tables")
     if problem.rate_bound is not None:
         adm &= np.asarray(problem.rate_bound.admissible(a, b, e), dtype=bool).reshape(M, K)
     risk = _edge_risk(problem, a, b, tau, adm, deadline)
