@@ -210,14 +210,14 @@ def splice(p: DistanceProblem, first: FloatArray, second: FloatArray) -> FloatAr
     return spliced(lo)
 
 
-def _polish(p: DistanceProblem, x0: FloatArray, lam0: float,
+def _polish(p: DistanceProblem, x0: FloatArray | None, lam0: float,
             deadline: float) -> tuple[FloatArray | None, float]:
     """Newton on the reduced problem from ``x0``; ``(repaired samples, multiplier)`` or
     ``(None, nan)`` when it fails."""
     from optnav.solvers.continuous.backends.newton import solve_budget
 
     try:
-        res = solve_budget(p, start=x0, lam0=lam0, tol=1e-10, max_lam_steps=30,
+        res = solve_budget(p, start=x0, lam0=lam0, tol=1e-10, max_lam_steps=200,
                            deadline=deadline)
     except SolverError:
         return None, math.nan
@@ -225,8 +225,10 @@ def _polish(p: DistanceProblem, x0: FloatArray, lam0: float,
 
 
 def _primal(p: DistanceProblem, x: FloatArray, value: float, over: DualPoint | None,
-            within: DualPoint, deadline: float) -> tuple[FloatArray, float, str, float]:
-    """Best of the given profile, the splices, and the polished best splice.
+            within: DualPoint, deadline: float,
+            t0: float) -> tuple[FloatArray, float, str, float]:
+    """Best of the given profile, the splices, and the polished best splice (Newton until
+    ``deadline`` or five times the time since ``t0``, a ``perf_counter`` value).
 
     Returns ``(x, value, note, lam)``, ``lam`` the polished multiplier (``nan``: none)."""
     cands: list[tuple[float, str, FloatArray]] = [(value, "", x)]
@@ -241,12 +243,20 @@ def _primal(p: DistanceProblem, x: FloatArray, value: float, over: DualPoint | N
                 cands.append((math.fsum(p.reception(y)), f"splice {name}", y))
     v0, note, x0 = max(cands, key=lambda c: c[0])
     lam_pol = math.nan
-    if time.perf_counter() < deadline:
-        xp, lam_pol = _polish(p, x0, within.lam, deadline)
+    starts: tuple[tuple[FloatArray | None, str], ...] = ((x0, f"{note or 'given profile'}, "
+                                                          "Newton-polished"),
+                                                      (None, "Newton from its own start"))
+    # Newton gets a bounded share of time: a few times what the multiplier search took
+    budget = min(deadline, time.perf_counter() + max(1.0, 5.0 * (time.perf_counter() - t0)))
+    for start, label in starts:  # the second only when Newton fails from the best splice
+        if time.perf_counter() >= budget:
+            break
+        xp, lam_pol = _polish(p, start, within.lam, budget)
         if xp is not None:
             vp = math.fsum(p.reception(xp))
             if vp > v0:
-                v0, note, x0 = vp, f"{note or 'given profile'}, Newton-polished", xp
+                v0, note, x0 = vp, label, xp
+            break
     return x0, v0, note, lam_pol
 
 
@@ -279,11 +289,12 @@ def lagrange_certify(p: DistanceProblem, x: FloatArray, value: float, *, tol: fl
     LagrangeResult
         ``bound.value`` is ``inf`` when no multiplier was bracketed before the deadline.
     """
+    t0 = time.perf_counter()
     over, within, dps = multiplier_search(p, lam0=lam, K=K_search, deadline=deadline)
     if within is None:
         return LagrangeResult(Bound(math.inf, "lagrange", math.nan, "no multiplier bracketed"),
                               x, value, "", dps)
-    xb, vb, note, lam_pol = _primal(p, x, value, over, within, deadline)
+    xb, vb, note, lam_pol = _primal(p, x, value, over, within, deadline, t0)
     best, best_lam, best_K = math.inf, math.nan, ""
     trials: list[tuple[float, FloatArray]] = []
     if math.isfinite(lam_pol) and lam_pol >= 0.0:
@@ -303,8 +314,9 @@ def lagrange_certify(p: DistanceProblem, x: FloatArray, value: float, *, tol: fl
     for lam_t, x_split in trials:
         if best < math.inf and time.perf_counter() > deadline:
             break
-        if hopeless:  # the coarse pass alone (the fine one cannot close a duality gap)
-            b, d = tube_bound(p, lam_t, x_split, math.inf, max_cells=0.0)
+        if hopeless:  # one modest fine grid (no refinement can close a duality gap)
+            b, d = tube_bound(p, lam_t, x_split, vb * (1.0 + tol), m=4, max_cells=5e7,
+                              deadline=deadline)
         else:
             b, d = tube_search(p, lam_t, x_split, vb, tol, deadline)
         if b < best:
