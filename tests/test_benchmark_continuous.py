@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import pandas as pd
@@ -25,3 +26,17 @@ def test_quick_benchmark_writes_tidy_files(tmp_path: Path) -> None:
     assert (tmp_path / "continuous_time.png").stat().st_size > 1000
     ratios = pd.read_csv(tmp_path / "continuous_ratios.csv")
     assert set(ratios.method) == {"cvxpy-naive-ccp"}
+
+
+def test_quick_long_t_family_writes_tables_and_plot(tmp_path: Path) -> None:
+    """The long-T quick mode: one certified optnav row and the IPOPT peer on the same instance."""
+    rows = continuous.run_longt(tmp_path, quick=True)
+    ours = next(r for r in rows if r["method"] == "optnav-lagrange")
+    assert ours["status"] == "optimal" and ours["gap"] <= 1e-6 and ours["feasible"]
+    peer = [r for r in rows if r["method"] == "casadi-ipopt"]
+    if peer and peer[0]["status"] == "local" and math.isfinite(peer[0]["value_repaired"]):
+        assert ours["upper_bound"] >= peer[0]["value_repaired"]  # the bound covers the peer
+    frame = pd.read_csv(tmp_path / "continuous_longT.csv")
+    assert {"geometry", "N", "method", "seconds", "gap"} <= set(frame.columns)
+    assert (tmp_path / "continuous_longT_time.png").stat().st_size > 1000
+    assert "Long-T family" in (tmp_path / "continuous_longT.md").read_text()
