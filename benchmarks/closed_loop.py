@@ -83,23 +83,28 @@ def _row(name: str, closed: pd.DataFrame, open_: pd.DataFrame | None, wall: floa
         "sweep_wall_seconds": wall,
     }
     if open_ is not None:
+        common = closed[closed["seed"].isin(open_["seed"])]
         row.update(
+            open_runs=len(open_),
+            messages_common_mean=float(common["messages_expected_nl1_nl2"].mean()),
             open_messages_mean=float(open_["messages_expected_nl1_nl2"].mean()),
             open_runs_below_D1=int((open_["min_distance"] < 10.0).sum()),
             open_worst_min_distance=float(open_["min_distance"].min()),
             open_risk_ratio_max=float(open_["risk_ratio_max"].max()),
         )
-        row["messages_at_least_open"] = row["messages_mean"] >= row["open_messages_mean"]
+        row["messages_at_least_open"] = row["messages_common_mean"] >= row["open_messages_mean"]
     row["safe"] = row["runs_below_D1"] == 0 and row["windows_over_eps"] == 0
     return row
 
 
 def run(out: Path, quick: bool = False, runs: int | None = None, journal: Path | None = None,
-        resume: bool = False) -> list[dict[str, Any]]:
+        resume: bool = False, open_runs: int | None = None) -> list[dict[str, Any]]:
     """Run every configuration; write ``closed_loop.csv``/``.json``, the per-run table and the plot.
 
     Results go to ``out / "closed_loop"`` (``out / "closed_loop_quick"`` with ``quick``). With
     ``journal`` (a folder) each sweep keeps its table and journal there (``resume`` continues).
+    ``open_runs`` runs the open loop on the first that many seeds only (messages then compared on
+    those common seeds).
     """
     n = runs if runs is not None else (QUICK_RUNS if quick else RUNS)
     folder = out / ("closed_loop_quick" if quick else "closed_loop")
@@ -109,16 +114,22 @@ def run(out: Path, quick: bool = False, runs: int | None = None, journal: Path |
     def where(name: str) -> Path | None:
         return None if journal is None else journal / f"{name}.csv"
 
-    for reading, period in READINGS.items():
-        for k in (2, 3):
-            closed = _sweep((k,), n, {"noise_period": period}, quick, where(f"s{k}_{reading}_closed"), resume)
-            open_ = _sweep((k,), n, {"noise_period": period, "closed_loop": None}, quick,
-                           where(f"s{k}_{reading}_open"), resume)
-            wall = closed.attrs.get("seconds", 0.0)
-            rows.append(_row(f"scenario {k}, noise {reading}", closed, open_, wall))
-            tables += [closed.assign(config=f"{k} {reading}", loop="closed"),
-                       open_.assign(config=f"{k} {reading}", loop="open")]
-            print(rows[-1], file=sys.stderr)
+    configs = [(reading, period, k) for reading, period in READINGS.items() for k in (2, 3)]
+    closed_t = {  # every closed loop first: if the session runs out, the open loops are what is missing
+        (reading, k): _sweep((k,), n, {"noise_period": period}, quick, where(f"s{k}_{reading}_closed"),
+                             resume)
+        for reading, period, k in configs
+    }
+    m = n if open_runs is None else min(n, open_runs)
+    for reading, period, k in configs:
+        closed = closed_t[(reading, k)]
+        open_ = _sweep((k,), m, {"noise_period": period, "closed_loop": None}, quick,
+                       where(f"s{k}_{reading}_open" + ("" if m == n else f"_{m}")), resume)
+        wall = closed.attrs.get("seconds", 0.0)
+        rows.append(_row(f"scenario {k}, noise {reading}", closed, open_, wall))
+        tables += [closed.assign(config=f"{k} {reading}", loop="closed"),
+                   open_.assign(config=f"{k} {reading}", loop="open")]
+        print(rows[-1], file=sys.stderr)
     from optnav.simulation.feedback import ClosedLoopConfig
 
     s1 = _sweep((1,), 1, {"closed_loop": ClosedLoopConfig()}, quick, where("s1_closed"), resume)
@@ -172,10 +183,55 @@ def _plot(per_run: pd.DataFrame, path: Path) -> None:
         ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0), frameon=False)
     ax_d.set_yscale("log")
     ax_r.set_yscale("log")
-    n = per_run['seed'].nunique()
-    fig.suptitle(f"Closed loop against the paper's open loop, {n} seeds per configuration")
+    n_c = per_run[per_run["loop"] == "closed"]["seed"].nunique()
+    n_o = per_run[per_run["loop"] == "open"]["seed"].nunique()
+    fig.suptitle(f"Closed loop ({n_c} seeds) against the paper's open loop ({n_o} seeds) per configuration")
     with path.open("wb") as fh:
         fig.savefig(fh, format="png")
+
+
+def readme_block(out: Path) -> str:
+    """The README block from ``out / "closed_loop" / "closed_loop.csv"`` and ``.json`` (harness hook)."""
+    import json
+
+    folder = out / "closed_loop"
+    rows = pd.read_csv(folder / "closed_loop.csv")
+    meta_path = folder / "closed_loop.json"
+    meta = json.loads(meta_path.read_text(encoding="utf-8")).get("meta", {}) if meta_path.exists() else {}
+    n, first = meta.get("runs", int(rows["runs"].max())), meta.get("seed_start", SEED_START)
+    wall = float(rows["sweep_wall_seconds"].sum())
+    lines = [
+        f"_Last run: `python -m benchmarks.closed_loop --runs {n}` (seeds {first}-{first + n - 1}, through "
+        f"`optnav.studies.sweeps.sweep` on a 2-worker local Dask cluster; sweeps {wall / 60:.0f} min in all "
+        "on the shared 2-core machine). CPU s/run: the worker thread's CPU time (load-robust)._",
+        "",
+        "| config | runs | below D1 | worst min d (m) | windows over eps | worst risk/eps "
+        "| messages closed / open (common seeds) | open below D1 | open worst min d (m) "
+        "| NL2 not ahead of NL1 | median s/run | median CPU s/run | sweep wall (s) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+
+    def num(x: Any, fmt: str) -> str:
+        return "n/a" if x is None or (isinstance(x, float) and not np.isfinite(x)) else format(x, fmt)
+
+    for r in rows.to_dict("records"):
+        open_m = r.get("open_messages_mean", float("nan"))
+        has_open = isinstance(open_m, float) and np.isfinite(open_m)
+        mc = r.get("messages_common_mean", r["messages_mean"]) if has_open else r["messages_mean"]
+        n_open = int(r.get("open_runs", r["runs"])) if has_open else 0
+        msgs = f"{mc:.2f} / " + (
+            f"{open_m:.2f} ({100 * (mc / open_m - 1):+.1f} %, {n_open} seeds)" if has_open else "n/a")
+        below_open = f"{int(r['open_runs_below_D1'])}/{n_open}" if has_open else "n/a"
+        lines.append(
+            f"| {r['config']} | {int(r['runs'])} | {int(r['runs_below_D1'])} | {r['worst_min_distance']:.2f} "
+            f"| {int(r['windows_over_eps'])} | {r['risk_ratio_max']:.3f} | {msgs} | {below_open} "
+            f"| {num(r.get('open_worst_min_distance') if has_open else None, '.2f')} "
+            f"| {int(r['runs_nl2_not_ahead'])} | {r['seconds_per_run_median']:.2f} "
+            f"| {num(r.get('cpu_seconds_per_run_median', float('nan')), '.3f')} "
+            f"| {r['sweep_wall_seconds']:.0f} |"
+        )
+    lines += ["", "![closed_loop.png](results/closed_loop/closed_loop.png)"]
+    return "\n".join(lines) + "\n"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -188,8 +244,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--journal", type=Path, default=None,
                    help="folder for each sweep's table and journal (with --resume: continue)")
     p.add_argument("--resume", action="store_true", help="skip the batches the journals hold")
+    p.add_argument("--open-runs", type=int, default=None,
+                   help="open loop on the first N seeds only (default: all)")
     args = p.parse_args(argv)
-    for r in run(args.out, quick=args.quick, runs=args.runs, journal=args.journal, resume=args.resume):
+    for r in run(args.out, quick=args.quick, runs=args.runs, journal=args.journal, resume=args.resume,
+                 open_runs=args.open_runs):
         print(r)
     return 0
 
