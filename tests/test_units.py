@@ -15,6 +15,8 @@ from typing import Any
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import optnav
 from optnav.errors import InfeasibleError, ScaleError
@@ -135,3 +137,18 @@ def test_scale_refusal_is_unit_free(label: str, metres: float, seconds: float) -
     for method, options in SOLVERS:
         with pytest.raises(ScaleError, match=r"h\*delta/d_max"):
             optnav.solve(tiny, method=method, **options)
+
+
+@settings(derandomize=True, max_examples=25, deadline=None)
+@given(
+    metres=st.floats(1e-4, 1e8),
+    seconds=st.floats(1e-5, 1e5),
+    eps=st.sampled_from([0.9, 0.95, 1.2]),
+)
+def test_any_unit_change_gives_the_same_discrete_optimum(metres: float, seconds: float,
+                                                         eps: float) -> None:
+    """Arbitrary (not power-of-ten) unit factors: exact (4, 3) is the same plan to 1e-9."""
+    options = {"n_e": 4, "N_e": 3}
+    base = base_plan("exact", options, eps=eps)
+    plan = optnav.solve(in_units(metres, seconds, eps=eps), method="exact", **options)
+    assert_same_plan(base, plan, metres, seconds)
