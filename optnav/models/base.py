@@ -217,7 +217,8 @@ class Model:
             i = int(np.argmin(np.isfinite(v)))
             raise InvalidParameterError(self.role, self, f"must be finite, is {v[i]} at d={d[i]:.6g}")
         self._check_range(d, v)
-        rises = np.diff(v) > 1e-12 * np.maximum(1.0, np.abs(v[:-1]))
+        # relative to the model's own magnitude, so the verdict does not depend on the units
+        rises = np.diff(v) > 1e-12 * float(np.max(np.abs(v)))
         if rises.any():
             i = int(np.argmax(rises))
             raise InvalidParameterError(
