@@ -323,7 +323,8 @@ def _fake_solver(case, methods, send):
     return [{"stage": "fake", "outcome": "plan"}]
 
 
-def test_a_hanging_solver_is_killed_and_the_campaign_goes_on(monkeypatch):
+@pytest.mark.parametrize("workers", [1, 2])
+def test_a_hanging_solver_is_killed_and_the_campaign_goes_on(monkeypatch, workers):
     """A CPU hang is killed on its CPU time, a sleep on the wall clock (WALL_FACTOR x its kill
     time: 1 s here, long enough for the spinning case to reach 0.2 s of CPU on a loaded machine)."""
     monkeypatch.setattr(fuzz_wide, "WALL_FACTOR", 50.0)
@@ -333,7 +334,8 @@ def test_a_hanging_solver_is_killed_and_the_campaign_goes_on(monkeypatch):
         results[case["index"]] = [r["outcome"] for r in records]
 
     cases = ({"index": i} for i in range(5))
-    fuzz_wide.execute(cases, ["exact"], case_fn=_fake_solver, warm=False, on_result=on_result)
+    fuzz_wide.execute(cases, ["exact"], workers=workers, case_fn=_fake_solver, warm=False,
+                      on_result=on_result)
     assert results == {0: ["plan"], 1: ["plan", "timeout"], 2: ["timeout_load"], 3: ["crash"], 4: ["plan"]}
 
 
