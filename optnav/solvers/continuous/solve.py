@@ -8,6 +8,7 @@ Argument checks, the closed-form cases, the local solve with its fallbacks
 from __future__ import annotations
 
 import math
+import sys
 import time
 from collections.abc import Callable
 from typing import Any
@@ -88,6 +89,9 @@ BACKENDS: dict[str, Callable[..., LocalResult]] = {
     "cvxpy": _cvxpy("CLARABEL"),
     "cvxpy-scs": _cvxpy("SCS"),
 }
+#: Seconds left below which a fallback needing a first import of cvxpy is not started (the
+#: import takes 1.3 s on an idle machine, up to 4 s under load; a deadline cannot interrupt it).
+_CVXPY_IMPORT_SECONDS = 4.0
 #: Fallback order after a backend fails.
 _FALLBACK = {"newton": ["clarabel", "cvxpy-scs"], "clarabel": ["cvxpy", "cvxpy-scs", "newton"],
              "cvxpy": ["cvxpy-scs", "newton"], "cvxpy-scs": ["newton"]}
@@ -342,6 +346,11 @@ def _local_solve(
         if time.perf_counter() > deadline:  # no backend is started past the deadline
             errors.append(f"{b}: not started (time limit)")
             break
+        if (b != name and b.startswith("cvxpy") and "cvxpy" not in sys.modules
+                and deadline - time.perf_counter() < _CVXPY_IMPORT_SECONDS):
+            # importing cvxpy alone (1-4 s under load) would pass the deadline
+            errors.append(f"{b}: not started (importing cvxpy would pass the time limit)")
+            continue
         try:
             res = BACKENDS[b](p, x_start, inner_tol, max_iterations, deadline)
         except (SolverError, InvalidParameterError) as exc:

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import time
 
 import numpy as np
 from numpy.typing import NDArray
@@ -33,7 +34,7 @@ __all__ = ["budget_grid_bound", "grid_bound"]
 
 
 def grid_bound(problem: DistanceProblem, lam: float, *, cells: int | None = None,
-               work: float = 4e7) -> Bound:
+               work: float = 4e7, deadline: float = math.inf) -> Bound:
     """Lagrangian dynamic programme over distance cells (see the module docstring).
 
     Parameters
@@ -45,6 +46,9 @@ def grid_bound(problem: DistanceProblem, lam: float, *, cells: int | None = None
         Number of distance cells; by default as many as ``work`` element operations allow.
     work : float
         Budget of element operations when ``cells`` is not given.
+    deadline : float
+        ``time.perf_counter()`` value checked between cell-pair risk rows and between DP
+        stages: past it the programme stops and declines (``inf``, no partial bound).
 
     Returns
     -------
@@ -79,7 +83,10 @@ def grid_bound(problem: DistanceProblem, lam: float, *, cells: int | None = None
     offs = np.arange(-K, K + 1)
     cmin = np.full((offs.size, M), np.inf)
     idx = np.arange(M)
+    late = Bound(math.inf, name, lam, "time limit")
     for n, o in enumerate(offs):
+        if time.perf_counter() > deadline:
+            return late
         j = idx + o
         valid = (j >= 0) & (j < M)
         i_v, j_v = idx[valid], j[valid]
@@ -95,6 +102,8 @@ def grid_bound(problem: DistanceProblem, lam: float, *, cells: int | None = None
     # backward DP: V[i] bound on sum_{k' >= k} P - lam * risk from stage k in cell i
     V = Pbest.copy()
     for _ in range(N - 1):
+        if time.perf_counter() > deadline:
+            return late
         best = np.full(M, -np.inf)
         for n, o in enumerate(offs):
             j = idx + o

@@ -145,8 +145,9 @@ def _grid_search(p: DistanceProblem, lam: float, deadline: float) -> Bound:
     """Grid bound at the best multiplier: a coarse golden-section search on log(lam) around the
     solver's multiplier, then one fine DP there (every DP value is a rigorous bound)."""
     def coarse(log_lam: float) -> float:
-        return grid_bound(p, math.exp(log_lam), work=2e6).value
+        return grid_bound(p, math.exp(log_lam), work=2e6, deadline=deadline).value
 
+    outer = deadline  # the solver's: the fine programme below may run past the search's 3 s
     deadline = min(deadline, time.perf_counter() + 3.0)  # a bounded search: any value is valid
     lo, hi = math.log(lam) - math.log(100.0), math.log(lam) + math.log(100.0)
     phi = (math.sqrt(5.0) - 1.0) / 2.0
@@ -170,8 +171,10 @@ def _grid_search(p: DistanceProblem, lam: float, deadline: float) -> Bound:
         for ll, ff in ((a, fa), (b, fb)):
             if ff < best_v:
                 best_l, best_v = ll, ff
-    fine = grid_bound(p, math.exp(best_l))
-    return fine if fine.value <= best_v else grid_bound(p, math.exp(best_l), work=2e6)
+    fine = grid_bound(p, math.exp(best_l), deadline=outer)
+    if fine.value <= best_v:
+        return fine
+    return grid_bound(p, math.exp(best_l), work=2e6, deadline=outer)
 
 
 def _lattice_search(p: DistanceProblem, lam: float, value: float, deadline: float,
