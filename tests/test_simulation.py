@@ -444,3 +444,37 @@ def test_open_loop_compiled_steer_is_bitwise_python(monkeypatch: pytest.MonkeyPa
     ref = optnav.simulate(cfg, 0)
     for col in COLUMNS:
         np.testing.assert_array_equal(fast.columns[col], ref.columns[col], err_msg=col)
+
+
+def test_closed_loop_benchmark_rows_and_readme_block(tmp_path: os.PathLike[str]) -> None:
+    """benchmarks/closed_loop: a row compares messages on the seeds both loops ran, and the README
+    block shows the numbers of the written table (docs/simulation.md, section 11)."""
+    from pathlib import Path
+
+    from benchmarks import write_rows
+    from benchmarks.closed_loop import _row, readme_block
+
+    def frame(seeds: list[int], msgs: list[float], min_d: list[float]) -> pd.DataFrame:
+        m = len(seeds)
+        return pd.DataFrame({
+            "seed": seeds, "messages_expected_nl1_nl2": msgs, "messages_expected_nl1": [9.0] * m,
+            "min_distance": min_d, "windows_over_eps": [0] * m, "risk_ratio_max": [0.9] * m,
+            "nl2_ahead": [True] * (m - 1) + [False], "d_safe": [10.5] * m, "rho_max": [3.0] * m,
+            "time_saturated": [0.0] * m, "replan_solves": [2] * m, "seconds": [0.2] * m,
+            "cpu_seconds": [0.1] * m,
+        })
+
+    closed = frame([1, 2, 3, 4], [20.0, 22.0, 30.0, 30.0], [10.4, 10.6, 11.0, 12.0])
+    open_ = frame([1, 2], [20.0, 20.0], [9.0, 10.5])
+    row = _row("scenario 2, noise step", closed, open_, 12.0)
+    assert row["messages_mean"] == pytest.approx(25.5)
+    assert row["messages_common_mean"] == pytest.approx(21.0)  # seeds 1 and 2 only
+    assert row["messages_at_least_open"] is True
+    assert row["open_runs"] == 2 and row["open_runs_below_D1"] == 1
+    assert row["runs_nl2_not_ahead"] == 1 and row["safe"] is True
+    out = Path(tmp_path)
+    write_rows(out / "closed_loop", "closed_loop", [row], meta={"seed_start": 100000, "runs": 4})
+    block = readme_block(out)
+    assert "seeds 100000-100003" in block
+    assert "| 21.00 / 20.00 (+5.0 %, 2 seeds) | 1/2 | 9.00 |" in block
+    assert "| 0.20 | 0.100 | 12 |" in block
