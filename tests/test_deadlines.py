@@ -242,3 +242,40 @@ def test_brute_and_exact_accept_the_same_plans_at_eps_times_1_plus_1e12(n_e, N_e
         assert brute.value < opt.value
     for plan in (brute, exact):
         assert plan.evaluate().feasible
+
+
+def test_continuous_expiry_at_sampled_clock_readings(monkeypatch):
+    """The continuous solver reads ``time.perf_counter`` in many places (backends, bounds):
+    with that clock (and the deadline clock) replaced by a counter, expiry at any sampled
+    reading gives a verified plan, bracketed unless its bound still proves ``tol``."""
+    import time
+
+    problem = optnav.paper_problem(N=40)
+    reference = optnav.solve(problem, method="continuous", tol=1e-4)
+    readings = CountingClock(10**9)
+    monkeypatch.setattr(time, "perf_counter", readings)
+    monkeypatch.setattr(_deadline, "clock", readings)
+    optnav.solve(problem, method="continuous", tol=1e-4, time_limit=1.0)
+    total = readings.calls
+    assert total > 10
+    ks = sorted({int(k) for k in np.geomspace(1, total, 16)})
+    for k in ks:
+        clock = CountingClock(k)
+        monkeypatch.setattr(time, "perf_counter", clock)
+        monkeypatch.setattr(_deadline, "clock", clock)
+        plan = optnav.solve(problem, method="continuous", tol=1e-4, time_limit=1.0)
+        plan.verify()
+        assert plan.value <= reference.upper_bound * (1 + 1e-9)
+        assert plan.upper_bound >= reference.value * (1 - 1e-9)
+        if plan.status is optnav.Status.OPTIMAL:
+            assert plan.gap <= 1e-4
+        else:
+            assert plan.status is optnav.Status.BRACKETED
+
+
+def test_grid_bound_declines_past_its_deadline():
+    from optnav.solvers.continuous.certificate.grid import grid_bound
+
+    problem = optnav.paper_problem(N=30)
+    assert grid_bound(problem, 1.0, deadline=-math.inf).value == math.inf
+    assert math.isfinite(grid_bound(problem, 1.0).value)
