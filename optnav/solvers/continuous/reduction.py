@@ -216,7 +216,7 @@ def path_knots(problem: DistanceProblem, x: ArrayLike) -> tuple[FloatArray, Floa
     # Apex kept only where both legs rise by >= 5e-7 relative: their slopes, recomputed
     # from the rounded knot, then stay within h to ~5e-10 relative. Otherwise the piece is
     # the chord (|slope| <= h); the risk it adds is covered by the caller's re-evaluation.
-    rel = 5e-7 * np.maximum(np.abs(m), 1.0)
+    rel = 5e-7 * np.abs(m)  # relative to the distance itself: the same knots in any unit
     keep = (m - a > rel) & (m - b > rel) & (ta > t[:-1]) & (ta < t[1:])
     m = np.minimum(m, np.minimum(a + h * (ta - t[:-1]), b + h * (t[1:] - ta)))
     n = xx.size
