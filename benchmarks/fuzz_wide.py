@@ -161,7 +161,7 @@ def _timed_solve(
     problem: Any, method: str, options: dict[str, Any], stage: str, send: Send
 ) -> tuple[Any, dict[str, Any]]:
     """One solver call, announced to the parent; ``(plan or exception, timing record)``."""
-    send(("start", stage, kill_after(options)))
+    send(("start", stage, kill_after(options), options.get("time_limit")))
     t0, c0 = time.perf_counter(), time.process_time()
     result: Any
     try:
@@ -374,11 +374,15 @@ class Worker:
         self.case: dict[str, Any] | None = None
         self.records: list[dict[str, Any]] = []
         self.ready = False
+        self.limit: float | None = None
         self.arm("warm-up", WARMUP_KILL)
 
-    def arm(self, stage: str, kill: float) -> None:
-        """``stage`` starts now and may take ``kill`` seconds of CPU (WALL_FACTOR times in wall clock)."""
-        self.stage, self.kill_s = stage, kill
+    def arm(self, stage: str, kill: float, limit: float | None = None) -> None:
+        """``stage`` starts now and may take ``kill`` seconds of CPU (WALL_FACTOR times in wall clock).
+
+        ``limit`` is the stage's own ``time_limit`` (s), if it has one.
+        """
+        self.stage, self.kill_s, self.limit = stage, kill, limit
         self.started, self.cpu0 = time.perf_counter(), _proc_cpu(self.proc.pid)
         self.deadline = self.started + kill * (WALL_FACTOR if math.isfinite(self.cpu0) else 1.0)
 
@@ -430,7 +434,7 @@ def _handle(w: Worker, msg: tuple[Any, ...]) -> list[dict[str, Any]] | None:
     if msg[0] == "ready":
         w.ready = True
     elif msg[0] == "start":
-        w.arm(msg[1], float(msg[2]))
+        w.arm(msg[1], float(msg[2]), msg[3] if len(msg) > 3 else None)
     elif msg[0] == "partial":
         w.records = list(msg[1])
     elif msg[0] == "done":
@@ -493,10 +497,13 @@ def _replace(pool: list[Worker], w: Worker, methods: list[str], case_fn: CaseFn,
     seconds, cpu = time.perf_counter() - w.started, w.cpu()
     w.kill()
     if w.case is not None:
-        on_result(w.case, [*w.records, {"stage": w.stage.split(":")[0] if outcome == "crash" else w.stage,
-                            "outcome": outcome, "seconds": seconds, "cpu_seconds": cpu,
-                            "detail": f"{outcome} in stage {w.stage!r} after {seconds:.1f} s wall, "
-                                      f"{cpu:.1f} s CPU (kill at {w.kill_s:g} s CPU)"}])
+        rec = {"stage": w.stage.split(":")[0] if outcome == "crash" else w.stage,
+               "outcome": outcome, "seconds": seconds, "cpu_seconds": cpu, "time_limit": w.limit,
+               "detail": f"{outcome} in stage {w.stage!r} after {seconds:.1f} s wall, "
+                         f"{cpu:.1f} s CPU (kill at {w.kill_s:g} s CPU)"}
+        late = overrun(rec) if outcome == "timeout_load" else None  # CPU past the allowed overrun?
+        cpu_late = [late] if late is not None and late["outcome"] == "deadline_overrun" else []
+        on_result(w.case, [*w.records, rec, *cpu_late])
     elif outcome != "crash":
         raise RuntimeError(f"a worker did not start within {WARMUP_KILL:g} s")
     pool[pool.index(w)] = Worker(methods, case_fn, warm)
