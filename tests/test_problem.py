@@ -303,3 +303,24 @@ PROBLEM_ROWS: list[Row] = [
 @pytest.mark.parametrize("call, exc, match", [pytest.param(*r[1:], id=r[0]) for r in PROBLEM_ROWS])
 def test_bad_values_raise_typed_errors(call, exc, match):
     assert_typed_error(call, exc, match)
+
+
+def test_check_scale_names_the_ratio_and_the_limit() -> None:
+    """``h*delta/d_max`` against ``MIN_RATE_STEP = 1e4 * 2**-52``: unit-free, checked on demand
+    (a problem below the limit is still a valid problem: it can be evaluated)."""
+    from optnav.errors import ScaleError
+    from optnav.problem import MIN_RATE_STEP, MIN_RATE_STEP_ULPS
+
+    assert MIN_RATE_STEP_ULPS == 1e4 and MIN_RATE_STEP == pytest.approx(2.220446049250313e-12)
+    ok = optnav.paper_problem()
+    assert ok.rate_step_ratio == pytest.approx(0.3 / 65.0)
+    ok.check_scale()
+    tiny = optnav.paper_problem(h=1e-11, eps=1.0)
+    assert optnav.evaluate_rates(tiny, [0.0]).feasible
+    assert_typed_error(tiny.check_scale, ScaleError, "h*delta/d_max must be >= 2.22e-12")
+    # the same ratio in millimetres and hours: the same verdict
+    mm_h = tiny.replace(d0=5e4, D1=1e4, D2=1.1e5, T=50 / 3600, h=1e-8 * 3600, eps=1.0 / 3600,
+                        reception=optnav.ReciprocalReception(offset=1200.0, scale=1e3),
+                        risk=optnav.ReciprocalRisk(scale=1e3))
+    assert mm_h.rate_step_ratio == pytest.approx(tiny.rate_step_ratio, rel=1e-12)
+    assert_typed_error(mm_h.check_scale, ScaleError, "units in the last place")
