@@ -479,7 +479,7 @@ def write_outputs(out: Path, rows: list[dict[str, Any]], quick: bool) -> None:
 #: Geometries of the long-T family: name -> changes to ``paper_problem`` (the models are
 #: built in the worker). ``paper`` and ``beyond-D2`` reach ``D2`` (the optimum goes there
 #: and comes back); the other two keep ``D2`` out of the optimum's reach.
-LONGT_GEOMETRIES = ("paper", "beyond-D2", "exp-reception", "D2=200")
+LONGT_GEOMETRIES = ("paper", "beyond-D2", "exp-reception", "D2=1000")
 LONGT_SIZES = [100, 1000, 10_000, 100_000]
 LONGT_QUICK_SIZES = [100]
 LONGT_METHODS = ("optnav-lagrange", "optnav-solve", "casadi-ipopt")
@@ -498,7 +498,7 @@ def longt_problem(geometry: str, N: int) -> Any:
 
     changes: dict[str, Any] = {"paper": {}, "beyond-D2": {"d0": 100.0},
                                "exp-reception": {"reception": ExponentialReception(length=30.0)},
-                               "D2=200": {"D2": 200.0}}[geometry]
+                               "D2=1000": {"D2": 1000.0}}[geometry]
     p = optnav.paper_problem(N=N, T=float(N), eps=1.0, **changes)
     k = np.arange(N + 1.0)
     near = np.maximum(p.D1, p.d0 - k * rate_limit(p))
@@ -650,8 +650,8 @@ def run_longt(out: Path = DEFAULT_OUT, quick: bool = False,
         for N in sizes:
             for method in LONGT_METHODS:
                 if (quick and method == "optnav-solve") or (
-                        N >= 100_000 and geometry not in ("paper", "exp-reception")):
-                    continue  # (the largest size on two geometries only: a 2-core budget)
+                        N >= 100_000 and geometry != "exp-reception"):
+                    continue  # (the largest size on one geometry only: a 2-core budget)
                 if N <= LONGT_LIMITS[method]:
                     rows.append(_longt_one(geometry, N, method, quick))
                     r = rows[-1]

@@ -228,7 +228,7 @@ def _primal(p: DistanceProblem, x: FloatArray, value: float, over: DualPoint | N
             within: DualPoint, deadline: float,
             t0: float) -> tuple[FloatArray, float, str, float]:
     """Best of the given profile, the splices, and the polished best splice (Newton until
-    ``deadline`` or five times the time since ``t0``, a ``perf_counter`` value).
+    ``deadline`` or twice the time since ``t0``, a ``perf_counter`` value).
 
     Returns ``(x, value, note, lam)``, ``lam`` the polished multiplier (``nan``: none)."""
     cands: list[tuple[float, str, FloatArray]] = [(value, "", x)]
@@ -246,8 +246,8 @@ def _primal(p: DistanceProblem, x: FloatArray, value: float, over: DualPoint | N
     starts: tuple[tuple[FloatArray | None, str], ...] = ((x0, f"{note or 'given profile'}, "
                                                           "Newton-polished"),
                                                       (None, "Newton from its own start"))
-    # Newton gets a bounded share of time: a few times what the multiplier search took
-    budget = min(deadline, time.perf_counter() + max(1.0, 5.0 * (time.perf_counter() - t0)))
+    # Newton gets a bounded share of time: twice what the multiplier search took
+    budget = min(deadline, time.perf_counter() + max(1.0, 2.0 * (time.perf_counter() - t0)))
     for start, label in starts:  # the second only when Newton fails from the best splice
         if time.perf_counter() >= budget:
             break

@@ -201,11 +201,18 @@ def _fine_dp(Uf: FloatArray, off: IntArray, lo: IntArray, hi: IntArray, K: int,
     return True
 
 
-def _ranges(g: Grid, N: int) -> tuple[IntArray, IntArray]:
+def _start(g: Grid, down: bool) -> int:
+    """Cell of ``d0``: ``j0`` (samples rounded up, ``d0`` the top of its cell) or ``j0 + 1``
+    (rounded down: ``d0`` the bottom of the closed cell ``[g_j0, g_j0+1]``)."""
+    return min(g.j0 + 1, g.M - 1) if down else g.j0
+
+
+def _ranges(g: Grid, N: int, down: bool) -> tuple[IntArray, IntArray]:
     """Reachable cells ``lo[k]..hi[k]`` of each stage ``0..N`` on the grid ``g``."""
     k = np.arange(N + 1, dtype=np.int64)
-    return (np.maximum(0, g.j0 - k * g.K).astype(np.int64),
-            np.minimum(g.M - 1, g.j0 + k * g.K).astype(np.int64))
+    j0 = _start(g, down)
+    return (np.maximum(0, j0 - k * g.K).astype(np.int64),
+            np.minimum(g.M - 1, j0 + k * g.K).astype(np.int64))
 
 
 def _cells(p: DistanceProblem, g: Grid, j: IntArray) -> tuple[FloatArray, FloatArray]:
@@ -229,7 +236,7 @@ def _margin(p: DistanceProblem, lam: float, absmax: float) -> float:
 
 
 def _coarse(p: DistanceProblem, lam: float, s: FloatArray, K: int, Q: int,
-            target: float) -> tuple[Grid, IntArray, IntArray, float, float]:
+            target: float, down: bool) -> tuple[Grid, IntArray, IntArray, float, float]:
     """Coarse pass: ``(grid, live lo, live hi, largest pruned bound, coarse bound)``, the
     bounds including ``lam*eps`` and the margin."""
     g = Grid(p, K)
@@ -246,12 +253,12 @@ def _coarse(p: DistanceProblem, lam: float, s: FloatArray, K: int, Q: int,
         U[i] = cell_bounds(p, lam, lo_c, up_c, np.full(g.M, t_in[k]), np.full(g.M, t_out[k]))
     x0 = np.array([p.d0])
     v0 = float(p.reception(x0)[0] - lam * _A(p, x0, np.array([sq[0]]))[0])
-    lo, hi = _ranges(g, N)
+    lo, hi = _ranges(g, N, down)
     B = np.empty((N + 1, g.M), dtype=np.float32)
     pair = pair.ravel().astype(np.int64)
     _coarse_backward(U, pair, lo, hi, g.K, B)
     margin = _margin(p, lam, float(np.max(np.abs(U))) + abs(v0))
-    coarse = v0 + float(B[0, g.j0]) + lam * p.eps + margin
+    coarse = v0 + float(B[0, _start(g, down)]) + lam * p.eps + margin
     alo = np.empty(N + 1, dtype=np.int64)
     ahi = np.empty(N + 1, dtype=np.int64)
     pruned = _coarse_forward(U, pair, lo, hi, g.K, B, v0, target - lam * p.eps - margin,
@@ -305,7 +312,7 @@ def _stage_cells(p: DistanceProblem, lam: float, g: Grid, first: IntArray, w: In
 
 def tube_bound(p: DistanceProblem, lam: float, x_split: FloatArray, target: float, *,
                K_c: int = 2, m: int = 64, Q: int = 256, max_cells: float = 2e8,
-               deadline: float = math.inf) -> tuple[float, str]:
+               deadline: float = math.inf, down: bool = False) -> tuple[float, str]:
     """Rigorous upper bound ``lam*eps + max sum_k phi_k(x_k) + margins`` on the optimum.
 
     Parameters
@@ -327,6 +334,11 @@ def tube_bound(p: DistanceProblem, lam: float, x_split: FloatArray, target: floa
         The fine pass is skipped (the coarse bound returned) beyond this many cells.
     deadline : float
         ``time.perf_counter()`` value checked between chunks of fine stages.
+    down : bool
+        Round samples down instead of up (``d0`` at the bottom of its cell instead of the
+        top; both are valid). The cell relaxation lets a full-rate run from ``d0`` gain one
+        cell per stage toward the cell's far end, a first-order error: rounding down
+        removes it for runs that descend, rounding up for runs that ascend.
 
     Returns
     -------
@@ -339,14 +351,14 @@ def tube_bound(p: DistanceProblem, lam: float, x_split: FloatArray, target: floa
         return math.inf, "no multiplier"
     N = p.N
     s = np.asarray(_splits(p, np.asarray(x_split, dtype=float)), dtype=float)
-    gc, alo, ahi, pruned, coarse = _coarse(p, lam, s, K_c, Q, target)
+    gc, alo, ahi, pruned, coarse = _coarse(p, lam, s, K_c, Q, target, down)
     gf = Grid(p, K_c * m)
     lo_c = round((gc.base - p.d0) / gc.s)
     lo_f = round((gf.base - p.d0) / gf.s)
-    rlo, rhi = _ranges(gf, N)
+    rlo, rhi = _ranges(gf, N, down)
     flo = np.maximum(rlo, (alo + lo_c - 1) * m - lo_f + 1)
     fhi = np.minimum(rhi, (ahi + lo_c) * m - lo_f)
-    flo[0] = fhi[0] = gf.j0
+    flo[0] = fhi[0] = _start(gf, down)
     width = np.maximum(fhi - flo + 1, 0)
     total = float(width[1:].sum())
     if total > max_cells:
@@ -357,7 +369,7 @@ def tube_bound(p: DistanceProblem, lam: float, x_split: FloatArray, target: floa
     x0 = np.array([p.d0])
     v0 = float(p.reception(x0)[0] - lam * _A(p, x0, np.array([s[0]]))[0])
     V = np.full(gf.M, -np.inf)
-    V[gf.j0] = v0
+    V[_start(gf, down)] = v0
     absmax = abs(v0)
     k = 1
     chunk = max(1.0, 2e6)
@@ -381,7 +393,7 @@ def tube_bound(p: DistanceProblem, lam: float, x_split: FloatArray, target: floa
 
 
 def tube_search(p: DistanceProblem, lam: float, x_split: FloatArray, value: float, tol: float,
-                deadline: float = math.inf, m0: int = 8, m_max: int = 256) -> tuple[float, str]:
+                deadline: float = math.inf, m0: int = 8, m_max: int = 1024) -> tuple[float, str]:
     """:func:`tube_bound` with the fine grid refined until the relative gap to ``value`` is
     at most ``tol`` (or it stops falling: a duality gap, or ``m_max``, or the deadline).
 
@@ -393,11 +405,16 @@ def tube_search(p: DistanceProblem, lam: float, x_split: FloatArray, value: floa
     target = value + 0.5 * tol * abs(value)
     m = m0
     best, detail, last = math.inf, "", math.inf
+    down = False
+    for trial in (False, True):  # the better rounding direction, on the first grid
+        b, d = tube_bound(p, lam, x_split, target, K_c=K_c, m=m, deadline=deadline, down=trial)
+        if b < best:
+            best, detail, down = b, f"{d}, rounded {'down' if trial else 'up'}", trial
     while True:
         t = time.perf_counter()
-        b, d = tube_bound(p, lam, x_split, target, K_c=K_c, m=m, deadline=deadline)
+        b, d = tube_bound(p, lam, x_split, target, K_c=K_c, m=m, deadline=deadline, down=down)
         if b < best:
-            best, detail = b, d
+            best, detail = b, f"{d}, rounded {'down' if down else 'up'}"
         gap = (best - value) / max(abs(value), 1e-300)
         if gap <= tol or m >= m_max or gap > 0.7 * last:
             return best, detail
