@@ -361,3 +361,18 @@ def test_unit_changed_paper_windows_give_the_same_plan():
     assert len(records) == len(optnav.METHODS) * len(fuzz.UNIT_CHANGES)
     bad = [r for r in records if r["outcome"] != "unit_ok"]
     assert not bad, bad
+
+
+@pytest.mark.parametrize("method", ["exact", "continuous"])
+def test_wide_unit_copies_of_the_paper_window_agree(method):
+    """The harness's own unit copies (run in-process): the paper window agrees in every unit change."""
+    p = optnav.paper_problem()
+    case = {"fields": dict(d0=p.d0, T=p.T, N=p.N, D1=p.D1, D2=p.D2, h=p.h, eps=p.eps),
+            "reception": {"kind": "reciprocal", "offset": 1.2}, "risk": {"kind": "reciprocal", "scale": 1.0},
+            "n_e": 3, "N_e": 3, "seed": 0, "index": 0, "units": None, "mutation": None, "method": None}
+    family = optnav.METHODS[method].family
+    base, _ = fuzz_wide.run_method(fuzz_wide_cases.build_problem(case), method, case, lambda msg: None)
+    assert base["outcome"] == "plan", base
+    for units in fuzz_wide_cases.UNIT_CHANGES:
+        records = fuzz_wide._unit_records(case, method, base, units, family, lambda msg: None)
+        assert records[-1]["outcome"] == "unit_ok", records
