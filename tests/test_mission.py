@@ -84,7 +84,7 @@ def test_mission_eps_shares_add_up_to_the_joint_plan() -> None:
     w = paper_problem(d0=30.0)
     r_min, _ = risk_range(w)
     state = MissionState()
-    pol = JointBudget(4.0, replan=False, time_limit=5.0)
+    pol = JointBudget(4.0, replan=False)
     shares = [mission_eps(pol, w, 0, 3, r_min, [], state)[0]]
     for k in (1, 2):  # as if every window had followed the joint plan and spent exactly its share
         w_k = paper_problem(d0=float(np.interp(k * w.T, state.times, state.values)))
@@ -115,7 +115,7 @@ def test_scenario_1_joint_beats_greedy_within_every_window_eps() -> None:
 def test_replanning_re_solves_from_the_measured_distance_with_the_budget_left() -> None:
     w = paper_problem(d0=30.0)
     state = MissionState()
-    pol = JointBudget(4.0, replan=True, time_limit=5.0)
+    pol = JointBudget(4.0, replan=True)
     first, _ = mission_eps(pol, w, 0, 3, risk_range(w)[0], [], state)
     w1 = paper_problem(d0=float(np.interp(w.T, state.times, state.values)) + 1.0)  # one metre off the plan
     second, _ = mission_eps(pol, w1, 1, 3, risk_range(w1)[0], [first], state)
@@ -137,3 +137,11 @@ def test_a_failed_joint_solve_falls_back_to_the_even_share(monkeypatch: pytest.M
     w = paper_problem(d0=30.0)
     eps, note = mission_eps(JointBudget(6.0), w, 1, 3, risk_range(w)[0], [1.0], MissionState())
     assert eps == pytest.approx(2.5) and "TimeLimitError" in note
+
+
+def test_a_joint_run_is_reproducible_from_its_configuration() -> None:
+    """No time limit by default: the joint plan, hence the run, does not depend on the machine's load."""
+    cfg = optnav.scenario(1, K=2, dt=0.05, eps_policy="joint:2.2")
+    a, b = (simulate(cfg, 0, planner="exact").summary() for _ in range(2))
+    assert a["messages_expected_nl1_nl2"] == b["messages_expected_nl1_nl2"]
+    assert [w["eps"] for w in a["windows"]] == [w["eps"] for w in b["windows"]]

@@ -25,7 +25,8 @@ By default the joint plan is solved once, at the first window, and each later wi
 joint plan's risk up to its end less the risk measured so far (unused risk carried forward,
 an overdraft taken back); ``replan=True`` re-solves it at every window start instead,
 warm-started from the previous joint plan's remainder. Each joint solve is capped by
-``time_limit`` seconds (its best profile so far is used when the limit is reached).
+``time_limit`` seconds if given (its best profile so far is used when the limit is reached;
+the run then depends on the machine's load, so the default has no limit).
 """
 
 from __future__ import annotations
@@ -63,13 +64,15 @@ class JointBudget:
         budget left, warm-started); ``False`` (measured better and 3-4 times faster in
         Scenario I, docs/simulation.md section 13) solves it once at the first window and
         carries the difference between planned and measured risk forward.
-    time_limit : float or None, default 10.0
-        Seconds per joint solve (``None``: no limit).
+    time_limit : float or None, default None
+        Seconds per joint solve (``None``: no limit). A limit makes the run depend on the
+        machine's load (the best profile found so far is used), so by default there is none:
+        a run is then reproducible from its configuration.
     """
 
     total: float = 27.5
     replan: bool = False
-    time_limit: float | None = 10.0
+    time_limit: float | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "total", real("total", self.total, lo=0.0, lo_open=True))
