@@ -517,16 +517,26 @@ def _value_tables(problem: DistanceProblem, a: FloatArray, e: FloatArray,
                   deadline: Deadline | None) -> FloatArray:
     """``patterns`` (P, M, K): the sum of ``P`` over the sample offsets of each pattern for the
     edge from ``D = a`` (M, K) at rate ``e`` (M, K), ``-inf`` where inadmissible; evaluated in
-    chunks of at most 2**18 samples, ``deadline`` checked before each."""
+    chunks of at most 2**18 samples (of offsets, then of rows of levels), ``deadline`` checked
+    before each."""
     M, K = adm.shape
     patterns = np.zeros((len(offsets), M, K))
     for p, off in enumerate(offsets):
         for chunk in np.array_split(off, max(1, off.size * M * K // 2**18)):
-            _check(deadline, "stage tables")
-            if chunk.size:
-                pts = a[:, :, None] + e[:, :, None] * chunk[None, None, :]
-                patterns[p] += problem.reception(pts).sum(axis=2)
-    return np.where(adm[None], patterns, -np.inf)
+            if not chunk.size:
+                continue
+            # rows of levels too: one sample offset alone is M*K points (4e6 at (100, 100))
+            rows = max(1, 2**18 // (K * chunk.size))
+            for r0 in range(0, M, rows):
+                _check(deadline, "stage tables")
+                r1 = min(M, r0 + rows)
+                pts = a[r0:r1, :, None] + e[r0:r1, :, None] * chunk[None, None, :]
+                patterns[p, r0:r1] += problem.reception(pts).sum(axis=2)
+    blocked = ~adm
+    for p in range(len(offsets)):  # in place, one table at a time (each M*K)
+        _check(deadline, "stage tables")
+        patterns[p][blocked] = -np.inf
+    return patterns
 
 
 def _edge_risk(problem: DistanceProblem, a: FloatArray, b: FloatArray, tau: float,
