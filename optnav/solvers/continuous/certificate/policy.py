@@ -195,7 +195,9 @@ def _lattice_search(p: DistanceProblem, lam: float, value: float, deadline: floa
     hi = hi if hi > 0 else 1.0
     lam_hat = lam if math.isfinite(lam) and lam > 0 else 0.0
 
-    def run(x: float, k: int, b: int) -> float:
+    def run(x: float, k: int, b: int) -> float:  # inf (no bound) once past the deadline
+        if time.perf_counter() > deadline:
+            return math.inf
         return lattice_budget(p, k, b, lam=x, incumbent=value, mu=max(lam_hat - x, 0.0))[0]
 
     g = (math.sqrt(5.0) - 1.0) / 2.0
