@@ -16,12 +16,14 @@ numbers: a message the baseline receives at a larger distance the NL2 USV receiv
 
 Every control law comes from :mod:`optnav.navigation.control` (headings, NL2) and
 :mod:`optnav.navigation.tracking` (the optional acceleration-limited tracking QP); this module
-only schedules them. Integration is explicit Euler with a fixed step ``dt``, in plain scalar
-Python over pre-drawn noise, segment by segment (the alignment phase, each window, the final
-instant). Nothing the AUV, the USV's heading or the NL1 baseline does depends on the plans, so
-:meth:`_Run.steer` integrates them first for each segment; :meth:`_Run.drive` then closes the
-NL2 loop on the USV's speed. A 520 s run at ``dt = 0.01`` (52,000 steps) takes a fraction of a
-second.
+only schedules them. Integration is explicit Euler with a fixed step ``dt`` over noise drawn
+segment by segment (the alignment phase, each window, the final instant). Nothing the AUV, the
+USV's heading or the NL1 baseline does depends on the plans, so :meth:`_Run.steer` integrates
+them first for each segment (compiled: :func:`optnav.simulation._kernels.steer_steps`, the same
+operations as the scalar :meth:`_Run.steer_python`); :meth:`_Run.drive` then closes the NL2 loop
+on the USV's speed (the paper's open loop in scalar Python; the closed loop's windows compiled
+between re-plans, :mod:`optnav.simulation.inloop`). A 520 s run of Scenario III at
+``dt = 0.01`` (52,000 steps, closed loop) takes about 0.1-0.2 s of CPU.
 """
 
 from __future__ import annotations

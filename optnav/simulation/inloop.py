@@ -1,9 +1,11 @@
 """The closed loop's integrator for one window (see :mod:`optnav.simulation.feedback`).
 
 :class:`ClosedLoop` replaces the open-loop NL2 of :meth:`optnav.simulation.closed_loop._Run.drive`
-inside the windows when ``ScenarioConfig.closed_loop`` is set. It is plain scalar Python, like
-the rest of the Euler loop, and calls the laws of :mod:`optnav.navigation` (LOS guidance, the
-heading-aware NL2, the barrier filter, the Kalman estimate of the AUV).
+inside the windows when ``ScenarioConfig.closed_loop`` is set, with the laws of
+:mod:`optnav.navigation` (LOS guidance, the heading-aware NL2, the barrier filter, the Kalman
+estimate of the AUV). Without estimation the steps between two re-plan instants run in the
+compiled kernel :func:`optnav.simulation._kernels.window_steps` (re-planning stays in Python);
+with it, in the scalar Python loop :meth:`ClosedLoop.drive_python`, the kernel's reference.
 """
 
 from __future__ import annotations
