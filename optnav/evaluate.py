@@ -263,7 +263,8 @@ def evaluate_path(
     - every piece has ``|D_{i+1} - D_i| <= h * dt_i * (1 + RATE_RTOL) + RATE_ULPS * ulp(M)
       + h * RATE_ULPS * ulp(T)`` (:func:`rate_allowance`);
     - ``risk <= eps * (1 + FEASIBILITY_RTOL)``;
-    - the problem's ``rate_bound``, if any, admits every piece.
+    - the problem's ``rate_bound``, if any, admits every piece's slope less the ulp terms
+      above (divided by ``dt_i``).
 
     Every tolerance is relative to the problem's own scales, so the verdict is the same in
     any units (docs/guide/numerics.md).
@@ -297,7 +298,8 @@ def evaluate_path(
         violations.append(f"D(0)={v[0]:.12g} differs from d0={problem.d0:.12g}")
     if min_d < distance_floor(problem, v):
         violations.append(f"min D={min_d:.12g} < D1={problem.D1:.12g}")
-    excess = np.abs(steps) - rate_allowance(problem, v, dt)
+    allowance = rate_allowance(problem, v, dt)
+    excess = np.abs(steps) - allowance
     if np.any(excess > 0):
         i = int(np.argmax(excess))
         violations.append(
@@ -307,7 +309,10 @@ def evaluate_path(
     if risk > problem.eps * (1 + tol):
         violations.append(f"risk={risk:.12g} > eps={problem.eps:.12g}")
     if problem.rate_bound is not None:
-        ok = np.asarray(problem.rate_bound.admissible(v[:-1], v[1:], slopes), dtype=bool)
+        # the bound sees each slope less the knots' rounding (the ulp part of the allowance)
+        rounding = allowance - problem.h * dt * (1.0 + RATE_RTOL)
+        netted = np.sign(slopes) * np.maximum(np.abs(steps) - rounding, 0.0) / dt
+        ok = np.asarray(problem.rate_bound.admissible(v[:-1], v[1:], netted), dtype=bool)
         if not ok.all():
             i = int(np.argmin(ok))
             violations.append(

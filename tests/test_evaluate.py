@@ -357,3 +357,18 @@ def test_evaluation_is_unit_free(metres: float, seconds: float, rates: list[floa
     assert ev2.risk / seconds == pytest.approx(ev.risk, rel=1e-12)
     np.testing.assert_allclose(ev2.distance / metres, ev.distance, rtol=1e-12)
     assert ev2.feasible == ev.feasible
+
+
+def test_rate_bound_sees_slopes_less_the_rounding_of_the_knots() -> None:
+    """A distance-dependent bound met with equality at d ~ 2.7e9 m: the knots' slopes exceed it
+    by 4e-9 relative from rounding alone, which the rate bound (tolerance 1e-9) refused."""
+    from optnav.navigation.ratebound import SpeedRateBound
+
+    bound = SpeedRateBound(V_max=2.74, v=1.7, rho=0.0)
+    h = float(bound.max_rate(1e9, -1))
+    problem = optnav.paper_problem(d0=2.72e9, D1=1.36e9, D2=5.44e9, h=h, eps=1e12, rate_bound=bound)
+    plan = optnav.solve(problem, method="exact", n_e=1, N_e=7)
+    v, t = plan.knot_values, plan.knot_times
+    raw = np.diff(v) / np.diff(t)
+    assert not np.all(bound.admissible(v[:-1], v[1:], raw))  # the premise: rounding alone
+    assert plan.evaluate().feasible and np.allclose(plan.rates, -h, rtol=1e-15)
