@@ -732,7 +732,14 @@ def readme_block(out: Path) -> str:
     path = Path(out) / "continuous.md"
     text = path.read_text(encoding="utf-8") if path.exists() else "_Not run yet._\n"
     longt = Path(out) / "continuous_longT.md"
-    return text + ("\n" + longt.read_text(encoding="utf-8") if longt.exists() else "")
+    if not longt.exists():
+        return text
+    try:  # the README sits in benchmarks/: images relative to it
+        rel = Path(out).resolve().relative_to(Path(__file__).resolve().parent).as_posix()
+    except ValueError:
+        rel = str(out)
+    body = longt.read_text(encoding="utf-8").replace("](continuous_longT", f"]({rel}/continuous_longT")
+    return text + "\n" + body
 
 
 def main(argv: list[str] | None = None) -> int:

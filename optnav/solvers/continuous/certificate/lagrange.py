@@ -225,8 +225,8 @@ def _polish(p: DistanceProblem, x0: FloatArray | None, lam0: float,
 
 
 def _primal(p: DistanceProblem, x: FloatArray, value: float, over: DualPoint | None,
-            within: DualPoint, deadline: float,
-            t0: float) -> tuple[FloatArray, float, str, float]:
+            within: DualPoint, deadline: float, t0: float,
+            polish: bool = True) -> tuple[FloatArray, float, str, float]:
     """Best of the given profile, the splices, and the polished best splice (Newton until
     ``deadline`` or twice the time since ``t0``, a ``perf_counter`` value).
 
@@ -248,7 +248,7 @@ def _primal(p: DistanceProblem, x: FloatArray, value: float, over: DualPoint | N
                                                       (None, "Newton from its own start"))
     # Newton gets a bounded share of time: twice what the multiplier search took
     budget = min(deadline, time.perf_counter() + max(1.0, 2.0 * (time.perf_counter() - t0)))
-    for start, label in starts:  # the second only when Newton fails from the best splice
+    for start, label in starts if polish else ():  # the second only when the first fails
         if time.perf_counter() >= budget:
             break
         xp, lam_pol = _polish(p, start, within.lam, budget)
@@ -295,6 +295,22 @@ def lagrange_certify(p: DistanceProblem, x: FloatArray, value: float, *, tol: fl
         return LagrangeResult(Bound(math.inf, "lagrange", math.nan, "no multiplier bracketed"),
                               x, value, "", dps)
     xb, vb, note, lam_pol = _primal(p, x, value, over, within, deadline, t0)
+    # min over lam of the grid dual is a lower estimate of min g: far above the primal, the
+    # duality gap is real and no grid refinement can close it (one coarse bound then)
+    grid_dual = within.lagrangian + within.lam * p.eps
+    if over is not None:
+        grid_dual -= (within.lam - over.lam) * abs(p.eps - over.risk)
+    hopeless = (grid_dual - vb) / max(abs(vb), 1e-300) > 100.0 * tol
+    if not math.isfinite(lam_pol) and not hopeless and time.perf_counter() < deadline:
+        # no polish: the grid's turnpike levels limit the splice (second order in the
+        # spacing, all stages at once); bracket again on a grid four times finer
+        o2, w2, d2 = multiplier_search(p, lam0=within.lam, K=4 * K_search, rtol=1e-9,
+                                       deadline=deadline)
+        dps += d2
+        if w2 is not None:
+            x2, v2, note2, _ = _primal(p, xb, vb, o2, w2, deadline, t0, polish=False)
+            if v2 > vb:
+                xb, vb, note = x2, v2, f"{note2} (grid r/{4 * K_search})"
     best, best_lam, best_K = math.inf, math.nan, ""
     trials: list[tuple[float, FloatArray]] = []
     if math.isfinite(lam_pol) and lam_pol >= 0.0:
@@ -303,12 +319,6 @@ def lagrange_certify(p: DistanceProblem, x: FloatArray, value: float, *, tol: fl
     if over is not None:
         trials.append((over.lam, over.x))
         trials.append((within.lam, xb))
-    # min over lam of the grid dual is a lower estimate of min g: far above the primal, the
-    # duality gap is real and no grid refinement can close it (one coarse bound then)
-    grid_dual = within.lagrangian + within.lam * p.eps
-    if over is not None:
-        grid_dual -= (within.lam - over.lam) * abs(p.eps - over.risk)
-    hopeless = (grid_dual - vb) / max(abs(vb), 1e-300) > 100.0 * tol
     if hopeless:
         trials = trials[:1]
     for lam_t, x_split in trials:
