@@ -81,7 +81,7 @@ def grid_bound(problem: DistanceProblem, lam: float, *, cells: int | None = None
     Pbest = p.reception(lower)
     # risk lower bounds for linked cell pairs (i, i+o), independent of the stage
     offs = np.arange(-K, K + 1)
-    cmin = np.full((offs.size, M), np.inf)
+    cmin = np.empty((offs.size, M))  # every row is set below (pages touched row by row)
     idx = np.arange(M)
     late = Bound(math.inf, name, lam, "time limit")
     for n, o in enumerate(offs):
