@@ -167,7 +167,7 @@ def test_time_limit_in_the_set_up_is_a_typed_error():
     known) is a TimeLimitError naming the method and the limit. (This test pinned a bracketed
     plan before: the set-up used to ignore the deadline; tests/test_deadlines.py covers every
     later expiry point.)"""
-    with pytest.raises(optnav.TimeLimitError, match="exact.*time_limit=1e-09") as err:
+    with pytest.raises(optnav.TimeLimitError, match=r"exact.*time_limit=1e-09") as err:
         optnav.solve_discrete(optnav.paper_problem(), 5, 5, method="exact", time_limit=1e-9)
     assert err.value.method == "exact" and err.value.time_limit == 1e-9
 
