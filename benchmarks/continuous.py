@@ -530,7 +530,7 @@ def _casadi_longt(problem: Any, starts: list[FloatArray]) -> dict[str, Any]:
                                                   "max_iter": 3000})
     best: dict[str, Any] = {"x": starts[0], "status": "failed", "value": -math.inf,
                             "first_seconds": math.nan}
-    for i, x0 in enumerate(starts if N <= 10_000 else starts[:1]):
+    for i, x0 in enumerate(starts if N <= 1000 else starts[:1]):
         t = time.perf_counter()
         opti.set_initial(x, x0)
         try:
@@ -595,7 +595,7 @@ def _longt_worker(geometry: str, N: int, method: str, queue: Any) -> None:
             row.update(status=out["status"], first_start_seconds=out["first_seconds"],
                        value_repaired=rep if ok else math.nan,
                        detail=("3 starts: retreat (optnav's start), half-rate ramp, approach"
-                    if N <= 10_000 else "1 start: retreat (optnav's start)"))
+                    if N <= 1000 else "1 start: retreat (optnav's start)"))
         row.update(seconds=seconds, cpu_seconds=time.process_time() - c0, value=value,
                    feasible=feasible, upper_bound=ub,
                    gap=(ub - value) / value if math.isfinite(ub) else math.nan)
@@ -701,7 +701,27 @@ def write_longt(out: Path, rows: list[dict[str, Any]], quick: bool, load: float)
             "gap", "feasible", "peak_rss_mib", "status"]
     table = pd.DataFrame(rows)[[c for c in cols if c in pd.DataFrame(rows).columns]]
     text = ("### Long-T family (T = N, 1-second sampling, eps halfway)\n\n"
-            f"Load average during the run: {load:.1f} (2 cores, shared).\n\n"
+            "`python -m benchmarks.continuous --longt-only` (`results/continuous/"
+            "continuous_longT.*`). `paper_problem(N=N, T=N)` with eps halfway between the "
+            "risk of always retreating at the full rate and that of always approaching "
+            "(clamped at D1); geometries `paper` (d0 = 50 m), `beyond-D2` (d0 = 100 m), "
+            "`exp-reception` (P = exp(-d/30)), `D2=1000` (D2 out of the optimum's reach). "
+            "`optnav-lagrange`: `certificate.lagrange.lagrange_certify` from the retreat "
+            "profile (multiplier bisection with the grid Lagrangian DP, splice of the two "
+            "bracketing maximisers, Newton polish, two-level tube bound); `optnav-solve`: "
+            "`optnav.solve(method=\"continuous\", tol=1e-6)` (its own route; the Lagrangian "
+            "bound is one step of its policy); `casadi-ipopt`: Opti + IPOPT on the N+1 "
+            "reduction with the closed-form tent risk of C = 1/d (no cut-off at D2: "
+            "conservative beyond it), from three starts up to N = 1e3 (optnav's retreat start "
+            "first, `first_start_seconds` in the CSV), from that one above; `feasible = False` marks "
+            "answers beyond 1e-9 of a constraint, `value_repaired` their value after optnav's "
+            "repair. When D2 is in reach (`paper`, `beyond-D2`) the two Lagrangian "
+            "maximisers at the dual-optimal multiplier sit near D1 and at D2: every path "
+            "between them pays a transition of (D2 - D1)/(h delta) stages whatever N, so the "
+            "Lagrangian duality gap is a constant, about 1/N relative, and those rows stay "
+            "`bracketed`.\n\n"
+            f"Load average during the run: {load:.1f} (2 cores, shared with other jobs: "
+            "wall times are inflated several times, for every method alike).\n\n"
             + markdown_table(table, digits=10) + "\n"
             + (markdown_table(pd.DataFrame(ratios), digits=4) if ratios else "")
             + "\n![long-T time against N](continuous_longT_time.png)\n")
