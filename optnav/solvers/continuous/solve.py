@@ -474,12 +474,17 @@ def _solve_continuous(
         info["backends"].append({"backend": "retreat", "status": "time limit"})
     x = repair(p, np.asarray(x, dtype=float))
     lam_v = float(lam) if lam is not None and math.isfinite(lam) and lam >= 0 else math.nan
+    lam_c = lam_v
+    lam_dp = info.get("dp_multiplier")
+    if math.isnan(lam_c) and time.perf_counter() > deadline and isinstance(lam_dp, float) \
+            and math.isfinite(lam_dp) and lam_dp >= 0:
+        lam_c = lam_dp  # past the deadline: the band DP's multiplier still gives a cheap bound
     try:  # band DPs reached without a deadline of their own check this one
         with within(_as_deadline(deadline)):
-            cert = certify(p, x, lam_v, tol=tol, deadline=deadline)
+            cert = certify(p, x, lam_c, tol=tol, deadline=deadline)
     except DeadlineReached as exc:  # again past the deadline: the cheap bounds only
         info["certificate"] = f"time limit in the {exc.where}"
-        cert = certify(p, x, lam_v, tol=tol, deadline=-math.inf)
+        cert = certify(p, x, lam_c, tol=tol, deadline=-math.inf)
     if cert.primal:
         info["primal"] = cert.primal
     info["bounds"] = [{"method": b.method, "value": b.value, "lam": b.lam, "detail": b.detail}
