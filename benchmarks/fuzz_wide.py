@@ -666,8 +666,8 @@ def _plot_wide(result: dict[str, Any], path: Path) -> None:
     ax.invert_yaxis()
     ax.set_xscale("log")
     ax.set_xlabel("outcomes per method (log scale)")
-    ax.set_title(f"wide fuzz, {result['family']}: {result['cases']} cases, seed {result['seed']}; "
-                 "red = defect, orange = load")
+    ax.set_title(f"wide fuzz, {result['family']}: {result['cases']} cases, seed {result['seed']}\n"
+                 "red = defect, orange = the machine's load (wall clock only)", fontsize=10)
     fig.tight_layout()
     with atomic_write(path, "wb") as fh:
         fig.savefig(fh, format="png", dpi=90)
