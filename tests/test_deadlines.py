@@ -279,3 +279,14 @@ def test_grid_bound_declines_past_its_deadline():
     problem = optnav.paper_problem(N=30)
     assert grid_bound(problem, 1.0, deadline=-math.inf).value == math.inf
     assert math.isfinite(grid_bound(problem, 1.0).value)
+
+
+def test_deadline_benchmark_quick_writes_its_tables(tmp_path):
+    """``python -m benchmarks.deadlines --quick`` runs and writes its files (no timing checked)."""
+    from benchmarks import deadlines
+
+    assert deadlines.main(["--quick", "--repeats", "1", "--out", str(tmp_path)]) == 0
+    rows = json.loads((tmp_path / "deadlines.json").read_text())["rows"]
+    assert {r["method"] for r in rows} == {"brute", "exact", "continuous"}
+    assert all(r["time_limit"] == 0.5 and r["ratio"] >= 0 for r in rows)
+    assert (tmp_path / "deadlines_summary.csv").exists() and (tmp_path / "deadlines.png").exists()
