@@ -35,6 +35,7 @@ __all__ = [
     "piece_risk",
     "rate_allowance",
     "rates_to_knots",
+    "value_rounding",
 ]
 
 
@@ -134,6 +135,37 @@ def distance_floor(problem: DistanceProblem, knot_values: ArrayLike) -> float:
     v = np.asarray(knot_values, dtype=float)
     scale = float(np.max(np.abs(v))) if v.size else 0.0
     return problem.D1 * (1 - FEASIBILITY_RTOL) - RATE_ULPS * float(np.spacing(scale))
+
+
+def value_rounding(problem: DistanceProblem, distance: ArrayLike, knot_scale: float,
+                   terms: int) -> float:
+    """How much ``sum_k P(D_k)`` can move when each sample moves by its rounding.
+
+    Two computations of the same path (a solver's level arithmetic ``d0 + j*step`` and the
+    evaluator's ``d0 + sum(e*tau)``) give samples that differ by up to ``terms`` ulp of the
+    largest knot ``knot_scale``. Near ``D1`` after an excursion far above it (``h*T >> D1``)
+    that is many digits of the sample, and ``P`` may be steep there. The bound is
+    ``sum_k |P'(D_k)| * terms * ulp(knot_scale)``.
+
+    Parameters
+    ----------
+    problem : DistanceProblem
+    distance : (N+1,) array_like
+        Samples, metres.
+    knot_scale : float
+        Largest ``|D|`` of the knots, metres.
+    terms : int
+        Number of rounded terms summed to form a knot (``N_e + 1`` for a discrete profile).
+
+    Returns
+    -------
+    float
+        Units of the value (expected messages).
+    """
+    d = np.asarray(distance, dtype=float)
+    slope = np.abs(np.asarray(problem.reception.derivative(d), dtype=float))
+    slope = np.where(np.isfinite(slope), slope, 0.0)
+    return float(np.sum(slope)) * terms * float(np.spacing(abs(knot_scale)))
 
 
 def piece_risk(problem: DistanceProblem, a: ArrayLike, b: ArrayLike, duration: ArrayLike) -> FloatArray:

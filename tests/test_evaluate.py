@@ -372,3 +372,23 @@ def test_rate_bound_sees_slopes_less_the_rounding_of_the_knots() -> None:
     raw = np.diff(v) / np.diff(t)
     assert not np.all(bound.admissible(v[:-1], v[1:], raw))  # the premise: rounding alone
     assert plan.evaluate().feasible and np.allclose(plan.rates, -h, rtol=1e-15)
+
+
+@pytest.mark.parametrize("method", ["brute", "exact"])
+def test_value_known_to_the_rounding_of_an_excursion(method: str) -> None:
+    """h*T/D1 ~ 1e10: the best profile leaves 1.4 mm, goes 6e5 m out and comes back. Its last
+    sample carries the rounding of 6e5 m (1e-10 m, 7e-8 of the sample) and P = exp(-d/1 mm) is
+    steep there: the solver's and the evaluator's values differ by 1.8e-9 relative, which
+    value_rounding covers (the discrete solvers raised VerificationError)."""
+    from optnav.evaluate import value_rounding
+
+    problem = optnav.DistanceProblem(
+        d0=0.00136, T=368100.0, N=2, D1=0.001017, D2=0.004511, h=26.7, eps=2.6e6,
+        reception=optnav.ExponentialReception(p0=1.0, length=0.001),
+        risk=optnav.ReciprocalRisk(scale=0.001),
+    )
+    with np.errstate(over="ignore"):  # the solvers also evaluate P at levels far below D1
+        plan = optnav.solve(problem, method=method, n_e=4, N_e=4)
+    assert plan.evaluate().feasible and float(np.max(plan.knot_values)) > 1e5
+    allowed = value_rounding(problem, plan.distance, float(np.max(plan.knot_values)), 5)
+    assert 1e-9 * plan.value < allowed < 1e-4 * plan.value

@@ -10,7 +10,7 @@ from numpy.typing import NDArray
 
 from optnav._validate import integer
 from optnav.errors import VerificationError
-from optnav.evaluate import FEASIBILITY_RTOL, evaluate_rates
+from optnav.evaluate import FEASIBILITY_RTOL, evaluate_rates, value_rounding
 from optnav.plan import Plan, Status
 from optnav.problem import DistanceProblem
 
@@ -89,12 +89,15 @@ def plan_from_rates(
         the profile violates a constraint.
     """
     ev = evaluate_rates(problem, rates)
-    if not math.isclose(ev.value, claimed_value, rel_tol=1e-9, abs_tol=1e-12):
+    times = np.linspace(0.0, problem.T, N_e + 1)
+    knots = problem.d0 + np.concatenate([[0.0], np.cumsum(rates * (problem.T / N_e))])
+    # beyond 1e-9 relative, the value is known only to the rounding of the samples (which is
+    # many digits near D1 after an excursion of h*T >> D1): docs/guide/numerics.md
+    rounding = value_rounding(problem, ev.distance, float(np.max(np.abs(knots))), N_e + 1)
+    if not math.isclose(ev.value, claimed_value, rel_tol=1e-9, abs_tol=max(1e-12, rounding)):
         raise VerificationError(
             f"{method}: solver value {claimed_value!r} disagrees with the evaluator's {ev.value!r}"
         )
-    times = np.linspace(0.0, problem.T, N_e + 1)
-    knots = problem.d0 + np.concatenate([[0.0], np.cumsum(rates * (problem.T / N_e))])
     plan = Plan(
         problem=problem,
         method=method,
