@@ -600,10 +600,12 @@ def campaign(family: str, cases: int, *, seed: int = 0, out: Path = DEFAULT_OUT,
 def summarise(
     done: dict[int, dict[str, Any]], *, family: str, seed: int, methods: list[str]
 ) -> dict[str, Any]:
-    """Counts per ``method:outcome``, per defect category, deadline ratios, examples (5 a category)."""
+    """Counts per ``method:outcome`` and per defect category (solver calls, unit copies included),
+    the cases with each category, deadline ratios, examples (5 a category)."""
     counts: collections.Counter[str] = collections.Counter()
     examples: dict[str, list[dict[str, Any]]] = collections.defaultdict(list)
     ratios: dict[str, list[float]] = collections.defaultdict(list)
+    cases_with: dict[str, set[int]] = collections.defaultdict(set)
     for index in sorted(done):
         for rec in done[index]["records"]:
             method = rec["stage"].split(":")[0]
@@ -612,6 +614,8 @@ def summarise(
             if rec.get("ratio") is not None and not rec["outcome"].startswith("deadline_overrun"):
                 ratios[rec["stage"].split("@")[0]].append(float(rec["ratio"]))
             name = category(rec["outcome"])
+            if name is not None:
+                cases_with[name].add(index)
             if name is not None and len(examples[name]) < 5:
                 examples[name].append({**rec, "case_index": index, "case": done[index].get("case")})
     categories = {name: 0 for name in CATEGORIES}
@@ -626,7 +630,8 @@ def summarise(
                               if "time_limit" in optnav.METHODS[m].options},
             "overrun_rule": "wall > 1.1 time_limit + 1 s", "hang_margin_s": HANG_MARGIN,
             "unit_rate": UNIT_RATE, "unit_changes": [u[0] for u in UNIT_CHANGES], "unit_rtol": UNIT_RTOL,
-            "categories": categories, "counts": dict(sorted(counts.items())), "deadline_ratios": deadline,
+            "categories": categories, "cases_with": {k: len(cases_with[k]) for k in CATEGORIES},
+            "counts": dict(sorted(counts.items())), "deadline_ratios": deadline,
             "examples": dict(examples)}
 
 
