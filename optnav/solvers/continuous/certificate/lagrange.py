@@ -319,8 +319,8 @@ def lagrange_certify(p: DistanceProblem, x: FloatArray, value: float, *, tol: fl
     if over is not None:
         trials.append((over.lam, over.x))
         trials.append((within.lam, xb))
-    if hopeless:
-        trials = trials[:1]
+    if hopeless:  # the dual-optimal multiplier (Newton's, when cut short, may be far off)
+        trials = [(within.lam, xb)]
     for lam_t, x_split in trials:
         if best < math.inf and time.perf_counter() > deadline:
             break
