@@ -175,7 +175,7 @@ def findings(paths: list[Path], *, per_signature: int = 1, minimise_cases: bool 
         rec, case = item["rec"], item["case"]
         method, label = _stage_parts(rec["stage"])
         small = case
-        if minimise_cases and method in optnav.METHODS and not category(rec["outcome"]).startswith("hangs"):
+        if minimise_cases and method in optnav.METHODS and not sig[0].startswith("hangs"):
             small = minimise(case, rec["stage"], sig[0])
         out.append({"category": sig[0], "stage": rec["stage"], "count": counts[sig],
                     "journal": item["journal"], "case_index": item["case_index"],
