@@ -115,7 +115,7 @@ def lagrangian_forward_kernel(patterns: FloatArray, pattern: IntArray, risk0: Fl
                               lo: IntArray, hi: IntArray, F: FloatArray, Fv: FloatArray,
                               Fr: FloatArray, choice: np.ndarray, i_lo: int, i_hi: int) -> None:
     """Fill the forward tables ``F``, ``Fv``, ``Fr`` (nl, N_e + 1, M) and ``choice``
-    (nl, N_e, M) in place for intervals ``i_lo .. i_hi - 1`` (initialised as
+    (nl, N_e, M) in place for intervals ``i_lo`` to ``i_hi - 1`` (initialised as
     ``StageTables.lagrangian_forward`` does); the band of layer ``i + 1`` is
     ``lo[i + 1]:hi[i + 1]``."""
     K = risk0.shape[1]
@@ -170,7 +170,7 @@ def min_risk_backward_kernel(risk: FloatArray, n_e: int, R: FloatArray, choice: 
 def min_risk_forward_kernel(edge: FloatArray, pred: IntArray, R: FloatArray, i_lo: int,
                             i_hi: int) -> None:
     """Least risk from ``d0`` to every (layer, level), ``R`` (N_e + 1, M), filled in place for
-    the layers ``i_lo + 1 .. i_hi`` (``R`` inf but 0 at ``d0`` in layer 0 on the first call);
+    the layers ``i_lo + 1`` to ``i_hi`` (``R`` inf but 0 at ``d0`` in layer 0 on the first call);
     ``edge`` (M, K) is the risk of the edge ending at a level (``inf`` where none), as
     ``StageTables.min_risk_forward`` computes it."""
     M, K = edge.shape
