@@ -38,7 +38,8 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
         "--eps-policy",
         dest="eps_policy",
         default=None,
-        help="fixed:EPS | fraction:F | mission:TOTAL (default fraction:0.5)",
+        help=("fixed:EPS | fraction:F | mission:TOTAL (even split) | joint:TOTAL (one plan over all "
+              "windows) (default fraction:0.5)"),
     )
 
 
