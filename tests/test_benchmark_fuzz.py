@@ -157,8 +157,17 @@ def test_fuzz_invalid_problems(case):
             assert records[0]["stage"] == "build" and records[0]["outcome"].startswith("typed_error:"), (
                 records
             )
-    if case["mutation"] == "eps tiny":
+    if case["mutation"] == "eps tiny" and _least_risk(case) > case["fields"]["eps"]:
+        # Refused unless a zero-risk path exists (e.g. d0 >= D2, where retreating costs nothing).
         assert all(r["outcome"] != "plan" for r in records if r["stage"] in ("brute", "exact")), records
+
+
+def _least_risk(case: dict[str, Any]) -> float:
+    """The least achievable risk of the case's problem: the retreat at ``+h`` (exact)."""
+    from optnav.simulation.budget import risk_range
+
+    problem, _ = fuzz._build(case, None)
+    return risk_range(problem)[0] if problem is not None else math.inf
 
 
 @settings(max_examples=40, **SETTINGS)
