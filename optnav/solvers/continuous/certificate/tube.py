@@ -33,7 +33,7 @@ import numpy as np
 from optnav._types import FloatArray, IntArray
 from optnav.problem import DistanceProblem
 from optnav.solvers._jit import jit
-from optnav.solvers.continuous.certificate.band import Grid
+from optnav.solvers.continuous.certificate.band import Grid, _dC
 from optnav.solvers.continuous.reduction import antiderivative, rate_limit
 
 __all__ = ["tube_bound"]
@@ -42,15 +42,6 @@ __all__ = ["tube_bound"]
 def _A(p: DistanceProblem, x: FloatArray, t: FloatArray) -> FloatArray:
     """``(G(x + h t) - G(x))/h`` elementwise (``t >= 0`` seconds): risk of rising at rate ``h``."""
     return (antiderivative(p, x + p.h * t) - antiderivative(p, x)) / p.h
-
-
-def _dC(p: DistanceProblem, x: FloatArray) -> FloatArray:
-    """``C'(x)`` below ``D2``, 0 from ``D2`` on."""
-    out = np.zeros(x.shape)
-    below = x < p.D2
-    if below.any():
-        out[below] = p.risk.derivative(x[below])
-    return out
 
 
 def cell_bounds(p: DistanceProblem, lam: float, lo: FloatArray, up: FloatArray,
