@@ -171,7 +171,8 @@ def multiplier_search(p: DistanceProblem, *, lam0: float = math.nan, K: int = 1,
     return over, within, dps
 
 
-def splice(p: DistanceProblem, first: FloatArray, second: FloatArray) -> FloatArray | None:
+def splice(p: DistanceProblem, first: FloatArray, second: FloatArray, *,
+           deadline: float = math.inf) -> FloatArray | None:
     """Best admissible splice: ``first`` up to stage ``j``, then toward ``second`` at most
     at the full rate (never below ``D1``), ``j`` the largest stage keeping the budget.
 
@@ -180,6 +181,9 @@ def splice(p: DistanceProblem, first: FloatArray, second: FloatArray) -> FloatAr
     p : DistanceProblem
     first, second : (N+1,) ndarray
         Rate-feasible samples, metres (``first[0] = second[0] = d0``).
+    deadline : float, optional
+        ``time.perf_counter()`` value: the bisection stops there with the splice it has
+        (within budget); each step is one O(N) pass.
 
     Returns
     -------
@@ -201,7 +205,7 @@ def splice(p: DistanceProblem, first: FloatArray, second: FloatArray) -> FloatAr
         return None
     if total_risk(p, spliced(hi)) <= p.eps:
         return spliced(hi)
-    while hi - lo > 1:
+    while hi - lo > 1 and time.perf_counter() <= deadline:
         mid = (lo + hi) // 2
         if total_risk(p, spliced(mid)) <= p.eps:
             lo = mid
@@ -237,7 +241,9 @@ def _primal(p: DistanceProblem, x: FloatArray, value: float, over: DualPoint | N
     if over is not None:
         for a, b, name in ((over.x, within.x, "over->within"), (within.x, over.x,
                                                                "within->over")):
-            y = splice(p, a, b)
+            if time.perf_counter() > deadline:
+                break
+            y = splice(p, a, b, deadline=deadline)
             if y is not None:
                 y = repair(p, y)
                 cands.append((math.fsum(p.reception(y)), f"splice {name}", y))
