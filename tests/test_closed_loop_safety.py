@@ -102,3 +102,15 @@ def test_compare_figure_has_both_loops() -> None:
     assert len(fig.axes) == 4
     assert "closed loop" in fig.axes[0].get_title() and "open loop" in fig.axes[1].get_title()
     assert len(plot_eps(closed).axes) == 2  # budgets, and realised / eps
+
+
+def test_noise_free_closed_loop_keeps_every_window_within_eps() -> None:
+    """Scenario I, closed loop on, continuous planner: the plan spends its eps exactly, and the
+    integration reserve keeps the realised (Euler-integrated, true-distance) risk within it."""
+    from optnav.simulation.feedback import ClosedLoopConfig
+
+    s = optnav.simulate(optnav.scenario(1, closed_loop=ClosedLoopConfig()), 0,
+                        planner="continuous").summary()
+    ratios = [w["risk_realised"] / w["eps_used"] for w in s["windows"]]
+    assert len(ratios) == 10 and max(ratios) <= 1.0, ratios
+    assert s["min_distance"] >= 10.0

@@ -139,6 +139,11 @@ def safety_margin(cfg: Any, extra_var: float = 0.0) -> float:
     )
 
 
+#: Relative risk kept back for the integration of the true risk on the loop's time grid (see
+#: :meth:`Replanner.reserve`).
+INTEGRATION_RESERVE = 1e-5
+
+
 class Replanner:
     """Re-plans the rest of a window from the measured distance with the budget left.
 
@@ -177,9 +182,13 @@ class Replanner:
         """
         cl = self.cfg.closed_loop
         d_low = max(self.d_safe, d0 - self.cfg.h * t_rem)
-        return risk_reserve(
+        noise = risk_reserve(
             self.sigma2, self.tau, cl.feedback_gain, d_low, t_rem, self.risk_z, rate_cap=2.0 * self.cfg.h
         )
+        # The loop's Euler integration of the true risk differs from the plan's exact integral
+        # (a plan that spends its budget exactly realised 4e-7 relative more in Scenario I):
+        # INTEGRATION_RESERVE of the most the rest of the window can cost, C(d_low) t_rem.
+        return noise + INTEGRATION_RESERVE * float(self.cfg.risk(d_low)) * t_rem
 
     def problem(self, d0: float, t_rem: float, n_rem: int) -> DistanceProblem:
         """The window's remainder as a problem (``eps`` still to be set)."""
