@@ -44,6 +44,7 @@ from typing import Any
 import numpy as np
 
 import optnav
+from benchmarks.fuzz import _feasible_witness as feasible_witness
 from benchmarks.fuzz_wide_cases import UNIT_CHANGES, build_problem, reproducer, unit_copy, wide_case
 from optnav.errors import InfeasibleError, OptnavError
 
@@ -145,18 +146,6 @@ def _brief(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {str(exc)[:300]}{where}"
 
 
-def _witness(problem: Any) -> str:
-    """Holding ``d0`` or retreating at ``h`` meets the budget with a margin (then not infeasible)."""
-    for rate, what in ((0.0, "holding d0"), (problem.h, "retreating at the full rate h")):
-        try:
-            ev = optnav.evaluate_rates(problem, [rate])
-        except Exception:  # the evaluator's own refusal: no witness
-            continue
-        if ev.feasible and ev.risk <= problem.eps * (1 - 1e-9):
-            return f"{what} has risk {ev.risk!r} <= eps={problem.eps!r}"
-    return ""
-
-
 def _timed_solve(
     problem: Any, method: str, options: dict[str, Any], stage: str, send: Send
 ) -> tuple[Any, dict[str, Any]]:
@@ -184,7 +173,7 @@ def _classify(problem: Any, method: str, options: dict[str, Any], result: Any, s
     if isinstance(result, InfeasibleError):
         rec.update(outcome="typed_error:InfeasibleError", detail=str(result)[:200], min_risk=result.min_risk)
         send(("start", f"{stage}:check", CHECK_KILL))
-        witness = _witness(problem)
+        witness = feasible_witness(problem)
         if not result.min_risk > problem.eps * (1 - 1e-9):
             rec["outcome"] = "infeasible_inconsistent"
         elif witness:
