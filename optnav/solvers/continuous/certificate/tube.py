@@ -44,6 +44,21 @@ def _A(p: DistanceProblem, x: FloatArray, t: FloatArray) -> FloatArray:
     return (antiderivative(p, x + p.h * t) - antiderivative(p, x)) / p.h
 
 
+def _with_kinks(p: DistanceProblem, lam: float, top: FloatArray, lo: FloatArray, up: FloatArray,
+                t_in: FloatArray, t_out: FloatArray) -> FloatArray:
+    """``top`` raised to ``phi`` at the kinks ``D2 - h t`` (``t`` in ``t_in``, ``t_out``) that lie
+    inside the cells ``(lo, up)``: the candidate maxima of ``phi`` besides the cell's ends."""
+    for t in (t_in, t_out):
+        b = p.D2 - p.h * t
+        inside = (t > 0.0) & (b > lo) & (b < up)
+        if inside.any():
+            bi = b[inside]
+            phi_b = (np.asarray(p.reception(bi), float)
+                     - lam * (_A(p, bi, t_in[inside]) + _A(p, bi, t_out[inside])))
+            top[inside] = np.maximum(top[inside], phi_b)
+    return top
+
+
 def cell_bounds(p: DistanceProblem, lam: float, lo: FloatArray, up: FloatArray,
                 t_in: FloatArray, t_out: FloatArray) -> FloatArray:
     """Upper bounds of ``phi = P - lam (A(., t_in) + A(., t_out))`` on cells ``[lo, up]``.
@@ -62,15 +77,7 @@ def cell_bounds(p: DistanceProblem, lam: float, lo: FloatArray, up: FloatArray,
         return first
     phi_up = np.asarray(p.reception(up), float) - lam * A_up
     phi_lo = P_lo - lam * (_A(p, lo, t_in) + _A(p, lo, t_out))
-    top = np.maximum(phi_lo, phi_up)
-    for t in (t_in, t_out):
-        b = p.D2 - p.h * t
-        inside = (t > 0.0) & (b > lo) & (b < up)
-        if inside.any():
-            bi = b[inside]
-            phi_b = (np.asarray(p.reception(bi), float)
-                     - lam * (_A(p, bi, t_in[inside]) + _A(p, bi, t_out[inside])))
-            top[inside] = np.maximum(top[inside], phi_b)
+    top = _with_kinks(p, lam, np.maximum(phi_lo, phi_up), lo, up, t_in, t_out)
     curv = -np.asarray(p.reception.second_derivative(up), float)
     for t in (t_in, t_out):
         ht = p.h * t
@@ -281,17 +288,9 @@ def _stage_cells(p: DistanceProblem, lam: float, g: Grid, first: IntArray, w: In
             and not p.reception.breakpoints() and not p.risk.breakpoints()):
         return first_order
     phi = Pp - lam * (Ain + Aout)
-    top = np.maximum(phi[cb], phi[ct])
     lo, up = x[cb], x[ct]
     cti, cto = ti[ct], to[ct]
-    for t in (cti, cto):
-        b = p.D2 - p.h * t
-        inside = (t > 0.0) & (b > lo) & (b < up)
-        if inside.any():
-            bi = b[inside]
-            phi_b = (np.asarray(p.reception(bi), float)
-                     - lam * (_A(p, bi, cti[inside]) + _A(p, bi, cto[inside])))
-            top[inside] = np.maximum(top[inside], phi_b)
+    top = _with_kinks(p, lam, np.maximum(phi[cb], phi[ct]), lo, up, cti, cto)
     dC_lo = _dC(p, x)[cb]
     curv = -np.asarray(p.reception.second_derivative(x), float)[ct]
     for t in (cti, cto):
