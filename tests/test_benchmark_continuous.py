@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from benchmarks import continuous
+from benchmarks import continuous, continuous_longt
 
 
 def test_quick_benchmark_writes_tidy_files(tmp_path: Path) -> None:
@@ -30,7 +30,7 @@ def test_quick_benchmark_writes_tidy_files(tmp_path: Path) -> None:
 
 def test_quick_long_t_family_writes_tables_and_plot(tmp_path: Path) -> None:
     """The long-T quick mode: one certified optnav row and the IPOPT peer on the same instance."""
-    rows = continuous.run_longt(tmp_path, quick=True)
+    rows = continuous_longt.run_longt(tmp_path, quick=True)
     ours = next(r for r in rows if r["method"] == "optnav-lagrange")
     assert ours["status"] == "optimal" and ours["gap"] <= 1e-6 and ours["feasible"]
     peer = [r for r in rows if r["method"] == "casadi-ipopt"]

@@ -1,0 +1,319 @@
+"""Long-T continuous benchmark: 1-second sampling, T = N, eps halfway.
+
+The long-horizon family of the continuous benchmark: ``paper_problem(N=N, T=N)`` on several
+geometries, with eps halfway between the risk of always retreating at the full rate and that
+of always approaching (clamped at ``D1``). Methods: optnav's Lagrangian certificate
+(``optnav-lagrange``), ``optnav.solve`` (``optnav-solve``) and CasADi + IPOPT on the same
+N+1 reduction (``casadi-ipopt``), each in a fresh process. Writes
+``continuous_longT.csv/.json/.md``, ``continuous_longT_ratios.csv/.json`` and
+``continuous_longT_time.png`` into ``--out`` (default ``benchmarks/results/continuous``).
+
+Usage: ``python -m benchmarks.continuous_longt [--quick] [--out DIR]`` (also run by
+``python -m benchmarks.continuous --longt-only`` and at the end of ``--full``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import multiprocessing as mp
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from benchmarks import markdown_table, write_rows
+from benchmarks.continuous import (
+    DEFAULT_OUT,
+    TIME_LIMIT,
+    _Box,
+    _evaluate,
+    _peak_rss_mib,
+    _tent_risk_symbolic,
+)
+from optnav._types import FloatArray
+
+#: Geometries of the long-T family: name -> changes to ``paper_problem`` (the models are
+#: built in the worker). ``paper`` and ``beyond-D2`` reach ``D2`` (the optimum goes there
+#: and comes back); the other two keep ``D2`` out of the optimum's reach.
+LONGT_GEOMETRIES = ("paper", "beyond-D2", "exp-reception", "D2=1000")
+LONGT_SIZES = [100, 1000, 10_000, 100_000]
+LONGT_QUICK_SIZES = [100]
+LONGT_METHODS = ("optnav-lagrange", "optnav-solve", "casadi-ipopt")
+#: Largest N per method (full mode): optnav.solve's own route (band DP start, Newton, every
+#: bound of the policy) is far slower than the Lagrangian certificate alone.
+LONGT_LIMITS = {"optnav-lagrange": 100_000, "optnav-solve": 1000, "casadi-ipopt": 100_000}
+
+
+def longt_problem(geometry: str, N: int) -> Any:
+    """The long-T instance: ``paper_problem`` with ``T = N`` (1-second sampling) and eps
+    halfway between the risk of always retreating at the full rate and that of always
+    approaching (clamped at ``D1``)."""
+    import optnav
+    from optnav.models.exponential import ExponentialReception
+    from optnav.solvers.continuous.reduction import rate_limit, retreat_profile, total_risk
+
+    changes: dict[str, Any] = {"paper": {}, "beyond-D2": {"d0": 100.0},
+                               "exp-reception": {"reception": ExponentialReception(length=30.0)},
+                               "D2=1000": {"D2": 1000.0}}[geometry]
+    p = optnav.paper_problem(N=N, T=float(N), eps=1.0, **changes)
+    k = np.arange(N + 1.0)
+    near = np.maximum(p.D1, p.d0 - k * rate_limit(p))
+    return p.replace(eps=0.5 * (total_risk(p, retreat_profile(p)) + total_risk(p, near)))
+
+
+def _casadi_longt(problem: Any, starts: list[FloatArray]) -> dict[str, Any]:
+    """CasADi + IPOPT on the exact N+1 reduction (closed-form tent risk, valid below D2 only:
+    a local method with no knowledge of the jump of C at D2), from each start; the best
+    feasible answer by optnav's evaluator."""
+    import casadi as ca
+
+    p = problem
+    N, r, h = p.N, p.h * p.delta, p.h
+    opti = ca.Opti()
+    x = opti.variable(N + 1)
+    a, b = x[:-1], x[1:]
+    P = p.reception
+    if hasattr(P, "offset"):
+        obj = ca.sum1(getattr(P, "scale", 1.0) / (P.offset + x))
+    else:
+        obj = ca.sum1(P.p0 * ca.exp(-x / P.length))
+    opti.minimize(-obj)
+    opti.subject_to(x[0] == p.d0)
+    opti.subject_to(x >= p.D1)
+    opti.subject_to(opti.bounded(-r, b - a, r))
+    opti.subject_to(ca.sum1(_tent_risk_symbolic(ca, a, b, h, r)) <= p.eps)
+    opti.solver("ipopt", {"print_time": False}, {"print_level": 0, "sb": "yes", "tol": 1e-10,
+                                                  "max_iter": 3000})
+    best: dict[str, Any] = {"x": starts[0], "status": "failed", "value": -math.inf,
+                            "first_seconds": math.nan}
+    for i, x0 in enumerate(starts if N <= 1000 else starts[:1]):
+        t = time.perf_counter()
+        opti.set_initial(x, x0)
+        try:
+            xv = np.asarray(opti.solve().value(x), float).ravel()
+            status = "local"
+        except RuntimeError:
+            xv = np.asarray(opti.debug.value(x), float).ravel()
+            status = "failed"
+        if i == 0:
+            best["first_seconds"] = time.perf_counter() - t
+        value, feasible, _ = _evaluate(p, xv)
+        if status == "local" and feasible and value > best["value"]:
+            best.update(x=xv, status=status, value=value)
+        elif best["value"] == -math.inf and i == len(starts) - 1:
+            best.update(x=xv, status=status)
+    return best
+
+
+def _longt_worker(geometry: str, N: int, method: str, queue: Any) -> None:
+    """One long-T run (in a fresh process in full mode): the JIT caches are loaded on a tiny
+    instance first, outside the timing."""
+    import optnav
+    from optnav.solvers.continuous.certificate.lagrange import lagrange_certify
+    from optnav.solvers.continuous.reduction import rate_limit, retreat_profile
+
+    p = longt_problem(geometry, N)
+    row: dict[str, Any] = {"geometry": geometry, "N": N, "method": method, "eps": p.eps}
+    try:
+        if method == "optnav-lagrange":
+            small = longt_problem(geometry, 50)
+            x_s = retreat_profile(small)
+            lagrange_certify(small, x_s, math.fsum(small.reception(x_s)), tol=1e-6)
+        elif method == "optnav-solve":
+            optnav.solve(longt_problem(geometry, 50), method="continuous")
+        t0, c0 = time.perf_counter(), time.process_time()
+        if method == "optnav-lagrange":
+            x0 = retreat_profile(p)
+            res = lagrange_certify(p, x0, math.fsum(p.reception(x0)), tol=1e-6,
+                                   deadline=time.perf_counter() + TIME_LIMIT)
+            seconds = time.perf_counter() - t0
+            value, feasible, _ = _evaluate(p, res.x)
+            ub = res.bound.value
+            row.update(status="optimal" if (ub - value) / value <= 1e-6 else "bracketed",
+                       value_repaired=value,
+                       detail=f"{res.primal}; {res.bound.detail}"[:300])
+        elif method == "optnav-solve":
+            plan = optnav.solve(p, method="continuous", tol=1e-6)
+            seconds = time.perf_counter() - t0
+            value, feasible, ub = plan.value, True, plan.upper_bound
+            row.update(status=str(plan.status), detail="", value_repaired=value)
+        else:
+            r = rate_limit(p)
+            k = np.arange(N + 1.0)
+            starts = [retreat_profile(p), p.d0 + 0.5 * r * k, np.maximum(p.d0 - r * k, p.D1)]
+            out = _casadi_longt(p, starts)
+            seconds = time.perf_counter() - t0
+            value, feasible, _ = _evaluate(p, out["x"])
+            from optnav.solvers.continuous.reduction import repair
+
+            rep, ok, _ = _evaluate(p, repair(p, np.asarray(out["x"], float)))
+            ub = math.nan
+            row.update(status=out["status"], first_start_seconds=out["first_seconds"],
+                       value_repaired=rep if ok else math.nan,
+                       detail=("3 starts: retreat (optnav's start), half-rate ramp, approach"
+                    if N <= 1000 else "1 start: retreat (optnav's start)"))
+        row.update(seconds=seconds, cpu_seconds=time.process_time() - c0, value=value,
+                   feasible=feasible, upper_bound=ub,
+                   gap=(ub - value) / value if math.isfinite(ub) else math.nan)
+    except ImportError as exc:
+        row.update(seconds=math.nan, value=math.nan, upper_bound=math.nan, gap=math.nan,
+                   feasible=False, status=f"missing ({exc.name})")
+    except Exception as exc:  # a failure is a result
+        row.update(seconds=math.nan, value=math.nan, upper_bound=math.nan, gap=math.nan,
+                   feasible=False, status=f"error: {type(exc).__name__}: {exc}"[:200])
+    row["peak_rss_mib"] = _peak_rss_mib()
+    queue.put(row)
+
+
+def _longt_one(geometry: str, N: int, method: str, quick: bool) -> dict[str, Any]:
+    if quick:
+        box = _Box()
+        _longt_worker(geometry, N, method, box)
+        assert box.item is not None
+        return box.item
+    ctx = mp.get_context("spawn")
+    queue = ctx.Queue()
+    proc = ctx.Process(target=_longt_worker, args=(geometry, N, method, queue))
+    proc.start()
+    try:
+        row = queue.get(timeout=TIME_LIMIT + 120.0)
+    except Exception:
+        row = {"geometry": geometry, "N": N, "method": method, "seconds": math.nan,
+               "value": math.nan, "upper_bound": math.nan, "gap": math.nan, "feasible": False,
+               "status": f"timeout ({TIME_LIMIT:.0f} s)", "peak_rss_mib": math.nan}
+    proc.join(5)
+    if proc.is_alive():
+        proc.kill()
+        proc.join()
+    return row
+
+
+def run_longt(out: Path = DEFAULT_OUT, quick: bool = False,
+              sizes: list[int] | None = None,
+              geometries: tuple[str, ...] = LONGT_GEOMETRIES) -> list[dict[str, Any]]:
+    """Run the long-T family (optnav's Lagrangian certificate, optnav.solve, CasADi+IPOPT on
+    the same reduction) and write ``continuous_longT.csv/.json/.md`` and
+    ``continuous_longT_time.png`` into ``out``; returns the rows."""
+    import os
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    sizes = sizes or (LONGT_QUICK_SIZES if quick else LONGT_SIZES)
+    geoms = ("exp-reception",) if quick else geometries
+    load0 = os.getloadavg()[0]
+    rows = []
+    for geometry in geoms:
+        for N in sizes:
+            for method in LONGT_METHODS:
+                if (quick and method == "optnav-solve") or (
+                        N >= 100_000 and geometry != "exp-reception"):
+                    continue  # (the largest size on one geometry only: a 2-core budget)
+                if N <= LONGT_LIMITS[method]:
+                    rows.append(_longt_one(geometry, N, method, quick))
+                    r = rows[-1]
+                    print(f"longT {geometry:<13} N={N:>7} {method:<15} {r['seconds']:8.2f} s "
+                          f"value={r['value']:.10g} gap={r['gap']:.2e} {r['status']}",
+                          flush=True)
+    load = 0.5 * (load0 + os.getloadavg()[0])
+    write_longt(out, rows, quick, load)
+    return rows
+
+
+def _longt_ratios(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per geometry and N: optnav-lagrange time / IPOPT time, and value differences."""
+    key = {(r["geometry"], r["N"], r["method"]): r for r in rows}
+    out = []
+    for (g, N, m), r in key.items():
+        ip = key.get((g, N, "casadi-ipopt"))
+        if m != "optnav-lagrange" or ip is None:
+            continue
+        out.append({"geometry": g, "N": N, "optnav_s": r["seconds"], "ipopt_s": ip["seconds"],
+                    "ipopt_first_start_s": ip.get("first_start_seconds", math.nan),
+                    "time_ratio_optnav_over_ipopt": r["seconds"] / ip["seconds"],
+                    "value": r["value"], "ipopt_value": ip["value"],
+                    "ipopt_feasible": ip["feasible"],
+                    "ipopt_value_repaired": ip.get("value_repaired", math.nan),
+                    "value_rel_diff_ipopt_minus_optnav": (ip["value"] - r["value"]) / r["value"],
+                    "gap": r["gap"], "status": r["status"]})
+    return out
+
+
+def write_longt(out: Path, rows: list[dict[str, Any]], quick: bool, load: float) -> None:
+    """The long-T tables, the Markdown summary and the log-log plot."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import pandas as pd
+
+    from optnav.io import atomic_write
+
+    meta = {"mode": "quick" if quick else "full", "load_average": load,
+            "family": "paper_problem(T=N), eps halfway retreat/approach"}
+    write_rows(out, "continuous_longT", rows, meta=meta)
+    ratios = _longt_ratios(rows)
+    write_rows(out, "continuous_longT_ratios", ratios, meta=meta)
+    cols = ["geometry", "N", "method", "seconds", "value", "value_repaired", "upper_bound",
+            "gap", "feasible", "peak_rss_mib", "status"]
+    table = pd.DataFrame(rows)[[c for c in cols if c in pd.DataFrame(rows).columns]]
+    text = ("### Long-T family (T = N, 1-second sampling, eps halfway)\n\n"
+            "`python -m benchmarks.continuous --longt-only` (`results/continuous/"
+            "continuous_longT.*`). `paper_problem(N=N, T=N)` with eps halfway between the "
+            "risk of always retreating at the full rate and that of always approaching "
+            "(clamped at D1); geometries `paper` (d0 = 50 m), `beyond-D2` (d0 = 100 m), "
+            "`exp-reception` (P = exp(-d/30)), `D2=1000` (D2 out of the optimum's reach). "
+            "`optnav-lagrange`: `certificate.lagrange.lagrange_certify` from the retreat "
+            "profile (multiplier bisection with the grid Lagrangian DP, splice of the two "
+            "bracketing maximisers, Newton polish, two-level tube bound); `optnav-solve`: "
+            "`optnav.solve(method=\"continuous\", tol=1e-6)` (its own route; the Lagrangian "
+            "bound is one step of its policy); `casadi-ipopt`: Opti + IPOPT on the N+1 "
+            "reduction with the closed-form tent risk of C = 1/d (no cut-off at D2: "
+            "conservative beyond it), from three starts up to N = 1e3 (optnav's retreat start "
+            "first, `first_start_seconds` in the CSV), from that one above; `feasible = False` marks "
+            "answers beyond 1e-9 of a constraint, `value_repaired` their value after optnav's "
+            "repair. When D2 is in reach (`paper`, `beyond-D2`) the two Lagrangian "
+            "maximisers at the dual-optimal multiplier sit near D1 and at D2: every path "
+            "between them pays a transition of (D2 - D1)/(h delta) stages whatever N, so the "
+            "Lagrangian duality gap is a constant, about 1/N relative, and those rows stay "
+            "`bracketed`.\n\n"
+            f"Load average during the run: {load:.1f} (2 cores, shared with other jobs: "
+            "wall times are inflated several times, for every method alike).\n\n"
+            + markdown_table(table, digits=10) + "\n"
+            + (markdown_table(pd.DataFrame(ratios), digits=4) if ratios else "")
+            + "\n![long-T time against N](continuous_longT_time.png)\n")
+    with atomic_write(out / "continuous_longT.md") as fh:
+        fh.write(text)
+    fig, ax = plt.subplots(figsize=(6.8, 4.6))
+    styles = {"optnav-lagrange": "o-", "optnav-solve": "s--", "casadi-ipopt": "^:"}
+    for g in dict.fromkeys(r["geometry"] for r in rows):
+        for m in LONGT_METHODS:
+            pts = sorted((r["N"], r["seconds"]) for r in rows if r["geometry"] == g
+                         and r["method"] == m and math.isfinite(r.get("seconds", math.nan)))
+            if pts:
+                ax.loglog([n for n, _ in pts], [t for _, t in pts], styles[m],
+                          label=f"{m} / {g}")
+    ax.set_xlabel("samples N (= T, seconds)")
+    ax.set_ylabel("wall seconds (fresh process each)")
+    ax.set_title("Long-T family: time against N")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=6)
+    fig.tight_layout()
+    with atomic_write(out / "continuous_longT_time.png", "wb") as fh:
+        fig.savefig(fh, format="png", dpi=110)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="N = 100 on one geometry (seconds)")
+    ap.add_argument("--out", type=Path, default=DEFAULT_OUT, help="results folder")
+    args = ap.parse_args(argv)
+    run_longt(args.out, quick=args.quick)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
