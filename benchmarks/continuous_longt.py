@@ -308,7 +308,9 @@ def write_longt(out: Path, rows: list[dict[str, Any]], quick: bool, load: float)
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="N = 100 on one geometry (seconds)")
+    mode = ap.add_mutually_exclusive_group()
+    mode.add_argument("--quick", action="store_true", help="N = 100 on one geometry (seconds)")
+    mode.add_argument("--full", action="store_true", help="every size and geometry (default)")
     ap.add_argument("--out", type=Path, default=DEFAULT_OUT, help="results folder")
     args = ap.parse_args(argv)
     run_longt(args.out, quick=args.quick)
