@@ -33,7 +33,8 @@ __all__ = [
 
 #: Sub-benchmarks the harness runs, in order (module names inside this package).
 BENCHMARKS: tuple[str, ...] = (
-    "discrete", "continuous", "simulation", "closed_loop", "convergence", "fuzz", "sweep", "import_time",
+    "discrete", "continuous", "continuous_longt", "simulation", "closed_loop", "mission", "estimation",
+    "convergence", "fuzz", "sweep", "deadlines", "import_time",
 )
 
 #: Default results folder (inside the repository's benchmarks/ folder).
