@@ -72,6 +72,7 @@ from optnav.solvers.discrete.common import (
 from optnav.solvers.discrete.kernels import (
     HAVE_NUMBA,
     admissible_max_abs,
+    dominance_kernel,
     extend_block,
     prefilter_counts,
 )
@@ -288,13 +289,22 @@ class _Search:
 
     def _compact(self, parts: list[tuple[Any, ...]]) -> tuple[Any, ...]:
         """Concatenate candidate blocks, prune against the incumbent, drop dominated ones."""
-        if parts:
+        if len(parts) == 1:
+            lev, val, rsk, ub, par, ch = parts[0]
+        elif parts:
             lev, val, rsk, ub, par, ch = (np.concatenate(x) for x in zip(*parts, strict=True))
         else:
             lev = par = np.zeros(0, dtype=np.int64)
             val = rsk = ub = np.zeros(0)
             ch = np.zeros(0, dtype=self.choice_dtype)
         # the incumbent may have improved during the layer: prune again, then dominance
+        if HAVE_NUMBA:
+            idx, passed = dominance_kernel(lev, val, rsk, ub, self.margin, self.incumbent,
+                                           self.st.n_levels)
+            idx = np.asarray(idx)
+            self.pruned_bound += int(lev.size - passed)
+            self.pruned_dominance += int(passed - idx.size)
+            return lev[idx], val[idx], rsk[idx], ub[idx], par[idx], ch[idx]
         keep = ub + self.margin >= self.incumbent
         self.pruned_bound += int(keep.size - keep.sum())
         lev, val, rsk, ub, par, ch = lev[keep], val[keep], rsk[keep], ub[keep], par[keep], ch[keep]

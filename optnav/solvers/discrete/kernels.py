@@ -25,6 +25,7 @@ from optnav.solvers._jit import HAVE_NUMBA, jit
 __all__ = [
     "HAVE_NUMBA",
     "admissible_max_abs",
+    "dominance_kernel",
     "extend_block",
     "lagrangian_backward_kernel",
     "lagrangian_forward_kernel",
@@ -289,3 +290,78 @@ def admissible_max_abs(patterns: FloatArray, admissible: np.ndarray, risk: Float
                 if risk[m, k] > rmax:
                     rmax = risk[m, k]
     return out, rmax
+
+
+@jit
+def dominance_kernel(level: IntArray, value: FloatArray, risk: FloatArray, ub: FloatArray,
+                     margin: float, incumbent: float, n_levels: int) -> tuple[IntArray, int]:
+    """Indices of the labels kept by the bound test and dominance, in (level, risk) order.
+
+    A label passes the bound test when ``ub + margin >= incumbent``. Among those, per level, a
+    label is kept when no other label has risk ``<=`` and value ``>=`` it, ties going to the
+    first in input order: exactly the labels (and the order) that ``numpy.lexsort((-value,
+    risk, level))`` followed by a strict running maximum of value per level keeps (the numpy
+    ``_dominance`` of :mod:`.exact`). Buckets by level (a counting sort, ``n_levels`` (int)
+    the level count), then a stable sort by risk inside each bucket: ``O(n log b)`` for
+    buckets of ``b`` labels, no ``(n,)`` sort of the whole layer.
+
+    Parameters
+    ----------
+    level : (n,) int ndarray
+        Level index of each label, in ``[0, n_levels)``.
+    value, risk, ub : (n,) ndarray
+        Prefix (or suffix) value, risk and completion bound of each label.
+    margin, incumbent : float
+        Rounding margin and incumbent value of the bound test.
+
+    Returns
+    -------
+    keep : (k,) int64 ndarray
+        The kept labels.
+    passed : int
+        How many labels passed the bound test.
+    """
+    n = level.size
+    count = np.zeros(n_levels + 1, dtype=np.int64)
+    for j in range(n):
+        if ub[j] + margin >= incumbent:
+            count[level[j] + 1] += 1
+    for m in range(n_levels):
+        count[m + 1] += count[m]
+    first = count[:-1].copy()
+    bucket = np.empty(count[n_levels], dtype=np.int64)
+    for j in range(n):  # input order kept inside each bucket
+        if ub[j] + margin >= incumbent:
+            lv = level[j]
+            bucket[first[lv]] = j
+            first[lv] += 1
+    out = np.empty(count[n_levels], dtype=np.int64)
+    n_out = 0
+    for m in range(n_levels):
+        a, b = count[m], count[m + 1]
+        if a == b:
+            continue
+        idx = bucket[a:b]
+        rs = np.empty(b - a)
+        for t in range(b - a):
+            rs[t] = risk[idx[t]]
+        srt = idx[np.argsort(rs, kind="mergesort")]  # by risk, stable
+        best = -np.inf
+        t = 0
+        nb = b - a
+        while t < nb:  # runs of equal risk: their best value, first in input order
+            r0 = risk[srt[t]]
+            top = srt[t]
+            tv = value[top]
+            u = t + 1
+            while u < nb and risk[srt[u]] == r0:
+                if value[srt[u]] > tv:
+                    top = srt[u]
+                    tv = value[top]
+                u += 1
+            if t == 0 or tv > best:  # the first run of a level is always kept
+                out[n_out] = top
+                n_out += 1
+                best = tv
+            t = u
+    return out[:n_out], count[n_levels]
