@@ -365,3 +365,63 @@ def test_arithmetic_overflow_is_a_typed_solver_error(monkeypatch: pytest.MonkeyP
     monkeypatch.setattr(solve_mod, "retreat_profile", overflowing)
     with pytest.raises(SolverError, match="numerical-overflow"):
         solve_continuous(optnav.paper_problem(N=10))
+
+
+@settings(max_examples=15, deadline=None, derandomize=True)
+@given(N=st.integers(1, 120), lam_f=st.floats(0.5, 2.0), mu_exp=st.integers(-12, -3),
+       seed=st.integers(0, 2**16))
+def test_compiled_centring_matches_the_numpy_path(N: int, lam_f: float, mu_exp: int,
+                                                  seed: int) -> None:
+    """The compiled Newton centring (newton_kernels) takes the numpy path's steps: from
+    every iterate of the numpy path one compiled step lands on the numpy step's point (or
+    both stop), and neither lowers the barrier Lagrangian."""
+    from optnav.solvers.continuous.backends import newton as nw
+    from optnav.solvers.continuous.backends import newton_kernels as nk
+
+    if not nk.HAVE_NUMBA:
+        pytest.skip("numba not installed: only the numpy path exists")
+    p = optnav.paper_problem(N=N)
+    obj = nw._Lagrangian(p)
+    assert obj.compiled
+    rng = np.random.default_rng(seed)
+    r = obj.r
+    y = p.d0 + np.cumsum(rng.uniform(-0.6 * r, 0.6 * r, N))
+    y = np.maximum(y, p.D1 + 0.5 * r)
+    y = nw._schedule(p, np.concatenate([[p.d0], y]), None, None)[0]
+    lam = lam_f * 0.0193 * N  # the paper window's multiplier is about 0.0193 N
+    mu = 10.0 ** mu_exp
+    args = (p.d0, r, obj.s_h, p.D1, obj.P_offset, obj.P_scale, lam, mu)
+    F = obj.value(y, lam, mu)
+    assert nk.objective(y, *args) == pytest.approx(F, rel=1e-12, abs=1e-12)
+    for _ in range(40):
+        y_k, F_k, steps, centred, _failed = nk.center_steps(y, F, *args, 1e-14, 1)
+        step = nw._newton_step(obj, y, F, lam, mu, 1e-14)
+        assert steps == 1
+        assert F_k >= F
+        if step is None or centred:  # at the rounding level the two may stop a step apart
+            F_n = F if step is None else step[1]
+            assert abs(F_k - F_n) <= 1e-9 * abs(F) + 1e-12
+            break
+        # rounding differs (fused loops), and a nearly singular shifted matrix amplifies it
+        np.testing.assert_allclose(y_k, step[0], rtol=0, atol=1e-6 * r)
+        assert F_k == pytest.approx(step[1], rel=1e-8, abs=1e-12)
+        assert step[1] >= F
+        y, F = step
+    y_c, _its = nw._center(obj, y, lam, mu, 1e-14, math.inf)
+    assert obj.value(y_c, lam, mu) >= F - 1e-12 * abs(F)
+
+
+def test_direction_kernel_regularises_an_indefinite_matrix() -> None:
+    """The compiled LDL^T shifts a non-definite ``-H`` until definite, as the banded
+    Cholesky path does, and reports the shift."""
+    from optnav.solvers.continuous.backends import newton as nw
+
+    g = np.array([1.0, -2.0, 0.5])
+    diag = np.array([1.0, -1.0, -2.0])  # -H has a negative entry: not definite
+    off = np.array([0.3, 0.1])
+    dy, shift = nw._newton_direction(g, diag, off)
+    assert shift > 0
+    M = np.diag(-diag + shift) + np.diag(-off, 1) + np.diag(-off, -1)
+    np.testing.assert_allclose(M @ dy, g, rtol=1e-10, atol=1e-12)
+    _dy0, shift0 = nw._newton_direction(g, -np.abs(diag) - 1.0, off)
+    assert shift0 == 0.0

@@ -24,7 +24,10 @@ import numpy as np
 
 from optnav._types import FloatArray
 from optnav.errors import SolverError
+from optnav.models.paper import ReciprocalReception
 from optnav.problem import DistanceProblem
+from optnav.solvers.continuous.backends import newton_kernels as _nk
+from optnav.solvers.continuous.backends.newton_kernels import HAVE_NUMBA as HAVE_KERNELS
 from optnav.solvers.continuous.backends.result import LocalResult
 from optnav.solvers.continuous.reduction import rate_limit, tent_risk, tent_risk_gradient, tent_risk_hessian
 
@@ -43,6 +46,11 @@ class _Lagrangian:
         s = problem.risk.reciprocal_scale
         self.fast = s is not None and problem.d_max + self.r < problem.D2
         self.s_h = s / problem.h if s is not None and self.fast else 0.0
+        # Compiled centring (newton_kernels): the fast path with the paper's reception.
+        P = problem.reception
+        self.compiled = bool(self.fast and HAVE_KERNELS and type(P) is ReciprocalReception)
+        self.P_offset = float(P.offset) if isinstance(P, ReciprocalReception) else 0.0
+        self.P_scale = float(P.scale) if isinstance(P, ReciprocalReception) else 0.0
 
     def _risk_terms(self, x: FloatArray) -> FloatArray:
         """Tent risk of each piece of the samples ``x`` (N+1,), shape (N,)."""
@@ -116,6 +124,13 @@ class _Lagrangian:
 def _newton_direction(g: FloatArray, diag: FloatArray, off: FloatArray) -> tuple[FloatArray, float]:
     """Solve ``(-H + shift*I) dx = g`` with ``-H`` tridiagonal; returns ``dx`` and the shift."""
     n = g.size
+    if HAVE_KERNELS:  # the compiled LDL^T with the same shift rule (no scipy import)
+        dy, dd, ell = np.empty(n), np.empty(n), np.empty(n)
+        shift_out = np.zeros(1)
+        if _nk.direction(g, diag, off, dy, dd, ell, shift_out):
+            return dy, float(shift_out[0])
+        raise SolverError("newton", "hessian-regularisation-failed",
+                          "could not make the Newton matrix definite")
     A = np.zeros((2, n))
     A[1] = -diag
     A[0, 1:] = -off
@@ -154,6 +169,8 @@ def _center(
     max_steps: int = 200,
 ) -> tuple[FloatArray, int]:
     """Newton steps at fixed ``(lam, mu)`` until the decrement is below ``floor``."""
+    if obj.compiled:
+        return _center_compiled(obj, y, lam, mu, floor, deadline, max_steps)
     F = obj.value(y, lam, mu)
     its = 0
     for _ in range(max_steps):
@@ -165,6 +182,34 @@ def _center(
         y, F = step
         if gain <= floor or time.perf_counter() > deadline:
             break  # progress below the rounding level of F
+    return y, its
+
+
+#: Compiled Newton steps between two deadline checks.
+_CHUNK = 8
+
+
+def _center_compiled(
+    obj: _Lagrangian, y: FloatArray, lam: float, mu: float, floor: float, deadline: float,
+    max_steps: int,
+) -> tuple[FloatArray, int]:
+    """:func:`_center` by :func:`~.newton_kernels.center_steps`, the deadline checked every
+    :data:`_CHUNK` steps (the numpy path checks it after every step)."""
+    p = obj.p
+    args = (float(p.d0), float(obj.r), float(obj.s_h), float(p.D1), obj.P_offset, obj.P_scale,
+            float(lam), float(mu))
+    y = np.ascontiguousarray(y, dtype=float)
+    F = _nk.objective(y, *args)
+    its = 0
+    while its < max_steps:
+        y, F, steps, centred, failed = _nk.center_steps(
+            y, F, *args, float(floor), min(_CHUNK, max_steps - its))
+        its += steps
+        if failed:
+            raise SolverError("newton", "hessian-regularisation-failed",
+                              "could not make the Newton matrix definite")
+        if centred or time.perf_counter() > deadline:
+            break
     return y, its
 
 
@@ -307,22 +352,26 @@ def _schedule(p: DistanceProblem, start: FloatArray | None, lam0: float | None,
 def _bracket(stage: _Stage, lam: float, warm: bool) -> tuple[_End | None, _End | None, float]:
     """Multipliers ``lo`` (risk above ``eps``) and ``hi`` (within it) around ``lam``.
 
-    Steps grow geometrically from a factor 2 (cold start) or ``1 + 1e-4`` (warm: the
-    previous stage's multiplier is close); ``None`` for an end not found within the step
-    budget. Also returns the last multiplier tried.
+    The step beyond 1 grows 4-fold per expansion from ``1 + 0.05`` (cold start: the
+    first multiplier is an estimate from ``P'`` and ``C'`` at ``d0``) or ``1 + 1e-4`` (warm:
+    the previous stage's multiplier is close), capped at a factor 64; ``None`` for an end
+    not found within the step budget. Also returns the last multiplier tried. (Until this
+    rule the warm factor itself was multiplied by 4, ``1.0001 -> 4.0004``: a fine stage whose
+    multiplier sat 1e-3 below the coarse one jumped a factor 4 and spent 3 x 200 Newton
+    steps getting back; the paper window at N = 1e4 took 1299 steps, now 363.)
     """
     s = stage.search
     f = stage.at(lam)
     lo: _End | None = (lam, f) if f > 0 else None
     hi: _End | None = (lam, f) if f <= 0 else None
-    factor = 1.0 + 1e-4 if warm else 2.0
-    grow = 4.0 if warm else 1.0
+    factor = 1.0 + 1e-4 if warm else 1.05
+    grow = 4.0
     expansions = 0
     while ((lo is None or hi is None) and s.steps < s.max_lam_steps and expansions < 40
            and time.perf_counter() < s.deadline):
         expansions += 1
         lam = lam * factor if hi is None else lam / factor
-        factor = min(factor * grow, 64.0)
+        factor = min(1.0 + (factor - 1.0) * grow, 64.0)  # the step beyond 1 grows
         f = stage.at(lam)
         if f > 0:
             lo = (lam, f)
