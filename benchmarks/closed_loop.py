@@ -5,7 +5,11 @@ engine of ``optnav sweep``) on a local Dask cluster of two workers, on seeds
 ``SEED_START ..`` (disjoint from the seeds 0-99 the tests and the report use). For Scenarios
 II and III under both noise readings (drawn every step, ``noise_period=None``; held 1 s,
 ``noise_period=1.0``) it runs the closed loop (the default) and the paper's open loop
-(``closed_loop=None``) on the same seeds, and Scenario I with the closed loop on.
+(``closed_loop=None``, which picks the paper's fraction budget) on the same seeds, and Scenario I
+with the closed loop on. Under the every-step reading it also runs the closed loop with a
+mission budget equal to the open loop's mean realised risk (``mission:<that>``): the messages
+at equal risk, since the closed loop's default budget (the paper's total, 27.485) lets it spend
+more risk than the open loop realises.
 
 Rows of ``closed_loop.csv`` (one per configuration): runs, runs with ``min d < D1``, worst
 ``min d``, windows over their eps and the largest ``risk_realised / eps_used``, mean expected
@@ -62,6 +66,7 @@ def _sweep(scenarios: tuple[int, ...], runs: int, overrides: dict[str, Any], qui
 
 def _row(name: str, closed: pd.DataFrame, open_: pd.DataFrame | None, wall: float) -> dict[str, Any]:
     """One configuration's numbers from the sweep tables (closed loop, and open loop if run)."""
+    above = closed["messages_expected_nl1"] > closed["messages_tube_bound"]
     row: dict[str, Any] = {
         "config": name,
         "runs": len(closed),
@@ -73,6 +78,13 @@ def _row(name: str, closed: pd.DataFrame, open_: pd.DataFrame | None, wall: floa
         "messages_mean": float(closed["messages_expected_nl1_nl2"].mean()),
         "messages_nl1_mean": float(closed["messages_expected_nl1"].mean()),
         "runs_nl2_not_ahead": int((~closed["nl2_ahead"].astype(bool)).sum()),
+        # runs where NL1 alone expects more than any USV kept at d >= D_safe can (the tube's bound)
+        "runs_nl1_above_tube_bound": int(above.sum()),
+        "runs_nl2_not_ahead_nl1_above_tube_bound": int(((~closed["nl2_ahead"].astype(bool)) & above).sum()),
+        "runs_nl1_below_D1": int((closed["min_distance_nl1"] < 10.0).sum()),
+        "risk_total_mean": float(closed["risk_realised_total"].mean()),
+        # how far the barrier let d go below D_safe (the margin the run actually needed: D_safe - min d)
+        "deepest_dip_below_d_safe": float((closed["d_safe"] - closed["min_distance"]).max()),
         "d_safe": float(closed["d_safe"].median()),
         "rho_max": float(closed["rho_max"].max()),
         "time_saturated_median": float(closed["time_saturated"].median()),
@@ -91,6 +103,8 @@ def _row(name: str, closed: pd.DataFrame, open_: pd.DataFrame | None, wall: floa
             open_runs_below_D1=int((open_["min_distance"] < 10.0).sum()),
             open_worst_min_distance=float(open_["min_distance"].min()),
             open_risk_ratio_max=float(open_["risk_ratio_max"].max()),
+            open_windows_over_eps=int(open_["windows_over_eps"].sum()),
+            open_risk_total_mean=float(open_["risk_realised_total"].mean()),
         )
         row["messages_at_least_open"] = row["messages_common_mean"] >= row["open_messages_mean"]
     row["safe"] = row["runs_below_D1"] == 0 and row["windows_over_eps"] == 0
@@ -130,6 +144,14 @@ def run(out: Path, quick: bool = False, runs: int | None = None, journal: Path |
         tables += [closed.assign(config=f"{k} {reading}", loop="closed"),
                    open_.assign(config=f"{k} {reading}", loop="open")]
         print(rows[-1], file=sys.stderr)
+        if period is None:  # the closed loop at the open loop's own realised risk: equal risk
+            total = round(float(open_["risk_realised_total"].mean()), 3)
+            same = _sweep((k,), m, {"noise_period": period, "eps_policy": f"mission:{total}"}, quick,
+                          where(f"s{k}_{reading}_closed_mission{total:g}_{m}"), resume)
+            row = _row(f"scenario {k}, noise {reading}, closed at the open loop's risk (mission:{total:g})",
+                       same, open_, same.attrs.get("seconds", 0.0))
+            rows.append(row)
+            print(row, file=sys.stderr)
     from optnav.simulation.feedback import ClosedLoopConfig
 
     s1 = _sweep((1,), 1, {"closed_loop": ClosedLoopConfig()}, quick, where("s1_closed"), resume)
@@ -140,11 +162,40 @@ def run(out: Path, quick: bool = False, runs: int | None = None, journal: Path |
     write_rows(folder, "closed_loop", rows, meta={"seed_start": SEED_START, "runs": n, "quick": quick})
     keep = ["config", "loop", "seed", "min_distance", "risk_ratio_max", "windows_over_eps",
             "messages_expected_nl1_nl2", "messages_expected_nl1", "nl2_ahead", "d_safe", "seconds",
-            "cpu_seconds"]
+            "cpu_seconds", "risk_realised_total", "messages_tube_bound", "min_distance_nl1"]
     per_run = pd.concat(tables, ignore_index=True)
     per_run[[c for c in keep if c in per_run.columns]].to_csv(folder / "closed_loop_runs.csv", index=False)
     _plot(per_run, folder / "closed_loop.png")
+    tube_table(per_run, QUICK_OVERRIDES if quick else {}).to_csv(folder / "closed_loop_tube.csv", index=False)
     return rows
+
+
+#: Tube margins ``D_safe - D1`` (m) of :func:`tube_table`.
+TUBE_MARGINS = (0.0, 2.5, 5.0, 10.0, 15.0, 20.0, 25.0, 30.0, 35.0, 40.0, 45.0)
+
+
+def tube_table(per_run: pd.DataFrame, overrides: dict[str, Any] | None = None) -> pd.DataFrame:
+    """Runs that no controller keeping ``d >= D1 + margin`` can put NL1+NL2 ahead of NL1 in.
+
+    For each configuration's closed-loop runs and each margin of :data:`TUBE_MARGINS`: the runs
+    whose NL1 baseline expects more messages than ``p P(D1 + margin)`` at every sample instant,
+    the most a USV kept in that tube can expect (the reception ``P`` decreases). The NL1
+    baseline does not depend on the USV's controller, only on the seed's noise. ``overrides``:
+    the scenario fields the runs used (e.g. ``K``).
+    """
+    import optnav
+
+    rows = []
+    for cfg_name in dict.fromkeys(per_run["config"]):
+        sel = per_run[(per_run["config"] == cfg_name) & (per_run["loop"] == "closed")]
+        k, reading = cfg_name.split(" ", 1)
+        cfg = optnav.scenario(int(k), **{**(overrides or {}), "noise_period": READINGS.get(reading)})
+        n_samples = cfg.K * cfg.N + 1
+        for margin in TUBE_MARGINS:
+            bound = cfg.p * float(cfg.reception(cfg.D1 + margin)) * n_samples
+            rows.append({"config": cfg_name, "margin": margin, "bound": bound, "runs": len(sel),
+                         "runs_nl1_above_bound": int((sel["messages_expected_nl1"] > bound).sum())})
+    return pd.DataFrame(rows)
 
 
 #: Risk ratios above this are drawn at it (an open-loop window whose budget is ~0 has a huge ratio).
@@ -206,9 +257,10 @@ def readme_block(out: Path) -> str:
         "on the shared 2-core machine). CPU s/run: the worker thread's CPU time (load-robust)._",
         "",
         "| config | runs | below D1 | worst min d (m) | windows over eps | worst risk/eps "
-        "| messages closed / open (common seeds) | open below D1 | open worst min d (m) "
-        "| NL2 not ahead of NL1 | median s/run | median CPU s/run | sweep wall (s) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| messages closed / open (common seeds) | risk realised closed / open (s) | open below D1 "
+        "| open worst min d (m) | NL2 not ahead of NL1 (NL1 above the tube's bound) | median s/run "
+        "| median CPU s/run | sweep wall (s) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
 
     def num(x: Any, fmt: str) -> str:
@@ -222,11 +274,15 @@ def readme_block(out: Path) -> str:
         msgs = f"{mc:.2f} / " + (
             f"{open_m:.2f} ({100 * (mc / open_m - 1):+.1f} %, {n_open} seeds)" if has_open else "n/a")
         below_open = f"{int(r['open_runs_below_D1'])}/{n_open}" if has_open else "n/a"
+        risk = f"{num(r.get('risk_total_mean'), '.2f')} / " + (
+            num(r.get("open_risk_total_mean"), ".2f") if has_open else "n/a")
+        tube = r.get("runs_nl2_not_ahead_nl1_above_tube_bound")
+        tube_s = "" if tube is None or not np.isfinite(tube) else f" ({int(tube)})"
         lines.append(
             f"| {r['config']} | {int(r['runs'])} | {int(r['runs_below_D1'])} | {r['worst_min_distance']:.2f} "
-            f"| {int(r['windows_over_eps'])} | {r['risk_ratio_max']:.3f} | {msgs} | {below_open} "
+            f"| {int(r['windows_over_eps'])} | {r['risk_ratio_max']:.3f} | {msgs} | {risk} | {below_open} "
             f"| {num(r.get('open_worst_min_distance') if has_open else None, '.2f')} "
-            f"| {int(r['runs_nl2_not_ahead'])} | {r['seconds_per_run_median']:.2f} "
+            f"| {int(r['runs_nl2_not_ahead'])}{tube_s} | {r['seconds_per_run_median']:.2f} "
             f"| {num(r.get('cpu_seconds_per_run_median', float('nan')), '.3f')} "
             f"| {r['sweep_wall_seconds']:.0f} |"
         )

@@ -114,3 +114,25 @@ def test_noise_free_closed_loop_keeps_every_window_within_eps() -> None:
     ratios = [w["risk_realised"] / w["eps_used"] for w in s["windows"]]
     assert len(ratios) == 10 and max(ratios) <= 1.0, ratios
     assert s["min_distance"] >= 10.0
+
+
+def test_closed_loop_mission_budget_carries_unused_risk_forward() -> None:
+    """Scenario II's default budget: window k gets ``(total - realised so far) / (K - k)``,
+    clipped to its range, every window's realised risk stays within it, and the tube's message
+    bound is what the summary says."""
+    from optnav.simulation.budget import PAPER_MISSION_RISK
+
+    cfg = optnav.scenario(2)
+    s = optnav.simulate(cfg, seed=4).summary()
+    total, spent = PAPER_MISSION_RISK, 0.0
+    # the early windows (far out) are clipped at r_max; the later ones get the share
+    assert any(w["eps"] < w["r_max"] for w in s["windows"])
+    for k, w in enumerate(s["windows"]):
+        share = (total - spent) / (cfg.K - k)
+        assert w["eps"] == pytest.approx(max(min(share, w["r_max"]), w["r_min"] * (1 + 1e-9)), rel=1e-12)
+        assert w["risk_realised"] <= w["eps_used"]
+        spent += w["risk_realised"]
+    assert s["risk_realised_total"] == pytest.approx(spent, rel=1e-12)
+    assert s["min_distance"] >= cfg.D1
+    n = cfg.K * cfg.N + 1
+    assert s["messages_tube_bound"] == pytest.approx(cfg.p * float(cfg.reception(s["d_safe"])) * n)

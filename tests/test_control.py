@@ -313,3 +313,15 @@ def test_nl2_gives_dd_dt_equal_e(along, cross, z, theta0, e):
     tau = 1e-6
     d1 = np.linalg.norm(p_usv + vs * tau * u - p_auv - 1.7 * tau * u)
     assert (d1 - d0) / tau == pytest.approx(e, abs=1e-5)
+
+
+def test_paper_mission_risk_is_what_the_paper_law_realises_in_scenario_i() -> None:
+    """``PAPER_MISSION_RISK`` (the closed loop's default mission budget) is the risk the paper's
+    open-loop law (fraction 0.5, exact planner) realises over Scenario I's 10 windows."""
+    from optnav.simulation.budget import PAPER_MISSION_RISK, PAPER_WINDOWS, closed_loop_policy
+
+    s = optnav.simulate(optnav.scenario(1), seed=0).summary()
+    assert len(s["windows"]) == PAPER_WINDOWS
+    assert sum(w["risk_realised"] for w in s["windows"]) == pytest.approx(PAPER_MISSION_RISK, abs=5e-4)
+    assert closed_loop_policy(10) == MissionBudget(PAPER_MISSION_RISK)
+    assert closed_loop_policy(4).total == pytest.approx(0.4 * PAPER_MISSION_RISK)

@@ -461,7 +461,8 @@ def test_closed_loop_benchmark_rows_and_readme_block(tmp_path: os.PathLike[str])
             "min_distance": min_d, "windows_over_eps": [0] * m, "risk_ratio_max": [0.9] * m,
             "nl2_ahead": [True] * (m - 1) + [False], "d_safe": [10.5] * m, "rho_max": [3.0] * m,
             "time_saturated": [0.0] * m, "replan_solves": [2] * m, "seconds": [0.2] * m,
-            "cpu_seconds": [0.1] * m,
+            "cpu_seconds": [0.1] * m, "messages_tube_bound": [8.0] + [10.0] * (m - 1),
+            "min_distance_nl1": [9.5] + [20.0] * (m - 1), "risk_realised_total": [25.0] * m,
         })
 
     closed = frame([1, 2, 3, 4], [20.0, 22.0, 30.0, 30.0], [10.4, 10.6, 11.0, 12.0])
@@ -472,9 +473,36 @@ def test_closed_loop_benchmark_rows_and_readme_block(tmp_path: os.PathLike[str])
     assert row["messages_at_least_open"] is True
     assert row["open_runs"] == 2 and row["open_runs_below_D1"] == 1
     assert row["runs_nl2_not_ahead"] == 1 and row["safe"] is True
+    # NL1 (9.0) above the tube's bound in seed 1 only (8.0), which is ahead: 1 and 0
+    assert row["runs_nl1_above_tube_bound"] == 1 and row["runs_nl2_not_ahead_nl1_above_tube_bound"] == 0
+    assert row["runs_nl1_below_D1"] == 1 and row["risk_total_mean"] == pytest.approx(25.0)
+    assert row["deepest_dip_below_d_safe"] == pytest.approx(0.1)  # 10.5 - 10.4
     out = Path(tmp_path)
     write_rows(out / "closed_loop", "closed_loop", [row], meta={"seed_start": 100000, "runs": 4})
     block = readme_block(out)
     assert "seeds 100000-100003" in block
-    assert "| 21.00 / 20.00 (+5.0 %, 2 seeds) | 1/2 | 9.00 |" in block
+    assert "| 21.00 / 20.00 (+5.0 %, 2 seeds) | 25.00 / 25.00 | 1/2 | 9.00 | 1 (0) |" in block
     assert "| 0.20 | 0.100 | 12 |" in block
+
+
+def test_default_budget_follows_the_loop() -> None:
+    """``eps_policy=None`` (the default): the paper's fraction rule for the open loop, the mission
+    budget of the paper's total for the closed loop; ``replace`` re-picks it when the loop
+    changes, and an explicit policy is kept."""
+    from optnav.simulation.budget import PAPER_MISSION_RISK
+    from optnav.simulation.feedback import ClosedLoopConfig
+
+    mission, fraction = optnav.MissionBudget(PAPER_MISSION_RISK), optnav.FractionEps(0.5)
+    assert optnav.scenario(1).eps_policy == fraction
+    for k in (2, 3):
+        closed = optnav.scenario(k)
+        assert closed.eps_policy == mission
+        assert optnav.scenario(k, closed_loop=None).eps_policy == fraction
+        assert closed.replace(closed_loop=None).eps_policy == fraction
+        assert closed.replace(closed_loop=None).replace(closed_loop=ClosedLoopConfig()).eps_policy == mission
+        assert closed.replace(K=4).eps_policy.total == pytest.approx(0.4 * PAPER_MISSION_RISK)
+        kept = optnav.scenario(k, eps_policy="fraction:0.3")
+        assert kept.replace(closed_loop=None).eps_policy == optnav.FractionEps(0.3)
+        assert kept.replace(K=3).eps_policy == optnav.FractionEps(0.3)
+    assert optnav.scenario(1, closed_loop=ClosedLoopConfig()).eps_policy == mission
+    assert optnav.scenario(1).replace(closed_loop=ClosedLoopConfig()).eps_policy == mission

@@ -39,7 +39,7 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
         dest="eps_policy",
         default=None,
         help=("fixed:EPS | fraction:F | mission:TOTAL (even split) | joint:TOTAL (one plan over all "
-              "windows) (default fraction:0.5)"),
+              "windows) (default fraction:0.5 open loop, mission:27.485 closed loop)"),
     )
 
 

@@ -38,10 +38,12 @@ from optnav.problem import DistanceProblem
 
 __all__ = [
     "DEFAULT_POLICY",
+    "PAPER_MISSION_RISK",
     "EpsPolicy",
     "FixedEps",
     "FractionEps",
     "MissionBudget",
+    "closed_loop_policy",
     "policy_from_spec",
     "risk_range",
 ]
@@ -164,8 +166,34 @@ class MissionBudget:
         return {"policy": "mission", "total": float(self.total)}
 
 
-#: The default policy (see the module docstring for why).
+#: The default policy of the paper's open-loop law (see the module docstring for why).
 DEFAULT_POLICY = FractionEps(0.5)
+
+#: The risk (seconds, ``sum_k integral C(D(t)) dt``) the paper's law (``FractionEps(0.5)``, exact
+#: planner) realises over Scenario I's 10 windows without noise: 27.4847
+#: (``tests/test_control.py`` recomputes it). The closed loop's mission budget per window is this
+#: over 10 (:func:`closed_loop_policy`).
+PAPER_MISSION_RISK = 27.485
+#: Windows of the paper's mission (Scenario I's ``K``).
+PAPER_WINDOWS = 10
+
+
+def closed_loop_policy(n_windows: int) -> MissionBudget:
+    """The closed loop's default budget: the paper's mission risk spread evenly, carried forward.
+
+    ``MissionBudget(PAPER_MISSION_RISK * n_windows / PAPER_WINDOWS)``: the same total risk as the
+    paper's noise-free law (27.485 for its 10 windows), not tied to where each window starts.
+    Why: the fraction rule ties window ``k``'s eps to the distance the previous window ended
+    at, and under noise the closed loop's reserve (kept back so that a window's realised risk
+    stays within its eps) is lost each window; a mission budget carries what a window did not
+    use to the next (docs/simulation.md section 13).
+
+    Parameters
+    ----------
+    n_windows : int
+        Windows of the mission ``K``, >= 1.
+    """
+    return MissionBudget(PAPER_MISSION_RISK * (n_windows / PAPER_WINDOWS))
 
 _KINDS: dict[str, tuple[Callable[..., EpsPolicy], str]] = {
     "fixed": (FixedEps, "eps"),

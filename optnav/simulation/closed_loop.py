@@ -854,7 +854,11 @@ class _Run:
         ``below_D1``: whether ``min_distance < D1``; ``max_abs_rate_1s``: ``max |dd/dt|`` with
         the rate taken over the sampling interval ``T/N`` (m/s); ``rho_max``: the largest
         cross-track offset (horizontal and depth) after ``t0``, m; ``nl2_ahead``: NL1+NL2
-        expects more messages than NL1 alone.
+        expects more messages than NL1 alone; ``risk_realised_total``: the realised risk summed
+        over the windows (seconds); ``messages_tube_bound``: the most messages any USV that keeps
+        ``d >= d_safe`` can expect, ``p P(d_safe)`` at every sample instant (``P`` decreasing),
+        so a run with ``messages_expected_nl1`` above it cannot have NL1+NL2 ahead of NL1 without
+        leaving the tube.
         """
         cfg, dt, rec = self.cfg, self.dt, self.rec
         ratios = [
@@ -882,7 +886,19 @@ class _Run:
             "barrier_seconds": 0.0 if loop is None else loop.barrier_steps * dt,
             "estimator_updates": 0 if loop is None or loop.est is None else loop.est.updates,
             "nl2_ahead": bool(self.rec["expected_received"][-1] > self.rec["expected_received_nl1"][-1]),
+            "risk_realised_total": float(sum(w.get("risk_realised", 0.0) for w in self.windows)),
+            "messages_tube_bound": self._tube_bound(cfg.D1 if loop is None else loop.d_safe),
         }
+
+    def _tube_bound(self, d_safe: float) -> float:
+        """``p max P`` over ``[d_safe, d_safe + 2 D2]`` (1 m grid) summed over the sample instants.
+
+        The most messages a USV kept at ``d >= d_safe`` can expect; exact for a decreasing
+        reception ``P`` (the paper's, where the maximum is ``P(d_safe)``).
+        """
+        grid = d_safe + np.arange(0.0, 2.0 * self.cfg.D2 + 1.0)
+        best = float(np.max(np.asarray(self.cfg.reception(grid), dtype=float)))
+        return float(self.cfg.p * best * self.sample_steps.size)
 
     # -- the whole run ----------------------------------------------------------------------------
     def segments(self) -> list[tuple[int, int, int, bool]]:

@@ -19,7 +19,7 @@ from optnav.errors import InvalidParameterError, ProblemTooLargeError
 from optnav.models import ReceptionModel, ReciprocalReception, ReciprocalRisk, RiskModel
 from optnav.navigation.kinematics import AUV, USV
 from optnav.navigation.tracking import TrackingConfig
-from optnav.simulation.budget import DEFAULT_POLICY, EpsPolicy, policy_from_spec
+from optnav.simulation.budget import DEFAULT_POLICY, EpsPolicy, closed_loop_policy, policy_from_spec
 from optnav.simulation.feedback import ClosedLoopConfig
 
 #: Largest number of fixed integration steps a scenario may ask for (run time; memory no longer
@@ -90,8 +90,12 @@ class ScenarioConfig:
         Spacing of the rows of the output table, seconds (0.1); a multiple of ``dt``.
     boundary_layer : float
         Boundary layer of the sign controllers, radians (0 = the paper's pure sign law).
-    eps_policy : EpsPolicy
-        Per-window budget (default ``FractionEps(0.5)``, see :mod:`optnav.simulation.budget`).
+    eps_policy : EpsPolicy or None
+        Per-window budget (:mod:`optnav.simulation.budget`). ``None`` (the default) picks it from
+        ``closed_loop``: the paper's ``FractionEps(0.5)`` for the open loop (``closed_loop=None``),
+        :func:`~optnav.simulation.budget.closed_loop_policy` (a mission budget of the paper's
+        total risk, ``MissionBudget(27.485 K / 10)``) for the closed loop; :meth:`replace`
+        re-picks it when ``closed_loop`` changes unless a policy was given.
     speed_feasible : bool
         Give the planner the distance-dependent rate bound of :mod:`optnav.navigation.ratebound`.
     rate_margin : float
@@ -137,7 +141,8 @@ class ScenarioConfig:
     dt: float = 0.01
     record_dt: float = 0.1
     boundary_layer: float = 0.0
-    eps_policy: EpsPolicy = DEFAULT_POLICY
+    # None: picked from closed_loop in __post_init__ (an EpsPolicy from then on)
+    eps_policy: EpsPolicy = None  # type: ignore[assignment]
     speed_feasible: bool = False
     rate_margin: float = 0.0
     tracking: TrackingConfig | None = None
@@ -187,6 +192,12 @@ class ScenarioConfig:
                 self.auv_position,
                 "depth -z must lie in [Z_min, Z_max] (Assumption 1, eq. 16)",
             )
+        # None: the budget follows the loop (open: the paper's fraction rule; closed: the mission
+        # budget); remembered so that replace(closed_loop=...) re-picks it
+        set_(self, "_auto_budget", self.eps_policy is None)
+        if self.eps_policy is None:
+            auto = DEFAULT_POLICY if self.closed_loop is None else closed_loop_policy(self.K)
+            set_(self, "eps_policy", auto)
         set_(self, "eps_policy", policy_from_spec(self.eps_policy))
         if self.closed_loop is not None and not isinstance(self.closed_loop, ClosedLoopConfig):
             raise InvalidParameterError("closed_loop", self.closed_loop, "must be a ClosedLoopConfig or None")
@@ -257,7 +268,9 @@ class ScenarioConfig:
         return rx * math.cos(th) + ry * math.sin(th) >= 0.0
 
     def replace(self, **changes: Any) -> ScenarioConfig:
-        """A validated copy with some fields changed."""
+        """A validated copy with some fields changed (an automatic ``eps_policy`` is re-picked)."""
+        if getattr(self, "_auto_budget", False) and "eps_policy" not in changes:
+            changes["eps_policy"] = None
         return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict[str, Any]:
