@@ -286,6 +286,17 @@ def readme_block(out: Path) -> str:
             f"| {num(r.get('cpu_seconds_per_run_median', float('nan')), '.3f')} "
             f"| {r['sweep_wall_seconds']:.0f} |"
         )
+    tube_path = folder / "closed_loop_tube.csv"
+    if tube_path.exists():
+        tube = pd.read_csv(tube_path)
+        lines += ["", "Runs in which NL1 alone expects more messages than any USV kept at "
+                  "`d >= D1 + margin` can (`closed_loop_tube.csv`; no controller in that tube can be "
+                  "ahead of NL1 there):", ""]
+        for cfg_name in dict.fromkeys(tube["config"]):
+            sel = tube[tube["config"] == cfg_name]
+            pairs = zip(sel["margin"], sel["runs_nl1_above_bound"], strict=True)
+            counts = ", ".join(f"{m:g} m: {int(c)}" for m, c in pairs)
+            lines.append(f"* {_short(str(cfg_name))} ({int(sel['runs'].iloc[0])} runs): {counts}")
     lines += ["", "![closed_loop.png](results/closed_loop/closed_loop.png)"]
     return "\n".join(lines) + "\n"
 
