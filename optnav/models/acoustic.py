@@ -158,6 +158,37 @@ def _dber_dgamma(gamma: FloatArray, modulation: str) -> FloatArray:
     return -0.25 * np.exp(-0.5 * g)
 
 
+class _Interval:
+    """Element-wise intervals ``[lo, hi]`` (arrays) with the products the bounds need."""
+
+    def __init__(self, lo: FloatArray, hi: FloatArray) -> None:
+        self.lo = np.asarray(lo, dtype=np.float64)
+        self.hi = np.asarray(hi, dtype=np.float64)
+
+    def __add__(self, other: _Interval) -> _Interval:
+        return _Interval(self.lo + other.lo, self.hi + other.hi)
+
+    def __mul__(self, other: _Interval) -> _Interval:
+        c = np.stack([self.lo * other.lo, self.lo * other.hi, self.hi * other.lo, self.hi * other.hi])
+        c = np.where(np.isnan(c), 0.0, c)  # 0 * inf: one factor is exactly 0 there
+        return _Interval(c.min(axis=0), c.max(axis=0))
+
+    def scale(self, s: float) -> _Interval:
+        """``s * self`` for ``s >= 0``."""
+        return _Interval(s * self.lo, s * self.hi)
+
+    def power(self, e: float) -> _Interval:
+        """``self**e`` for ``self >= 0`` and ``e >= 0`` (increasing)."""
+        return _Interval(np.maximum(self.lo, 0.0) ** e, np.maximum(self.hi, 0.0) ** e)
+
+
+def _unimodal(f: Any, g1: FloatArray, g2: FloatArray, peak: float) -> _Interval:
+    """Range of a function increasing below ``peak`` and decreasing above it on ``[g1, g2]``."""
+    f1, f2 = f(g1), f(g2)
+    top = np.where((g1 <= peak) & (peak <= g2), f(np.full(np.shape(g1), peak)), np.maximum(f1, f2))
+    return _Interval(np.minimum(f1, f2), top)
+
+
 def _gamma_for_ber(ber: float, modulation: str) -> float:
     """Inverse of :func:`bit_error_rate`: the ``Eb/N0`` (linear) giving ``ber``."""
     if modulation == "bpsk":
@@ -509,6 +540,58 @@ class AcousticReception(ReceptionModel):
         if self.detection_threshold_db is not None:
             out = np.where(snr >= self.detection_threshold_db, out, 0.0)
         return out
+
+    def second_derivative_bound(self, lo: ArrayLike,
+                                hi: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """Rigorous range of ``P''`` (per square metre) on each ``[lo, hi]`` (metres).
+
+        Narrowband links only (``band_method="band"`` returns ``(-inf, inf)``: unknown). With
+        ``v = ln(Eb/N0) = c - k ln d - a d`` (``k`` the spreading exponent, ``a`` the
+        absorption per metre), ``gamma = e^v`` and ``q = 1 - BER(gamma)``:
+
+            P'' = v'^2 L q^(L-2) u ((L-1) u + q l) + v'' L q^(L-1) u,
+
+        where ``u = -gamma BER'(gamma) >= 0`` is unimodal in ``gamma`` (``sqrt(gamma)
+        e^-gamma / (2 sqrt pi)`` for BPSK, maximal at ``1/2``; ``gamma e^(-gamma/2)/4`` for
+        BFSK, maximal at 2) and ``l`` is linear and decreasing (``1/2 - gamma``; ``1 -
+        gamma/2``). Each factor's range on the cell follows from monotonicity (``gamma``
+        falls with ``d``, ``v'^2`` and ``v''`` too), and interval products of the ranges
+        bound ``P''``; the result is padded by 1e-10 relative. Where the detection threshold
+        cuts ``P`` to 0 the range includes 0.
+        """
+        a_, b_ = np.broadcast_arrays(np.asarray(lo, dtype=np.float64), np.asarray(hi, dtype=np.float64))
+        if self.band_method != "narrowband":
+            return np.full(a_.shape, -np.inf), np.full(a_.shape, np.inf)
+        a_ = np.maximum(a_, _MIN_DISTANCE)
+        b_ = np.maximum(b_, a_)
+        with np.errstate(over="ignore", under="ignore", invalid="ignore", divide="ignore"):
+            g1, g2 = self.ebn0(b_), self.ebn0(a_)  # gamma on the cell: [g1, g2]
+            k, a = self.spreading, float(self._alpha[0]) * _LN10 / 10000.0
+            v1 = _Interval((k / b_ + a) ** 2, (k / a_ + a) ** 2)  # v'^2
+            v2 = _Interval(k / b_**2, k / a_**2)  # v''
+            q = _Interval(1.0 - bit_error_rate(g1, self.modulation),
+                          1.0 - bit_error_rate(g2, self.modulation))
+            if self.modulation == "bpsk":
+                u = _unimodal(lambda g: np.sqrt(g) * np.exp(-g) / (2.0 * math.sqrt(math.pi)),
+                              g1, g2, 0.5)
+                ell = _Interval(0.5 - g2, 0.5 - g1)
+            else:
+                u = _unimodal(lambda g: 0.25 * g * np.exp(-0.5 * g), g1, g2, 2.0)
+                ell = _Interval(1.0 - 0.5 * g2, 1.0 - 0.5 * g1)
+            L = float(self.packet_bits)
+            qL2 = q.power(L - 2.0)
+            qL1 = q.power(L - 1.0)
+            inner = u.scale(L - 1.0) + q * ell
+            out = v1 * (qL2 * u * inner).scale(L) + v2 * (qL1 * u).scale(L)
+            lower, upper = out.lo, out.hi
+            if self.detection_threshold_db is not None:
+                cut = self.snr_db(b_) < self.detection_threshold_db
+                lower = np.where(cut, np.minimum(lower, 0.0), lower)
+                upper = np.where(cut, np.maximum(upper, 0.0), upper)
+        pad = 1e-10 * np.maximum(np.abs(lower), np.abs(upper))
+        lower = np.where(np.isfinite(lower), lower - pad, -np.inf)
+        upper = np.where(np.isfinite(upper), upper + pad, np.inf)
+        return lower, upper
 
     def breakpoints(self) -> tuple[float, ...]:
         """The detection-threshold range (metres), where ``P`` jumps to 0, if any."""

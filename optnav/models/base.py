@@ -70,6 +70,10 @@ class Model:
     reciprocal_scale: float | None = None
     #: True when :meth:`integral` is a closed form rather than a quadrature.
     exact_integral: bool = False
+    #: True when the model is continuous at its :meth:`breakpoints` (kinks only, no jumps);
+    #: the continuous certificate's second-order cell bounds then evaluate the model at a
+    #: breakpoint instead of bounding a one-sided limit by monotonicity.
+    continuous_at_breakpoints: bool = False
 
     def __call__(self, d: ArrayLike) -> FloatArray:  # pragma: no cover - abstract
         raise NotImplementedError
@@ -90,6 +94,59 @@ class Model:
         x = _as_float_array(d)
         step = 1e-6 * _magnitude(x)
         return (self(x + step) - self(x - step)) / (2.0 * step)
+
+    def derivative_bound(self, lo: ArrayLike, hi: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """Rigorous lower and upper bounds of ``f'`` on each interval ``[lo, hi]``.
+
+        The bounds hold wherever ``f`` is differentiable, i.e. between the declared
+        :meth:`breakpoints` (a jump's Dirac mass and a kink's one-sided slopes at the
+        breakpoint itself are excluded; the continuous certificate treats breakpoints as
+        candidate points of their own). The default knows only what monotonicity gives,
+        ``f' <= 0``, and, when ``monotone_curvature`` is declared and there are no
+        breakpoints, that ``f'`` is increasing: ``[f'(lo), min(f'(hi), 0)]``. Models with
+        closed forms override it.
+
+        Parameters
+        ----------
+        lo, hi : array_like
+            Interval ends, metres, ``lo <= hi`` (broadcast).
+
+        Returns
+        -------
+        lower, upper : ndarray
+            Broadcast shape of ``lo`` and ``hi``; units of the model per metre. ``-inf``
+            where nothing is known.
+        """
+        lo_, hi_ = np.broadcast_arrays(_as_float_array(lo), _as_float_array(hi))
+        if self.monotone_curvature and not self.breakpoints():
+            return (np.asarray(self.derivative(lo_), float),
+                    np.minimum(np.asarray(self.derivative(hi_), float), 0.0))
+        return np.full(lo_.shape, -np.inf), np.zeros(lo_.shape)
+
+    def second_derivative_bound(self, lo: ArrayLike,
+                                hi: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """Rigorous lower and upper bounds of ``f''`` on each interval ``[lo, hi]``.
+
+        Valid between the declared :meth:`breakpoints` (see :meth:`derivative_bound`). The
+        default: ``[f''(hi), f''(lo)]`` when ``monotone_curvature`` is declared and there are
+        no breakpoints, otherwise unknown (``-inf, inf``): the continuous certificate then
+        uses its first-order cell bounds for this model.
+
+        Parameters
+        ----------
+        lo, hi : array_like
+            Interval ends, metres, ``lo <= hi`` (broadcast).
+
+        Returns
+        -------
+        lower, upper : ndarray
+            Broadcast shape of ``lo`` and ``hi``; units of the model per square metre.
+        """
+        lo_, hi_ = np.broadcast_arrays(_as_float_array(lo), _as_float_array(hi))
+        if self.monotone_curvature and not self.breakpoints():
+            return (np.asarray(self.second_derivative(hi_), float),
+                    np.asarray(self.second_derivative(lo_), float))
+        return np.full(lo_.shape, -np.inf), np.full(lo_.shape, np.inf)
 
     # -- integration ---------------------------------------------------------------------
     def second_derivative(self, d: ArrayLike) -> FloatArray:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Iterable
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -14,6 +14,9 @@ from optnav.errors import InvalidParameterError
 from optnav.models.base import Model, ReceptionModel, RiskModel, _as_float_array
 
 __all__ = ["CallableReception", "CallableRisk"]
+
+#: ``(lo, hi) -> (lower, upper)``: bounds of a derivative on each interval (arrays, metres).
+BoundFunc = Callable[[FloatArray, FloatArray], tuple[ArrayLike, ArrayLike]]
 
 
 class _CallableMixin:
@@ -26,6 +29,9 @@ class _CallableMixin:
         concave: bool | None = None,
         name: str | None = None,
         breakpoints: Iterable[float] | None = None,
+        derivative_bound: BoundFunc | None = None,
+        second_derivative_bound: BoundFunc | None = None,
+        continuous: bool = False,
     ) -> None:
         if not callable(func):
             raise InvalidParameterError(type(self).role, func, "must be callable")
@@ -35,6 +41,15 @@ class _CallableMixin:
         self.convex = convex
         self.concave = concave
         self.name = name or getattr(func, "__name__", "callable")
+        for key, fb in (("derivative_bound", derivative_bound),
+                        ("second_derivative_bound", second_derivative_bound)):
+            if fb is not None and not callable(fb):
+                raise InvalidParameterError(f"{type(self).role}.{key}", fb, "must be callable")
+        self._dbound = derivative_bound
+        self._d2bound = second_derivative_bound
+        if not isinstance(continuous, bool):
+            raise InvalidParameterError(f"{type(self).role}.continuous", continuous, "must be True or False")
+        self.continuous_at_breakpoints = continuous
 
     def __call__(self, d: ArrayLike) -> FloatArray:
         x = _as_float_array(d)
@@ -52,8 +67,28 @@ class _CallableMixin:
         """The declared distances (metres, increasing) of kinks and jumps of ``func``."""
         return self._breaks
 
+    def derivative_bound(self, lo: ArrayLike, hi: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """The user's ``derivative_bound(lo, hi)``; without one, only ``f' <= 0`` is known."""
+        return _user_bound(self, self._dbound, lo, hi, Model.derivative_bound)
+
+    def second_derivative_bound(self, lo: ArrayLike,
+                                hi: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """The user's ``second_derivative_bound(lo, hi)``; without one, unknown (``-inf, inf``)."""
+        return _user_bound(self, self._d2bound, lo, hi, Model.second_derivative_bound)
+
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self.name})"
+
+
+def _user_bound(model: Any, func: BoundFunc | None, lo: ArrayLike, hi: ArrayLike,
+                default: Callable[..., tuple[FloatArray, FloatArray]]) -> tuple[FloatArray, FloatArray]:
+    """``func(lo, hi)`` as two float arrays of the broadcast shape (``default`` without one)."""
+    a, b = np.broadcast_arrays(_as_float_array(lo), _as_float_array(hi))
+    if func is None:
+        return default(model, a, b)
+    lower, upper = func(a, b)
+    return (np.broadcast_to(np.asarray(lower, dtype=np.float64), a.shape).copy(),
+            np.broadcast_to(np.asarray(upper, dtype=np.float64), a.shape).copy())
 
 
 def _check_breakpoints(role: str, breakpoints: Iterable[float] | None) -> tuple[float, ...]:
@@ -87,6 +122,16 @@ class CallableReception(_CallableMixin, ReceptionModel):
         integrals of a piecewise-smooth ``func`` are exact to the quadrature's accuracy
         (1e-12 relative) across the declared points; an undeclared jump is integrated only
         as accurately as adaptive refinement around it allows.
+    derivative_bound, second_derivative_bound : callable, optional
+        ``(lo, hi) -> (lower, upper)``: rigorous bounds of ``f'`` (per metre) and ``f''``
+        (per square metre) on each interval ``[lo, hi]`` (arrays), valid between the
+        declared breakpoints (see :meth:`optnav.models.base.Model.derivative_bound`). With
+        them the continuous certificate bounds the grid error to second order and can
+        certify to ``1e-6``; without them it knows only ``f' <= 0`` (first order: a
+        ``1e-6`` gap is then usually out of reach at long horizons). A step function has
+        both ``(0, 0)``.
+    continuous : bool, default False
+        True when ``func`` is continuous at the declared breakpoints (kinks only).
 
     Notes
     -----

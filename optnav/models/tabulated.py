@@ -174,6 +174,9 @@ class _TableMixin:
     convex: bool | None = None
     concave: bool | None = None
     exact_integral: bool = True
+    #: The PCHIP curve is C^1 inside the table; at its ends it meets the held values with a
+    #: kink, never a jump.
+    continuous_at_breakpoints: bool = True
     _upper: ClassVar[float | None] = None  # 1.0 for reception
 
     def __init__(
@@ -312,6 +315,55 @@ class _TableMixin:
             pts = (0.5 * (lo + hi))[..., None] + half[..., None] * _GL3[0]
             out[same] = half * np.sum(_GL3[1] * self(pts), axis=-1)
         return out
+
+    def derivative_bound(self, lo: ArrayLike, hi: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """Exact range of ``f'`` on each ``[lo, hi]`` (metres): per cubic piece, ``f'`` is a
+        quadratic, bounded by its values at the clipped ends and at its vertex; 0 where the
+        curve is held. See :meth:`optnav.models.base.Model.derivative_bound`."""
+        return self._piece_range(lo, hi, 1)
+
+    def second_derivative_bound(self, lo: ArrayLike,
+                                hi: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """Exact range of ``f''`` on each ``[lo, hi]`` (metres): linear on each cubic piece,
+        bounded by its one-sided values at the clipped ends; 0 where the curve is held."""
+        return self._piece_range(lo, hi, 2)
+
+    def _piece_range(self, lo: ArrayLike, hi: ArrayLike,
+                     order: int) -> tuple[FloatArray, FloatArray]:
+        """``(min, max)`` of the ``order``-th derivative (1 or 2) of the PCHIP curve over
+        ``[lo, hi]`` (broadcast), piece by piece of the pieces each interval meets."""
+        a, b = np.broadcast_arrays(np.asarray(lo, dtype=np.float64), np.asarray(hi, dtype=np.float64))
+        a, b = a.ravel(), b.ravel()
+        xs = self.knots
+        c = np.asarray(self._pchip.c, dtype=np.float64)  # (4, n - 1), in powers of x - xs[i]
+        held = (a < xs[0]) | (b > xs[-1])
+        out_lo = np.where(held, 0.0, np.inf)
+        out_hi = np.where(held, 0.0, -np.inf)
+        ac, bc = np.clip(a, xs[0], xs[-1]), np.clip(b, xs[0], xs[-1])
+        i_lo = np.clip(np.searchsorted(xs, ac, side="right") - 1, 0, xs.size - 2)
+        i_hi = np.clip(np.searchsorted(xs, bc, side="left") - 1, 0, xs.size - 2)
+        inside = ac <= bc
+        for off in range(int(np.max(i_hi - i_lo, initial=0)) + 1):
+            i = np.minimum(i_lo + off, xs.size - 2)
+            use = inside & (i_lo + off <= i_hi)
+            u0 = np.maximum(ac, xs[i]) - xs[i]
+            u1 = np.minimum(bc, xs[i + 1]) - xs[i]
+            c0, c1, c2 = c[0, i], c[1, i], c[2, i]
+            if order == 1:
+                vals = [3 * c0 * u * u + 2 * c1 * u + c2 for u in (u0, u1)]
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    uv = np.where(c0 != 0.0, -c1 / (3.0 * c0), u0)
+                uv = np.clip(uv, u0, u1)
+                vals.append(3 * c0 * uv * uv + 2 * c1 * uv + c2)
+            else:
+                vals = [6 * c0 * u + 2 * c1 for u in (u0, u1)]
+            for v in vals:
+                out_lo = np.where(use, np.minimum(out_lo, v), out_lo)
+                out_hi = np.where(use, np.maximum(out_hi, v), out_hi)
+        # a few ulps of the polynomial evaluations, outward
+        pad = 1e-12 * np.maximum(np.abs(out_lo), np.abs(out_hi)) + 1e-300
+        shape = np.broadcast(np.asarray(lo), np.asarray(hi)).shape
+        return (out_lo - pad).reshape(shape), (out_hi + pad).reshape(shape)
 
     def breakpoints(self) -> tuple[float, ...]:
         """The table's ranges (metres): the PCHIP knots."""

@@ -29,6 +29,7 @@ Weak duality makes ``lam*eps + band_bound`` an upper bound on the optimum for ev
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -239,26 +240,102 @@ def _dC(p: DistanceProblem, x: FloatArray) -> FloatArray:
 
 
 def _second_order_ok(p: DistanceProblem) -> bool:
-    """Whether both models declare a positive non-increasing ``f''`` with no breakpoints."""
-    return bool(p.reception.monotone_curvature and p.risk.monotone_curvature
-                and not p.reception.breakpoints() and not p.risk.breakpoints())
+    """Whether the models give the curvature bounds of :func:`second_order_cells`: a finite
+    lower bound of ``P''`` and of ``C'`` on ``[D1, D2]`` (the models' own
+    ``second_derivative_bound`` / ``derivative_bound``; a callable without them has none)."""
+    lo, hi = np.array([p.D1]), np.array([p.D2])
+    P2, _ = p.reception.second_derivative_bound(lo, hi)
+    C1, _ = p.risk.derivative_bound(lo, hi)
+    return bool(np.all(np.isfinite(P2)) and np.all(np.isfinite(C1)))
 
 
-def _A_curv_sup(p: DistanceProblem, lo: FloatArray, up: FloatArray, t: float) -> FloatArray:
-    """Upper bound of ``A''(x, t) = (C'(x + h t) - C'(x))/h`` on each cell ``[lo, up]``
-    (``C'`` increasing and ``<= 0``: the first term is at most ``C'(up + h t)`` when that
-    stays below ``D2`` and at most 0 otherwise; the second at most ``-C'(lo)``)."""
-    if t <= 0.0:
-        return np.zeros(lo.shape)
-    ht = p.h * t
-    first = np.where(up + ht < p.D2, _dC(p, np.minimum(up + ht, p.D2)), 0.0)
-    return (first - _dC(p, lo)) / p.h
+def _candidates(p: DistanceProblem, t_in: FloatArray,
+                t_out: FloatArray) -> list[tuple[Any, Any, bool]]:
+    """Points where ``phi = P - lam (A(., t_in) + A(., t_out))`` may have a concave kink or a
+    jump: ``(where, valid, P may jump there)`` triples. ``C`` jumps (or kinks) at ``D2`` and at
+    its breakpoints ``c``, so ``A(., t)`` kinks at ``c`` and ``c - h t``; ``P`` kinks or jumps at
+    its own breakpoints."""
+    out: list[tuple[Any, Any, bool]] = []
+    cs = [c for c in p.risk.breakpoints() if c < p.D2]
+    for t in (t_in, t_out):
+        out.append((p.D2 - p.h * t, t > 0.0, False))
+        out.extend((c - p.h * t, t > 0.0, False) for c in cs)
+    out.extend((c, True, False) for c in cs)
+    jumps = not p.reception.continuous_at_breakpoints
+    out.extend((c, True, jumps) for c in p.reception.breakpoints() if p.D1 < c < p.D2)
+    return out
+
+
+def second_order_cells(p: DistanceProblem, lam: float, lo: FloatArray, up: FloatArray,
+                       t_in: FloatArray, t_out: FloatArray, phi_lo: FloatArray,
+                       phi_up: FloatArray) -> FloatArray:
+    """Second-order upper bounds of ``phi = P - lam (A(., t_in) + A(., t_out))`` on the cells
+    ``[lo, up]`` (within ``[D1, D2]``), ``inf`` where the models give no curvature bound.
+
+    Split at the candidate points of :func:`_candidates` inside the cell (``phi`` has only
+    convex kinks elsewhere), ``phi`` is at most the largest of its values at the ends and at
+    those points plus ``(up - lo)^2/8`` times a bound ``M >= -phi''``:
+
+        M = -inf P'' + lam * sum_t (sup C'(x + h t) - inf C'(x)) / h,
+
+    the infimum and suprema over the cell (``C' = 0`` from ``D2`` on), from the models'
+    :meth:`~optnav.models.base.Model.second_derivative_bound` and
+    :meth:`~optnav.models.base.Model.derivative_bound`. At a breakpoint where ``P`` may jump,
+    both one-sided limits of ``P`` are at most ``P(lo)`` (``P`` non-increasing).
+
+    Parameters
+    ----------
+    p : DistanceProblem
+    lam : float
+        Multiplier ``>= 0``.
+    lo, up : (n,) ndarray
+        Cell ends, metres.
+    t_in, t_out : (n,) ndarray
+        Times of the two half-tents, seconds in ``[0, delta]``.
+    phi_lo, phi_up : (n,) ndarray
+        ``phi`` at the cell ends.
+
+    Returns
+    -------
+    (n,) ndarray
+    """
+    P, C = p.reception, p.risk
+    t_in = np.broadcast_to(np.asarray(t_in, float), lo.shape)
+    t_out = np.broadcast_to(np.asarray(t_out, float), lo.shape)
+    top = np.maximum(phi_lo, phi_up)
+    for where, valid, jump in _candidates(p, t_in, t_out):
+        b = np.broadcast_to(np.asarray(where, float), lo.shape)
+        inside = np.asarray(valid) & (b > lo) & (b < up)
+        if inside.any():
+            bi = b[inside]
+            Pb = np.asarray(P(lo[inside] if jump else bi), float)
+            phi_b = Pb - lam * (_A_t(p, bi, t_in[inside]) + _A_t(p, bi, t_out[inside]))
+            top[inside] = np.maximum(top[inside], phi_b)
+    P2_lo, _ = P.second_derivative_bound(lo, up)
+    curv = -np.asarray(P2_lo, float)
+    if lam > 0.0:
+        C1_lo, _ = C.derivative_bound(lo, np.minimum(up, p.D2))
+        for t in (t_in, t_out):
+            ht = p.h * t
+            _, sup = C.derivative_bound(np.minimum(lo + ht, p.D2), np.minimum(up + ht, p.D2))
+            sup = np.where(up + ht >= p.D2, np.maximum(sup, 0.0), sup)
+            with np.errstate(invalid="ignore"):
+                curv = curv + lam * np.where(t > 0.0, (sup - C1_lo) / p.h, 0.0)
+    with np.errstate(invalid="ignore"):
+        second = top + (up - lo) ** 2 / 8.0 * np.maximum(curv, 0.0)
+    return np.where(np.isfinite(second), second, np.inf)
+
+
+def _A_t(p: DistanceProblem, x: FloatArray, t: FloatArray) -> FloatArray:
+    """``(G(x + h t) - G(x))/h`` elementwise (``t`` an array of seconds, ``0`` gives 0)."""
+    return np.where(t > 0.0, (antiderivative(p, x + p.h * t) - antiderivative(p, x)) / p.h, 0.0)
 
 
 def _cell_bounds(p: DistanceProblem, grid: Grid, lam: float, t_in: float,
                  t_out: float) -> FloatArray:
     """Upper bounds (M,) of ``phi = P - lam (A(., t_in) + A(., t_out))`` on each cell
-    ``(g_{j-1}, g_j] cap [D1, D2]``."""
+    ``(g_{j-1}, g_j] cap [D1, D2]``: first order, or the smaller of that and
+    :func:`second_order_cells` when the models give curvature bounds."""
     g = grid.points()
     up = np.minimum(g, p.D2)
     lo = np.maximum(np.concatenate([[g[0] - grid.s], g[:-1]]), p.D1)
@@ -267,20 +344,10 @@ def _cell_bounds(p: DistanceProblem, grid: Grid, lam: float, t_in: float,
     first = np.asarray(p.reception(lo), float) - lam * A_up
     if not _second_order_ok(p):
         return first
-    P_up = np.asarray(p.reception(up), float)
-    phi_up = P_up - lam * A_up
+    phi_up = np.asarray(p.reception(up), float) - lam * A_up
     phi_lo = np.asarray(p.reception(lo), float) - lam * (_A(p, lo, t_in) + _A(p, lo, t_out))
-    top = np.maximum(phi_lo, phi_up)
-    bps = np.array([p.D2 - p.h * t for t in (t_in, t_out) if t > 0.0], dtype=float)
-    bps = bps[(bps > p.D1) & (bps < p.D2)]
-    if bps.size:
-        phi_b = (np.asarray(p.reception(bps), float)
-                 - lam * (_A(p, bps, t_in) + _A(p, bps, t_out)))
-        cell = np.clip(np.searchsorted(g, bps, side="left"), 0, grid.M - 1)
-        np.maximum.at(top, cell, phi_b)
-    curv = (-np.asarray(p.reception.second_derivative(up), float)
-            + lam * (_A_curv_sup(p, lo, up, t_in) + _A_curv_sup(p, lo, up, t_out)))
-    second = top + (up - lo) ** 2 / 8.0 * np.maximum(curv, 0.0)
+    tt = np.full(lo.shape, 1.0)
+    second = second_order_cells(p, lam, lo, up, t_in * tt, t_out * tt, phi_lo, phi_up)
     return np.minimum(first, second)
 
 

@@ -33,7 +33,7 @@ import numpy as np
 from optnav._types import FloatArray, IntArray
 from optnav.problem import DistanceProblem
 from optnav.solvers._jit import jit
-from optnav.solvers.continuous.certificate.band import Grid, _dC
+from optnav.solvers.continuous.certificate.band import Grid, _second_order_ok, second_order_cells
 from optnav.solvers.continuous.reduction import antiderivative, rate_limit
 
 __all__ = ["tube_bound"]
@@ -44,46 +44,26 @@ def _A(p: DistanceProblem, x: FloatArray, t: FloatArray) -> FloatArray:
     return (antiderivative(p, x + p.h * t) - antiderivative(p, x)) / p.h
 
 
-def _with_kinks(p: DistanceProblem, lam: float, top: FloatArray, lo: FloatArray, up: FloatArray,
-                t_in: FloatArray, t_out: FloatArray) -> FloatArray:
-    """``top`` raised to ``phi`` at the kinks ``D2 - h t`` (``t`` in ``t_in``, ``t_out``) that lie
-    inside the cells ``(lo, up)``: the candidate maxima of ``phi`` besides the cell's ends."""
-    for t in (t_in, t_out):
-        b = p.D2 - p.h * t
-        inside = (t > 0.0) & (b > lo) & (b < up)
-        if inside.any():
-            bi = b[inside]
-            phi_b = (np.asarray(p.reception(bi), float)
-                     - lam * (_A(p, bi, t_in[inside]) + _A(p, bi, t_out[inside])))
-            top[inside] = np.maximum(top[inside], phi_b)
-    return top
-
-
 def cell_bounds(p: DistanceProblem, lam: float, lo: FloatArray, up: FloatArray,
                 t_in: FloatArray, t_out: FloatArray) -> FloatArray:
     """Upper bounds of ``phi = P - lam (A(., t_in) + A(., t_out))`` on cells ``[lo, up]``.
 
     All arrays have one shape; cells within ``[D1, D2]``, metres; times in ``[0, delta]``.
     First order (``P`` and ``A`` non-increasing): ``P(lo) - lam A(up)``. Second order when
-    both models declare a positive non-increasing second derivative and no breakpoints: the
-    largest of ``phi`` at the ends and at the kinks ``D2 - h t`` inside, plus ``(up-lo)^2/8``
-    times a bound on ``-phi''`` (``-P''(up) + lam sup A''``). The smaller of the two.
+    the models give curvature bounds (:func:`.band.second_order_cells`: ``P''`` and ``C'``
+    bounded on each cell by the models' ``second_derivative_bound``/``derivative_bound``,
+    breakpoints and the kinks ``D2 - h t`` as candidate points): the largest of ``phi`` at
+    the ends and candidates plus ``(up-lo)^2/8`` times a bound on ``-phi''``. The smaller of
+    the two.
     """
     A_up = _A(p, up, t_in) + _A(p, up, t_out)
     P_lo = np.asarray(p.reception(lo), float)
     first = P_lo - lam * A_up
-    if not (p.reception.monotone_curvature and p.risk.monotone_curvature
-            and not p.reception.breakpoints() and not p.risk.breakpoints()):
+    if not _second_order_ok(p):
         return first
     phi_up = np.asarray(p.reception(up), float) - lam * A_up
     phi_lo = P_lo - lam * (_A(p, lo, t_in) + _A(p, lo, t_out))
-    top = _with_kinks(p, lam, np.maximum(phi_lo, phi_up), lo, up, t_in, t_out)
-    curv = -np.asarray(p.reception.second_derivative(up), float)
-    for t in (t_in, t_out):
-        ht = p.h * t
-        first_term = np.where(up + ht < p.D2, _dC(p, np.minimum(up + ht, p.D2)), 0.0)
-        curv = curv + lam * np.where(t > 0.0, (first_term - _dC(p, lo)) / p.h, 0.0)
-    return np.minimum(first, top + (up - lo) ** 2 / 8.0 * np.maximum(curv, 0.0))
+    return np.minimum(first, second_order_cells(p, lam, lo, up, t_in, t_out, phi_lo, phi_up))
 
 
 def _splits(p: DistanceProblem, x: FloatArray) -> FloatArray:
@@ -284,20 +264,11 @@ def _stage_cells(p: DistanceProblem, lam: float, g: Grid, first: IntArray, w: In
     ct = cb + 1
     A_up = Ain[ct] + Aout[ct]
     first_order = Pp[cb] - lam * A_up
-    if not (p.reception.monotone_curvature and p.risk.monotone_curvature
-            and not p.reception.breakpoints() and not p.risk.breakpoints()):
+    if not _second_order_ok(p):
         return first_order
     phi = Pp - lam * (Ain + Aout)
-    lo, up = x[cb], x[ct]
-    cti, cto = ti[ct], to[ct]
-    top = _with_kinks(p, lam, np.maximum(phi[cb], phi[ct]), lo, up, cti, cto)
-    dC_lo = _dC(p, x)[cb]
-    curv = -np.asarray(p.reception.second_derivative(x), float)[ct]
-    for t in (cti, cto):
-        ht = p.h * t
-        above = np.where(up + ht < p.D2, _dC(p, np.minimum(up + ht, p.D2)), 0.0)
-        curv = curv + lam * np.where(t > 0.0, (above - dC_lo) / p.h, 0.0)
-    return np.minimum(first_order, top + (up - lo) ** 2 / 8.0 * np.maximum(curv, 0.0))
+    second = second_order_cells(p, lam, x[cb], x[ct], ti[ct], to[ct], phi[cb], phi[ct])
+    return np.minimum(first_order, second)
 
 
 def tube_bound(p: DistanceProblem, lam: float, x_split: FloatArray, target: float, *,
