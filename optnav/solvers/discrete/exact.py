@@ -95,6 +95,28 @@ _BLOCK = 2**16
 _COMPACT = 2**22
 
 
+class _Phases:
+    """Wall and CPU seconds of the solver's phases (``plan.info["phase_seconds"]`` and
+    ``["phase_cpu_seconds"]``): :meth:`mark` charges the time since the previous mark."""
+
+    def __init__(self) -> None:
+        self.wall: dict[str, float] = {}
+        self.cpu: dict[str, float] = {}
+        self._t, self._c = time.perf_counter(), time.process_time()
+
+    def mark(self, name: str) -> None:
+        """Charge the wall and CPU seconds since the last mark to phase ``name``."""
+        t, c = time.perf_counter(), time.process_time()
+        self.wall[name] = self.wall.get(name, 0.0) + (t - self._t)
+        self.cpu[name] = self.cpu.get(name, 0.0) + (c - self._c)
+        self._t, self._c = t, c
+
+    def record(self, info: dict[str, Any]) -> None:
+        """Store the phases in ``info``."""
+        info["phase_seconds"] = dict(self.wall)
+        info["phase_cpu_seconds"] = dict(self.cpu)
+
+
 class _Limit(Exception):
     """Internal: a time or label limit was hit."""
 
@@ -229,8 +251,8 @@ class _Search:
         self.Gt = st.lagrangian_backward(lams, deadline)
         self.Ft = st.lagrangian_forward(lams, deadline)
         # bound tables laid out (layer, level, multiplier) so a label's row is contiguous
-        self.G = np.ascontiguousarray(self.Gt.score.transpose(1, 2, 0))
-        self.F = np.ascontiguousarray(self.Ft.score.transpose(1, 2, 0))
+        self.G = self.Gt.score
+        self.F = self.Ft.score
         self.lead = int(np.argmin(np.abs(lams - lam_star)))  # a first, cheap filter
         self.Rsuf = min_risk_suffix
         self.Rpre = min_risk_prefix
@@ -328,9 +350,10 @@ class _Search:
             return
         table = self.Gt if forward else self.Ft
         lev = side.level
-        tv = side.value[None, :] + table.value[:, side.layer, lev]
-        tr = side.risk[None, :] + table.risk[:, side.layer, lev]
-        ok = np.isfinite(table.score[:, side.layer, lev]) & (tr <= self.eps_tol)
+        # (nl, n) views of (n, nl) rows: the first maximiser in multiplier-major order
+        tv = (side.value[:, None] + table.value[side.layer, lev]).T
+        tr = (side.risk[:, None] + table.risk[side.layer, lev]).T
+        ok = np.isfinite(table.score[side.layer, lev].T) & (tr <= self.eps_tol)
         tv = np.where(ok, tv, -np.inf)
         flat = int(np.argmax(tv))
         li, idx = divmod(flat, side.size)
@@ -590,11 +613,21 @@ def _dual(st: StageTables, eps_tol: float, min_choice: ChoiceArray, deadline: De
     vm, rm, _ = st.path_totals(ksm)
     inc = (ksm, vm, rm)
     lo, hi = (v0, r0), (vm, rm)
+    lam_lo, lam_hi = 0.0, np.inf  # multipliers at which lo and hi are Lagrangian-optimal
     bound, best_lam, steps, stopped = v0, 0.0, 1, False
+    secant = False
     for _ in range(200):
         if lo[1] - hi[1] <= 0:
             break
-        lam = max(0.0, (lo[0] - hi[0]) / (lo[1] - hi[1]))
+        lam = max(0.0, (lo[0] - hi[0]) / (lo[1] - hi[1]))  # where the two lines meet
+        cut = True
+        if secant and np.isfinite(lam_hi):
+            # every other step: the root of the risk's secant between the bracket's ends
+            # (g' = eps - risk); only a step at the lines' meeting point can end the search
+            sec = lam_lo + (lo[1] - eps) * (lam_hi - lam_lo) / (lo[1] - hi[1])
+            if lam_lo < sec < lam_hi and sec != lam:
+                lam, cut = sec, False
+        secant = not secant
         try:
             deadline.check("Lagrangian dual")
             ks, v, r = st.lagrangian_path(lam, deadline)
@@ -608,12 +641,12 @@ def _dual(st: StageTables, eps_tol: float, min_choice: ChoiceArray, deadline: De
         if r <= eps_tol and v > inc[1] and accept(ks, r):
             inc = (ks, v, r)
         line = hi[0] - lam * (hi[1] - eps)
-        if g <= line + 1e-13 * max(1.0, abs(line)):
+        if cut and g <= line + 1e-13 * max(1.0, abs(line)):
             break
         if r > eps:
-            lo = (v, r)
+            lo, lam_lo = (v, r), lam
         else:
-            hi = (v, r)
+            hi, lam_hi = (v, r), lam
     return DualBound(lam=best_lam, bound=bound, path=inc[0], value=inc[1], risk=inc[2],
                      steps=steps, optimal=False, stopped=stopped)
 
@@ -648,10 +681,13 @@ def _prepare(problem: DistanceProblem, n_e: int, N_e: int, deadline: Deadline,
         When the deadline passes before the first Lagrangian programme is complete.
     """
     eps = problem.eps
+    phases = partial.setdefault("phases", _Phases())
 
     def risk_ready(st0: StageTables) -> None:  # before the value tables: feasibility first
+        phases.mark("stage tables")
         accept = _Acceptance(problem, st0.rates)
         Rsuf, min_choice = st0.min_risk_backward(deadline)
+        phases.mark("least-risk programmes")
         min_risk = float(Rsuf[0, st0.start])
         ksm = _least_risk_path(st0, min_choice)
         if not (min_risk <= accept.loose and accept(ksm, min_risk)):
@@ -665,9 +701,10 @@ def _prepare(problem: DistanceProblem, n_e: int, N_e: int, deadline: Deadline,
     eps_tol = accept.loose
     # levels no feasible profile visits (least risk to get there and to finish > eps) are
     # left out of every Lagrangian programme: the bounds stay valid and get cheaper
+    phases.mark("stage tables")
     Rpre = st.min_risk_forward(deadline)
     st = st.restrict(Rpre + Rsuf <= eps_tol * (1 + 1e-12))
-    dual = _dual(st, eps_tol, min_choice, deadline, accept)
+    phases.mark("least-risk programmes")
     if HAVE_NUMBA:
         pat_max, risk_max = admissible_max_abs(st.patterns, st.admissible, st.risk)
         value_scale = float(np.asarray(pat_max)[st.pattern].sum())
@@ -676,7 +713,13 @@ def _prepare(problem: DistanceProblem, n_e: int, N_e: int, deadline: Deadline,
         finite_values = np.where(st.admissible[None], st.patterns, 0.0)
         value_scale = float(np.abs(finite_values).max(axis=(1, 2))[st.pattern].sum())
         risk_scale = float(np.where(st.admissible, st.risk, 0.0).max()) * N_e
-    scale = max(1.0, value_scale + dual.lam * (eps + risk_scale))
+
+    def scale_at(lam: float) -> float:  # size of the terms of a bound at multiplier lam
+        return max(1.0, value_scale + lam * (eps + risk_scale))
+
+    dual = _dual(st, eps_tol, min_choice, deadline, accept)
+    scale = scale_at(dual.lam)
+    phases.mark("Lagrangian dual")
     info: dict[str, Any] = {
         "candidates": (2 * n_e + 1) ** N_e,
         "levels": st.n_levels,
@@ -809,9 +852,11 @@ def solve_exact(
     except DeadlineReached as exc:
         return _setup_expired(problem, n_e, N_e, partial, deadline, t0, exc.where)
     st, dual, info = prep.st, prep.dual, prep.info
+    phases: _Phases = partial["phases"]
 
     def plan(ks: IntArray, value: float, status: Status, upper: float | None, message: str,
              seconds: float, iterations: int = 0) -> Plan:
+        phases.record(info)
         return plan_from_rates(
             problem, st.rates[ks], method="exact", n_e=n_e, N_e=N_e, seconds=seconds,
             claimed_value=value, status=status, upper_bound=upper, iterations=iterations,
@@ -838,7 +883,9 @@ def solve_exact(
                          deadline, label_cap, progress, prep.Rsuf, prep.Rpre, prep.accept)
     except DeadlineReached as exc:
         return dual_bracket(exc.where)
+    phases.mark("bound tables")
     ks_best, value, upper, stopped, layer = _label_search(search, prep, N_e, progress)
+    phases.mark("label search")
     seconds = time.perf_counter() - t0
     if stopped:
         return plan(ks_best, value, Status.BRACKETED, upper,

@@ -48,6 +48,12 @@ def _dest(m: int, k: int, n_e: int, M: int) -> int:
 
 
 @jit
+def _dest_range(m: int, n_e: int, K: int, d_lo: int, d_hi: int) -> tuple[int, int]:
+    """The rate indices ``k`` whose end level ``m + k - n_e`` lies in ``[d_lo, d_hi)``."""
+    return max(0, d_lo - m + n_e), min(K, d_hi - m + n_e)
+
+
+@jit
 def lagrangian_path_kernel(patterns: FloatArray, pattern: IntArray, risk0: FloatArray,
                            n_e: int, lam: float, lo: IntArray, hi: IntArray, G: FloatArray,
                            choice: np.ndarray, i_lo: int, i_hi: int) -> None:
@@ -57,18 +63,23 @@ def lagrangian_path_kernel(patterns: FloatArray, pattern: IntArray, risk0: Float
     ``G`` (M,) holds the completion scores of layer ``i_hi`` on entry (zeros at ``N_e``) and
     of layer ``i_lo`` on return; ``choice`` (N_e, M) int16 (zeros outside the bands, as
     ``StageTables.lagrangian_path`` makes it) receives the maximising first rate indices.
+    Only the edges ending inside the next layer's band are visited (every other one scores
+    ``-inf``): the first maximiser, and so the tables, are those of all edges.
     """
     M, K = risk0.shape
+    N_e = choice.shape[0]
     Gn = np.empty(M)
     for i in range(i_hi - 1, i_lo - 1, -1):
         pat = patterns[pattern[i]]
         Gn[:] = -np.inf
+        d_lo, d_hi = (0, M) if i + 1 == N_e else (lo[i + 1], hi[i + 1])
         for m in range(lo[i], hi[i]):
             best = -np.inf
             bk = 0
-            for k in range(K):
-                w = (pat[m, k] - lam * risk0[m, k]) + G[_dest(m, k, n_e, M)]
-                if k == 0 or w > best:
+            k0, k1 = _dest_range(m, n_e, K, d_lo, d_hi)
+            for k in range(k0, k1):
+                w = (pat[m, k] - lam * risk0[m, k]) + G[m + k - n_e]
+                if w > best:
                     best = w
                     bk = k
             choice[i, m] = bk
@@ -81,81 +92,104 @@ def lagrangian_backward_kernel(patterns: FloatArray, pattern: IntArray, risk0: F
                                n_e: int, lams: FloatArray, lo: IntArray, hi: IntArray,
                                G: FloatArray, Gv: FloatArray, Gr: FloatArray,
                                choice: np.ndarray, i_lo: int, i_hi: int) -> None:
-    """Fill the backward tables ``G``, ``Gv``, ``Gr`` (nl, N_e + 1, M) and ``choice``
+    """Fill the backward tables ``G``, ``Gv``, ``Gr`` (N_e + 1, M, nl) and ``choice``
     (nl, N_e, M) in place for intervals ``i_hi - 1`` down to ``i_lo`` (initialised by the
     caller as ``StageTables.lagrangian_backward`` does: ``G`` -inf with a zero last layer,
-    ``Gv``, ``Gr``, ``choice`` zero)."""
+    ``Gv``, ``Gr``, ``choice`` zero). A level's multipliers are contiguous, so one edge is
+    read once for all of them; edges ending outside the next band score ``-inf`` and are
+    skipped (the same first maximisers)."""
     M, K = risk0.shape
     nl = lams.size
+    N_e = G.shape[0] - 1
     best = np.empty(nl)
     bk = np.zeros(nl, dtype=np.int64)
-    for i in range(i_hi - 1, i_lo - 1, -1):  # every multiplier in one pass over the edges
+    for i in range(i_hi - 1, i_lo - 1, -1):
         pat = patterns[pattern[i]]
+        Gi = G[i + 1]
+        d_lo, d_hi = (0, M) if i + 1 == N_e else (lo[i + 1], hi[i + 1])
         for m in range(lo[i], hi[i]):
-            for k in range(K):
-                d = _dest(m, k, n_e, M)
+            best[:] = -np.inf
+            bk[:] = 0
+            k0, k1 = _dest_range(m, n_e, K, d_lo, d_hi)
+            for k in range(k0, k1):
+                d = m + k - n_e
                 pk = pat[m, k]
                 rk = risk0[m, k]
                 for li in range(nl):
-                    w = (pk - lams[li] * rk) + G[li, i + 1, d]
-                    if k == 0 or w > best[li]:
+                    w = (pk - lams[li] * rk) + Gi[d, li]
+                    if w > best[li]:
                         best[li] = w
                         bk[li] = k
             for li in range(nl):
                 b = bk[li]
                 choice[li, i, m] = b
-                G[li, i, m] = best[li]
+                G[i, m, li] = best[li]
                 nxt = _dest(m, b, n_e, M)
-                Gv[li, i, m] = pat[m, b] + Gv[li, i + 1, nxt]
-                Gr[li, i, m] = risk0[m, b] + Gr[li, i + 1, nxt]
+                Gv[i, m, li] = pat[m, b] + Gv[i + 1, nxt, li]
+                Gr[i, m, li] = risk0[m, b] + Gr[i + 1, nxt, li]
 
 
 @jit
 def lagrangian_forward_kernel(patterns: FloatArray, pattern: IntArray, risk0: FloatArray,
-                              pred: IntArray, valid: np.ndarray, lams: FloatArray,
+                              admissible: np.ndarray, n_e: int, start: int, lams: FloatArray,
                               lo: IntArray, hi: IntArray, F: FloatArray, Fv: FloatArray,
-                              Fr: FloatArray, choice: np.ndarray, i_lo: int, i_hi: int) -> None:
-    """Fill the forward tables ``F``, ``Fv``, ``Fr`` (nl, N_e + 1, M) and ``choice``
+                              Fr: FloatArray, choice: np.ndarray, bk: IntArray, i_lo: int,
+                              i_hi: int) -> None:
+    """Fill the forward tables ``F``, ``Fv``, ``Fr`` (N_e + 1, M, nl) and ``choice``
     (nl, N_e, M) in place for intervals ``i_lo`` to ``i_hi - 1`` (initialised as
-    ``StageTables.lagrangian_forward`` does); the band of layer ``i + 1`` is
-    ``lo[i + 1]:hi[i + 1]``."""
-    K = risk0.shape[1]
+    ``StageTables.lagrangian_forward`` does: ``F`` -inf but 0 at ``d0`` in layer 0); the band
+    of layer ``i + 1`` is ``lo[i + 1]:hi[i + 1]``; ``bk`` (M, nl) int64 is scratch.
+
+    Edges are pushed from their start level (rows of the edge tables read in order) in
+    decreasing start order, so the edges reaching one level arrive by increasing rate index
+    and a strict ``>`` keeps the first maximiser: the same tables as pulling every rate index
+    of every level (only the finite starts of layer ``i`` and the edges ending in the band
+    of layer ``i + 1`` are visited; every other edge scores ``-inf``).
+    """
+    M, K = risk0.shape
     nl = lams.size
-    best = np.empty(nl)
-    bk = np.zeros(nl, dtype=np.int64)
-    for i in range(i_lo, i_hi):  # every multiplier in one pass over the edges (read once)
+    for i in range(i_lo, i_hi):
         pat = patterns[pattern[i]]
-        for m in range(lo[i + 1], hi[i + 1]):
-            for k in range(K):
-                s = pred[m, k]
-                ok = valid[m, k]
+        a, b = lo[i + 1], hi[i + 1]
+        bk[a:b] = 0
+        Fi = F[i]
+        Fn = F[i + 1]
+        s_lo, s_hi = (start, start + 1) if i == 0 else (lo[i], hi[i])
+        for s in range(s_hi - 1, s_lo - 1, -1):
+            k0, k1 = _dest_range(s, n_e, K, a, b)
+            for k in range(k0, k1):
+                if not admissible[s, k]:
+                    continue
+                m = s + k - n_e
+                pk = pat[s, k]
+                rk = risk0[s, k]
                 for li in range(nl):
-                    if ok:
-                        c = F[li, i, s] + (pat[s, k] - lams[li] * risk0[s, k])
-                    else:
-                        c = F[li, i, s] + -np.inf
-                    if k == 0 or c > best[li]:
-                        best[li] = c
-                        bk[li] = k
+                    c = Fi[s, li] + (pk - lams[li] * rk)
+                    if c > Fn[m, li]:
+                        Fn[m, li] = c
+                        bk[m, li] = k
+        for m in range(a, b):
             for li in range(nl):
-                b = bk[li]
-                choice[li, i, m] = b
-                F[li, i + 1, m] = best[li]
-                src = pred[m, b]
-                Fv[li, i + 1, m] = Fv[li, i, src] + pat[src, b]
-                Fr[li, i + 1, m] = Fr[li, i, src] + risk0[src, b]
+                kb = bk[m, li]
+                choice[li, i, m] = kb
+                src = _dest(m, 2 * n_e - kb, n_e, M)  # the start level, clipped as ``pred``
+                Fv[i + 1, m, li] = Fv[i, src, li] + pat[src, kb]
+                Fr[i + 1, m, li] = Fr[i, src, li] + risk0[src, kb]
 
 
 @jit
-def min_risk_backward_kernel(risk: FloatArray, n_e: int, R: FloatArray, choice: np.ndarray,
-                             i_lo: int, i_hi: int) -> None:
-    """Least risk to the end from every (layer, level), ``R`` (N_e + 1, M), and the first rate
-    of a minimising completion, ``choice`` (N_e, M) int16 (the first minimiser on ties), as
-    ``StageTables.min_risk_backward`` computes them, filled in place for the layers
-    ``i_hi - 1`` down to ``i_lo`` (``R`` inf with a zero last layer on the first call)."""
+def min_risk_backward_kernel(risk: FloatArray, n_e: int, start: int, R: FloatArray,
+                             choice: np.ndarray, i_lo: int, i_hi: int) -> None:
+    """Least risk to the end from every (layer, level) reachable from ``d0`` (level
+    ``start``), ``R`` (N_e + 1, M), and the first rate of a minimising completion, ``choice``
+    (N_e, M) int16 (the first minimiser on ties), as ``StageTables.min_risk_backward``
+    computes them, filled in place for the layers ``i_hi - 1`` down to ``i_lo`` (``R`` inf
+    with a zero last layer on the first call). Levels farther than ``n_e * i`` from ``d0``
+    at layer ``i`` are left at ``inf``/0: no path from ``d0`` visits them."""
     M, K = risk.shape
     for i in range(i_hi - 1, i_lo - 1, -1):
-        for m in range(M):
+        reach = n_e * i
+        for m in range(max(0, start - reach), min(M, start + reach + 1)):
             best = np.inf
             bk = 0
             for k in range(K):
@@ -168,18 +202,22 @@ def min_risk_backward_kernel(risk: FloatArray, n_e: int, R: FloatArray, choice: 
 
 
 @jit
-def min_risk_forward_kernel(edge: FloatArray, pred: IntArray, R: FloatArray, i_lo: int,
-                            i_hi: int) -> None:
-    """Least risk from ``d0`` to every (layer, level), ``R`` (N_e + 1, M), filled in place for
-    the layers ``i_lo + 1`` to ``i_hi`` (``R`` inf but 0 at ``d0`` in layer 0 on the first call);
-    ``edge`` (M, K) is the risk of the edge ending at a level (``inf`` where none), as
-    ``StageTables.min_risk_forward`` computes it."""
-    M, K = edge.shape
+def min_risk_forward_kernel(risk: FloatArray, admissible: np.ndarray, n_e: int, start: int,
+                            R: FloatArray, i_lo: int, i_hi: int) -> None:
+    """Least risk from ``d0`` (level ``start``) to every (layer, level), ``R`` (N_e + 1, M),
+    filled in place for the layers ``i_lo + 1`` to ``i_hi`` (``R`` inf but 0 at ``d0`` in
+    layer 0 on the first call), as ``StageTables.min_risk_forward`` computes it; only the
+    levels within ``n_e * (i + 1)`` of ``d0`` are visited (the others stay ``inf``)."""
+    M, K = risk.shape
     for i in range(i_lo, i_hi):
-        for m in range(M):
-            best = R[i, pred[m, 0]] + edge[m, 0]
-            for k in range(1, K):
-                w = R[i, pred[m, k]] + edge[m, k]
+        reach = n_e * (i + 1)
+        for m in range(max(0, start - reach), min(M, start + reach + 1)):
+            best = np.inf
+            for k in range(K):
+                s = m - (k - n_e)
+                if s < 0 or s >= M or not admissible[s, k]:
+                    continue
+                w = R[i, s] + risk[s, k]
                 if w < best:
                     best = w
             R[i + 1, m] = best

@@ -69,9 +69,10 @@ class LagrangianTable:
 
     Attributes
     ----------
-    score : (nl, N_e + 1, M) ndarray
-        Best Lagrangian score per multiplier, layer and level.
-    value, risk : (nl, N_e + 1, M) ndarray
+    score : (N_e + 1, M, nl) ndarray
+        Best Lagrangian score per layer, level and multiplier (a level's multipliers are
+        contiguous: the label search reads them together).
+    value, risk : (N_e + 1, M, nl) ndarray
         Value and risk of the maximising partial path.
     choice : (nl, N_e, M) int ndarray
         Rate index of the first (backward table) or last (forward table) edge of that path.
@@ -217,23 +218,27 @@ class StageTables:
         Returns
         -------
         LagrangianTable
-            ``score[l, i, m]`` (``-inf`` where no admissible completion exists), the value and
+            ``score[i, m, l]`` (``-inf`` where no admissible completion exists), the value and
             risk of the maximising completion, and its first rate index.
         """
         lams = np.asarray(lams, dtype=float)
         M, N_e, nl = self.n_levels, self.N_e, lams.size
-        G = np.full((nl, N_e + 1, M), -np.inf)
-        Gv = np.zeros((nl, N_e + 1, M))
-        Gr = np.zeros((nl, N_e + 1, M))
         choice = np.zeros((nl, N_e, M), dtype=np.int16)
-        G[:, N_e, :] = 0.0
         if HAVE_NUMBA:
+            G = np.full((N_e + 1, M, nl), -np.inf)
+            Gv = np.zeros((N_e + 1, M, nl))
+            Gr = np.zeros((N_e + 1, M, nl))
+            G[N_e] = 0.0
             lo, hi = self.band_limits()
             for i_lo, i_hi in _layer_chunks(N_e, nl * M * self.n_rates, backward=True):
                 _check(deadline, "Lagrangian backward programme")
                 lagrangian_backward_kernel(self.patterns, self.pattern, self.risk0, self.n_e,
                                            lams, lo, hi, G, Gv, Gr, choice, i_lo, i_hi)
             return LagrangianTable(score=G, value=Gv, risk=Gr, choice=choice)
+        G = np.full((nl, N_e + 1, M), -np.inf)
+        Gv = np.zeros((nl, N_e + 1, M))
+        Gr = np.zeros((nl, N_e + 1, M))
+        G[:, N_e, :] = 0.0
         rows = np.arange(M)[None, :]
         lidx = np.arange(nl)[:, None]
         weights = self.pattern_weights(lams)
@@ -248,7 +253,7 @@ class StageTables:
             nxt = self.dest[r, ch]
             Gv[:, i, b] = self.value(i)[r, ch] + Gv[:, i + 1, :][lidx, nxt]
             Gr[:, i, b] = self.risk0[r, ch] + Gr[:, i + 1, :][lidx, nxt]
-        return LagrangianTable(score=G, value=Gv, risk=Gr, choice=choice)
+        return _table_layout(G, Gv, Gr, choice)
 
     @functools.cached_property
     def predecessors(self) -> tuple[IntArray, NDArray[np.bool_]]:
@@ -268,25 +273,31 @@ class StageTables:
         Returns
         -------
         LagrangianTable
-            ``score[l, i, m]`` (``-inf`` where level ``m`` is unreachable at layer ``i``), the
+            ``score[i, m, l]`` (``-inf`` where level ``m`` is unreachable at layer ``i``), the
             value and risk of the maximising prefix, and the rate index of its last edge.
         """
         lams = np.asarray(lams, dtype=float)
         M, N_e, nl = self.n_levels, self.N_e, lams.size
+        choice = np.zeros((nl, N_e, M), dtype=np.int16)
+        if HAVE_NUMBA:
+            F = np.full((N_e + 1, M, nl), -np.inf)
+            Fv = np.zeros((N_e + 1, M, nl))
+            Fr = np.zeros((N_e + 1, M, nl))
+            F[0, self.start] = 0.0
+            lo, hi = self.band_limits()
+            scratch = np.zeros((M, nl), dtype=np.int64)
+            for i_lo, i_hi in _layer_chunks(N_e, nl * M * self.n_rates, backward=False):
+                _check(deadline, "Lagrangian forward programme")
+                lagrangian_forward_kernel(self.patterns, self.pattern, self.risk0,
+                                          self.admissible, self.n_e, self.start, lams, lo, hi,
+                                          F, Fv, Fr, choice, scratch, i_lo, i_hi)
+            return LagrangianTable(score=F, value=Fv, risk=Fr, choice=choice)
         F = np.full((nl, N_e + 1, M), -np.inf)
         Fv = np.zeros((nl, N_e + 1, M))
         Fr = np.zeros((nl, N_e + 1, M))
-        choice = np.zeros((nl, N_e, M), dtype=np.int16)
         F[:, 0, self.start] = 0.0
         finite_risk = self.risk0
         pred, valid = self.predecessors
-        if HAVE_NUMBA:
-            lo, hi = self.band_limits()
-            for i_lo, i_hi in _layer_chunks(N_e, nl * M * self.n_rates, backward=False):
-                _check(deadline, "Lagrangian forward programme")
-                lagrangian_forward_kernel(self.patterns, self.pattern, self.risk0, pred, valid,
-                                          lams, lo, hi, F, Fv, Fr, choice, i_lo, i_hi)
-            return LagrangianTable(score=F, value=Fv, risk=Fr, choice=choice)
         kidx = np.broadcast_to(np.arange(self.n_rates)[None, :], pred.shape)
         rows = np.arange(M)[None, :]
         lidx = np.arange(nl)[:, None]
@@ -302,7 +313,7 @@ class StageTables:
             src = pred[rows[:, b], ch]
             Fv[:, i + 1, b] = Fv[:, i, :][lidx, src] + self.value(i)[src, ch]
             Fr[:, i + 1, b] = Fr[:, i, :][lidx, src] + finite_risk[src, ch]
-        return LagrangianTable(score=F, value=Fv, risk=Fr, choice=choice)
+        return _table_layout(F, Fv, Fr, choice)
 
     def backward_completion(self, table: LagrangianTable, li: int, layer: int, m: int) -> list[int]:
         """Rate indices of the maximising completion of ``table`` (from :meth:`lagrangian_backward`)."""
@@ -379,7 +390,7 @@ class StageTables:
         if HAVE_NUMBA:
             for i_lo, i_hi in _layer_chunks(N_e, M * self.n_rates, backward=True):
                 _check(deadline, "least-risk programme")
-                min_risk_backward_kernel(self.risk, self.n_e, R, choice, i_lo, i_hi)
+                min_risk_backward_kernel(self.risk, self.n_e, self.start, R, choice, i_lo, i_hi)
             return R, choice
         for i in range(N_e - 1, -1, -1):
             _check(deadline, "least-risk programme")
@@ -399,17 +410,28 @@ class StageTables:
         M, N_e = self.n_levels, self.N_e
         R = np.full((N_e + 1, M), np.inf)
         R[0, self.start] = 0.0
-        pred, valid = self.predecessors
-        edge = np.where(valid, self.risk[pred, np.arange(self.n_rates)[None, :]], np.inf)
         if HAVE_NUMBA:
             for i_lo, i_hi in _layer_chunks(N_e, M * self.n_rates, backward=False):
                 _check(deadline, "least-risk programme")
-                min_risk_forward_kernel(edge, pred, R, i_lo, i_hi)
+                min_risk_forward_kernel(self.risk, self.admissible, self.n_e, self.start, R,
+                                        i_lo, i_hi)
             return R
+        pred, valid = self.predecessors
+        edge = np.where(valid, self.risk[pred, np.arange(self.n_rates)[None, :]], np.inf)
         for i in range(N_e):
             _check(deadline, "least-risk programme")
             R[i + 1] = np.min(R[i][pred] + edge, axis=1)
         return R
+
+
+def _table_layout(score: FloatArray, value: FloatArray, risk: FloatArray,
+                  choice: ChoiceArray) -> LagrangianTable:
+    """The table of the numpy programmes, computed as (nl, N_e + 1, M), in the layout of
+    :class:`LagrangianTable` ((N_e + 1, M, nl), as the compiled kernels write it)."""
+    def lay(a: FloatArray) -> FloatArray:
+        return np.ascontiguousarray(a.transpose(1, 2, 0))
+
+    return LagrangianTable(score=lay(score), value=lay(value), risk=lay(risk), choice=choice)
 
 
 def build_stages(problem: DistanceProblem, n_e: int, N_e: int,
