@@ -72,8 +72,9 @@ from optnav.solvers.discrete.common import (
 from optnav.solvers.discrete.kernels import (
     HAVE_NUMBA,
     admissible_max_abs,
+    best_completion,
     dominance_kernel,
-    extend_block,
+    extend_into,
     prefilter_counts,
 )
 from optnav.solvers.discrete.stages import ChoiceArray, StageTables, build_stages
@@ -115,6 +116,50 @@ class _Phases:
         """Store the phases in ``info``."""
         info["phase_seconds"] = dict(self.wall)
         info["phase_cpu_seconds"] = dict(self.cpu)
+
+
+class _Buffer:
+    """Candidate labels of the layer being built, reused from layer to layer (fresh memory is
+    slow to fault in; a layer's candidates are written in place, never concatenated).
+
+    Arrays: ``lev`` (int64), ``val``, ``rsk``, ``ub`` (float64), ``src`` (int64) and ``kk``
+    (the search's choice dtype), each of capacity :attr:`capacity`; ``fill`` entries used.
+    """
+
+    def __init__(self, choice_dtype: Any) -> None:
+        self.choice_dtype = choice_dtype
+        self.fill = 0
+        self.arrays = self._alloc(0)
+
+    def _alloc(self, n: int) -> list[NDArray[Any]]:
+        return [np.empty(n, dtype=np.int64), np.empty(n), np.empty(n), np.empty(n),
+                np.empty(n, dtype=np.int64), np.empty(n, dtype=self.choice_dtype)]
+
+    @property
+    def capacity(self) -> int:
+        """Entries each array holds."""
+        return int(self.arrays[0].size)
+
+    def ensure(self, n: int) -> None:
+        """Grow (keeping the first ``fill`` entries) to hold at least ``n`` entries."""
+        if n <= self.capacity:
+            return
+        new = self._alloc(max(n, 2 * self.capacity))
+        for a, b in zip(new, self.arrays, strict=True):
+            a[: self.fill] = b[: self.fill]
+        self.arrays = new
+
+    def view(self) -> tuple[Any, ...]:
+        """The ``fill`` candidates (views, not copies)."""
+        return tuple(a[: self.fill] for a in self.arrays)
+
+    def replace(self, parts: tuple[Any, ...]) -> None:
+        """Make ``parts`` (six arrays of one length) the buffer's contents."""
+        self.fill = 0
+        self.ensure(int(parts[0].size))
+        for a, b in zip(self.arrays, parts, strict=True):
+            a[: b.size] = b
+        self.fill = int(parts[0].size)
 
 
 class _Limit(Exception):
@@ -260,9 +305,9 @@ class _Search:
         self.incumbent_path: list[int] | None = None  # set when the search improves on it
         self.improvements = 0
         self.choice_dtype = np.int8 if st.n_rates <= 127 else np.int16
+        self.buffer = _Buffer(self.choice_dtype)
         self.margin = BOUND_RTOL * scale
         self.pad = 1e-12 * scale  # rounding allowance of the sorted-edge prefilter
-        self.predecessors = st.predecessors
         self.deadline = deadline
         self.max_labels = max_labels
         self.progress = progress
@@ -340,7 +385,7 @@ class _Search:
         side.layer = layer
         side.level, side.value, side.risk, side.bound = lev, val, rsk, ub
         side.parents.append(par.astype(np.int32))
-        side.choices.append(ch)
+        side.choices.append(ch.astype(self.choice_dtype, copy=False))
         self.labels_created += int(lev.size)
 
     def improve_incumbent(self, side: _Side, forward: bool) -> None:
@@ -350,15 +395,21 @@ class _Search:
             return
         table = self.Gt if forward else self.Ft
         lev = side.level
-        # (nl, n) views of (n, nl) rows: the first maximiser in multiplier-major order
-        tv = (side.value[:, None] + table.value[side.layer, lev]).T
-        tr = (side.risk[:, None] + table.risk[side.layer, lev]).T
-        ok = np.isfinite(table.score[side.layer, lev].T) & (tr <= self.eps_tol)
-        tv = np.where(ok, tv, -np.inf)
-        flat = int(np.argmax(tv))
-        li, idx = divmod(flat, side.size)
-        if not tv[li, idx] > self.incumbent:
-            return
+        if HAVE_NUMBA:
+            li, idx, top = best_completion(lev, side.value, side.risk, side.layer, table.score,
+                                           table.value, table.risk, self.eps_tol)
+            li, idx = int(li), int(idx)
+            if idx < 0 or not top > self.incumbent:
+                return
+        else:
+            # (nl, n) views of (n, nl) rows: the first maximiser in multiplier-major order
+            tv = (side.value[:, None] + table.value[side.layer, lev]).T
+            tr = (side.risk[:, None] + table.risk[side.layer, lev]).T
+            ok = np.isfinite(table.score[side.layer, lev].T) & (tr <= self.eps_tol)
+            tv = np.where(ok, tv, -np.inf)
+            li, idx = divmod(int(np.argmax(tv)), side.size)
+            if not tv[li, idx] > self.incumbent:
+                return
         m = int(lev[idx])
         if forward:
             ks = self.forward_path(side, idx) + self.st.backward_completion(table, li, side.layer, m)
@@ -394,40 +445,48 @@ class _Search:
             Rate indices of each row by decreasing ``c``.
         c_sorted : (U, K) ndarray
             ``c`` in that order (``-inf`` for inadmissible edges).
-        start : (M, K) int ndarray
-            Start level of each edge (the label's level forward, the predecessor backward).
+        start : (U, K) int ndarray
+            Start level of each edge of each row (the label's level forward, the
+            predecessor backward).
         """
         st, lam = self.st, self.lams[self.lead]
         if forward:
             # (U, K) by start level, -inf where inadmissible
             w = st.value(i)[levels] - lam * st.risk0[levels]
             c = w + self.G[i + 1, :, self.lead][st.dest[levels]]
-            start = np.broadcast_to(np.arange(st.n_levels)[:, None], (st.n_levels, st.n_rates))
+            start = np.broadcast_to(levels[:, None], (levels.size, st.n_rates))
         else:
-            pred, valid = self.predecessors
+            # the predecessors of the label levels only (``StageTables.predecessors`` rows)
             kidx = np.arange(st.n_rates)[None, :]
-            pu = pred[levels]
+            raw = levels[:, None] - (kidx - st.n_e)
+            pu = np.clip(raw, 0, st.n_levels - 1)
+            valid = (raw >= 0) & (raw < st.n_levels) & st.admissible[pu, kidx]
             w = st.value(i)[pu, kidx] - lam * st.risk0[pu, kidx]
-            c = np.where(valid[levels], w + self.F[i, :, self.lead][pu], -np.inf)
-            start = pred
+            c = np.where(valid, w + self.F[i, :, self.lead][pu], -np.inf)
+            start = pu
         c = np.where(np.isnan(c), -np.inf, c)
         order = np.argsort(-c, axis=1, kind="stable")
         return order, np.take_along_axis(c, order, axis=1), np.asarray(start)
 
     def _block(self, side: _Side, forward: bool, c_lo: int, c_hi: int, counts: IntArray,
                row: IntArray, order: IntArray, start: IntArray, i: int, new_layer: int,
-               rest: FloatArray, budget: float) -> tuple[Any, ...]:
-        """The candidates of labels ``c_lo:c_hi`` by the compiled loop (the same candidates,
-        in the same order, as the numpy block of :meth:`_extend`)."""
-        st = self.st
+               rest: FloatArray, budget: float, total: int) -> None:
+        """Append the candidates of labels ``c_lo:c_hi`` (at most ``total``) to the buffer by
+        the compiled loop (the same candidates, in the same order, as the numpy block of
+        :meth:`_extend`); compact the buffer when it holds more than ``_COMPACT``."""
+        st, buf = self.st, self.buffer
         table = self.G if forward else self.F
-        lev, val, rsk, ub, src, kk, n_feas, n_bound = extend_block(
+        buf.ensure(buf.fill + total)
+        n_out, n_feas, n_bound = extend_into(
             c_lo, c_hi, counts, row, order, start, st.dest, forward, side.level, side.value,
             side.risk, st.risk, st.value(i), rest, table[new_layer], self.lams, self.eps,
-            budget, self.margin, self.incumbent)
+            budget, self.margin, self.incumbent, *buf.arrays, buf.fill)
+        buf.fill += int(n_out)
         self.pruned_feasibility += int(n_feas)
         self.pruned_bound += int(n_bound)
-        return lev, val, rsk, ub, src, kk.astype(self.choice_dtype)
+        if buf.fill > _COMPACT:  # bound the memory of a layer
+            self._check_limits(0)
+            buf.replace(self._compact([buf.view()]))
 
     def _extend(self, side: _Side, forward: bool) -> None:
         """Extend ``side`` by one interval, pruning by feasibility, bound and dominance."""
@@ -453,22 +512,22 @@ class _Search:
         self.pruned_bound += int(n * K - counts.sum())
         ends = np.cumsum(counts)
         chunk_id = ends // _BLOCK
+        self.buffer.fill = 0
         for c_lo, c_hi in _runs(chunk_id):
-            self._check_limits(sum(p[0].size for p in parts))
             if HAVE_NUMBA:
-                parts.append(self._block(side, forward, c_lo, c_hi, counts, row, order, start,
-                                         i, new_layer, rest, budget))
-                if sum(p[0].size for p in parts) > _COMPACT:  # bound the memory of a layer
-                    self._check_limits(0)
-                    parts = [self._compact(parts)]
+                self._check_limits(self.buffer.fill)
+                total = int(ends[c_hi - 1] - (ends[c_lo - 1] if c_lo else 0))
+                self._block(side, forward, c_lo, c_hi, counts, row, order, start, i,
+                            new_layer, rest, budget, total)
+                parts = [self.buffer.view()]
                 continue
+            self._check_limits(sum(p[0].size for p in parts))
             cnt = counts[c_lo:c_hi]
             src = np.repeat(np.arange(c_lo, c_hi), cnt)
             first = np.cumsum(cnt) - cnt
             rank = np.arange(src.size) - np.repeat(first, cnt)
-            m_lab = side.level[src]
             kk = order[row[src], rank]
-            m = start[m_lab, kk]  # edge start level
+            m = start[row[src], kk]  # edge start level
             lev = st.dest[m, kk] if forward else m  # the new label's level
             rsk = side.risk[src] + st.risk[m, kk]
             feas = rsk + rest[lev] <= budget

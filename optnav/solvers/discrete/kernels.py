@@ -25,8 +25,9 @@ from optnav.solvers._jit import HAVE_NUMBA, jit
 __all__ = [
     "HAVE_NUMBA",
     "admissible_max_abs",
+    "best_completion",
     "dominance_kernel",
-    "extend_block",
+    "extend_into",
     "lagrangian_backward_kernel",
     "lagrangian_forward_kernel",
     "lagrangian_path_kernel",
@@ -247,43 +248,38 @@ def prefilter_counts(cs: FloatArray, row: IntArray, thr: FloatArray) -> IntArray
 
 
 @jit
-def extend_block(c_lo: int, c_hi: int, counts: IntArray, row: IntArray, order: IntArray,
-                 start: IntArray, dest: IntArray, forward: bool, level: IntArray,
-                 value: FloatArray, risk: FloatArray, edge_risk: FloatArray,
-                 edge_value: FloatArray, rest: FloatArray, bound_rows: FloatArray,
-                 lams: FloatArray, eps: float, budget: float, margin: float,
-                 incumbent: float) -> tuple[IntArray, FloatArray, FloatArray, FloatArray, IntArray, IntArray,
-                            int, int]:
-    """The extensions of labels ``c_lo:c_hi`` that pass the feasibility and bound tests.
+def extend_into(c_lo: int, c_hi: int, counts: IntArray, row: IntArray, order: IntArray,
+                start: IntArray, dest: IntArray, forward: bool, level: IntArray,
+                value: FloatArray, risk: FloatArray, edge_risk: FloatArray,
+                edge_value: FloatArray, rest: FloatArray, bound_rows: FloatArray,
+                lams: FloatArray, eps: float, budget: float, margin: float,
+                incumbent: float, lev_o: IntArray, val_o: FloatArray, rsk_o: FloatArray,
+                ub_o: FloatArray, src_o: IntArray, kk_o: np.ndarray, offset: int
+                ) -> tuple[int, int, int]:
+    """The extensions of labels ``c_lo:c_hi`` that pass the feasibility and bound tests,
+    written into the candidate buffers from index ``offset`` on.
 
     For each label ``j`` (level ``level[j]``, value, risk) and each of its first
-    ``counts[j]`` edges in the order ``order[row[j]]``: the edge start ``m = start[level, k]``,
+    ``counts[j]`` edges in the order ``order[row[j]]``: the edge start ``m = start[row[j], k]``
+    (``start`` (U, K): one row per distinct label level, as ``order``),
     the new level (``dest[m, k]`` forward, ``m`` backward), the risk ``risk[j] +
     edge_risk[m, k]`` (kept when ``+ rest[new level] <= budget``), the value ``value[j] +
     edge_value[m, k]`` and the bound ``min_l (value + (eps - risk)*lams[l]) +
-    bound_rows[new level, l]`` (kept when ``bound + margin >= incumbent``), in the order the numpy code
-    generates them. Returns the new levels, values, risks, bounds, source labels and rate
-    indices of the kept candidates, and the counts pruned by feasibility and by bound.
+    bound_rows[new level, l]`` (kept when ``bound + margin >= incumbent``), in the order the
+    numpy code generates them. The buffers ``lev_o``, ``val_o``, ``rsk_o``, ``ub_o``,
+    ``src_o``, ``kk_o`` (new levels, values, risks, bounds, source labels, rate indices)
+    must hold ``offset + sum(counts[c_lo:c_hi])`` entries. Returns the number written and
+    the counts pruned by feasibility and by bound.
     """
-    total = 0
-    for j in range(c_lo, c_hi):
-        total += counts[j]
-    lev_o = np.empty(total, dtype=np.int64)
-    val_o = np.empty(total)
-    rsk_o = np.empty(total)
-    ub_o = np.empty(total)
-    src_o = np.empty(total, dtype=np.int64)
-    kk_o = np.empty(total, dtype=np.int64)
     nl = lams.size
-    n_out = 0
+    n_out = offset
     n_feas = 0
     n_bound = 0
     for j in range(c_lo, c_hi):
-        lj = level[j]
         rj = row[j]
         for rank in range(counts[j]):
             k = order[rj, rank]
-            m = start[lj, k]
+            m = start[rj, k]
             lev = dest[m, k] if forward else m
             rs = risk[j] + edge_risk[m, k]
             if not rs + rest[lev] <= budget:
@@ -305,8 +301,7 @@ def extend_block(c_lo: int, c_hi: int, counts: IntArray, row: IntArray, order: I
             src_o[n_out] = j
             kk_o[n_out] = k
             n_out += 1
-    return (lev_o[:n_out], val_o[:n_out], rsk_o[:n_out], ub_o[:n_out], src_o[:n_out],
-            kk_o[:n_out], n_feas, n_bound)
+    return n_out - offset, n_feas, n_bound
 
 
 @jit
@@ -403,3 +398,34 @@ def dominance_kernel(level: IntArray, value: FloatArray, risk: FloatArray, ub: F
                 best = tv
             t = u
     return out[:n_out], count[n_levels]
+
+
+@jit
+def best_completion(level: IntArray, value: FloatArray, risk: FloatArray, layer: int,
+                    score: FloatArray, t_value: FloatArray, t_risk: FloatArray,
+                    budget: float) -> tuple[int, int, float]:
+    """The best label completed by a Lagrangian-optimal completion within ``budget``.
+
+    For each multiplier ``l`` (outer) and label ``j`` (inner) with a finite ``score[layer,
+    level[j], l]`` and ``risk[j] + t_risk[layer, level[j], l] <= budget``, the total value
+    ``value[j] + t_value[layer, level[j], l]``; tables (N_e + 1, M, nl). Returns ``(l, j,
+    total)`` of the first largest total in that order (``(-1, -1, -inf)`` if none): what
+    ``argmax`` over the ``(nl, n)`` array of totals (``-inf`` where excluded) picks.
+    """
+    nl = score.shape[2]
+    best = -np.inf
+    bl = -1
+    bj = -1
+    for li in range(nl):
+        for j in range(level.size):
+            m = level[j]
+            if not np.isfinite(score[layer, m, li]):
+                continue
+            if not risk[j] + t_risk[layer, m, li] <= budget:
+                continue
+            tv = value[j] + t_value[layer, m, li]
+            if tv > best:
+                best = tv
+                bl = li
+                bj = j
+    return bl, bj, best
