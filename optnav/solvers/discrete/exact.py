@@ -477,10 +477,12 @@ class _Search:
         st, buf = self.st, self.buffer
         table = self.G if forward else self.F
         buf.ensure(buf.fill + total)
+        b_lev, b_val, b_rsk, b_ub, b_src, b_kk = buf.arrays
         n_out, n_feas, n_bound = extend_into(
             c_lo, c_hi, counts, row, order, start, st.dest, forward, side.level, side.value,
             side.risk, st.risk, st.value(i), rest, table[new_layer], self.lams, self.eps,
-            budget, self.margin, self.incumbent, *buf.arrays, buf.fill)
+            budget, self.margin, self.incumbent, b_lev, b_val, b_rsk, b_ub, b_src, b_kk,
+            buf.fill)
         buf.fill += int(n_out)
         self.pruned_feasibility += int(n_feas)
         self.pruned_bound += int(n_bound)
