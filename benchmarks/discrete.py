@@ -21,15 +21,27 @@ window at (50, 50) and (100, 100), ``d2_matters`` at (50, 50)) and writes
 ``discrete_targets.csv/.json/.md`` with wall and CPU seconds, labels, the dual gap and the
 machine's load average.
 
-Usage: ``python -m benchmarks.discrete [--quick | --full | --targets] [--out DIR]
-[--time-limit S]``.
+``--speedup`` measures the issue's two exact targets, the paper's window at (100, 100) and
+``d2_matters`` at (50, 50), as the median of ``--repeats`` (default 3) fresh processes each,
+wall and CPU seconds with the solver's phase breakdown (``plan.info["phase_seconds"]``), against
+the code at commit :data:`BASELINE_COMMIT` run from a ``git worktree`` in /tmp in the same run
+(its runs interleaved with the current code's, so both see the same load). It writes
+``discrete_speedup.csv/.json`` (one row per run), ``discrete_speedup_summary.csv/.json``
+(medians, speed-up ratios baseline/current, value agreement), ``discrete_speedup.md`` and
+``discrete_speedup.png`` (the phases of the current code beside the baseline's total).
+
+Usage: ``python -m benchmarks.discrete [--quick | --full | --targets | --speedup] [--out DIR]
+[--time-limit S] [--repeats R] [--baseline COMMIT]``.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import math
+import os
 import statistics
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -264,8 +276,6 @@ TARGETS = [("paper", 50, 50), ("paper", 100, 100), ("d2_matters", 50, 50)]
 
 def run_targets(out: Path) -> pd.DataFrame:
     """Solve each of :data:`TARGETS` once without a time limit; write and return the rows."""
-    import os
-
     from optnav.io import atomic_write
 
     out = Path(out)
@@ -297,14 +307,199 @@ def run_targets(out: Path) -> pd.DataFrame:
     return frame
 
 
-def readme_block(out: Path) -> str:
-    """The ``discrete`` block of benchmarks/README.md: the tables and the figure."""
-    import os
+#: The commit the ``--speedup`` mode measures against (the code before the session's changes).
+BASELINE_COMMIT = "37fd30e"
+#: The exact targets of ``--speedup``: (instance, n_e, N_e).
+SPEEDUP_TARGETS = [("paper", 100, 100), ("d2_matters", 50, 50)]
+REPO = Path(__file__).resolve().parent.parent
 
+#: What a fresh process runs: warm the numba caches on a small class, then one timed solve;
+#: prints one JSON line. ``{root}`` is the code tree imported (cwd and PYTHONPATH).
+_CHILD = r"""
+import json, os, sys, time
+import optnav
+assert os.path.realpath(optnav.__file__).startswith(os.path.realpath({root!r})), optnav.__file__
+optnav.solve(optnav.paper_problem(), method="exact", n_e=4, N_e=4)
+p = optnav.paper_problem(**{kwargs!r})
+load0 = os.getloadavg()[0]
+t0, c0 = time.perf_counter(), time.process_time()
+plan = optnav.solve(p, method="exact", n_e={n_e}, N_e={N_e})
+wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+plan.verify()
+print(json.dumps(dict(wall=wall, cpu=cpu, status=str(plan.status), value=plan.value,
+                      labels=int(plan.info.get("labels", 0)),
+                      phases=plan.info.get("phase_seconds", {{}}),
+                      phases_cpu=plan.info.get("phase_cpu_seconds", {{}}),
+                      load=0.5 * (load0 + os.getloadavg()[0]))))
+"""
+
+
+def baseline_tree(commit: str = BASELINE_COMMIT, path: Path | None = None) -> Path:
+    """A ``git worktree`` of ``commit`` in /tmp (created, detached, if missing)."""
+    path = Path(path or f"/tmp/optnav-discrete-baseline-{commit}")
+    if not (path / "optnav" / "__init__.py").exists():
+        subprocess.run(["git", "-C", str(REPO), "worktree", "add", "--detach", str(path), commit],
+                       check=True, capture_output=True)
+    return path
+
+
+def _fresh_run(root: Path, instance: str, n_e: int, N_e: int) -> dict[str, Any]:
+    """One solve in a fresh process importing the code under ``root``."""
+    code = _CHILD.format(root=str(root), kwargs=INSTANCES[instance], n_e=n_e, N_e=N_e)
+    env = dict(os.environ, PYTHONPATH=str(root))
+    proc = subprocess.run([sys.executable, "-c", code], cwd=root, env=env, check=True,
+                          capture_output=True, text=True)
+    return dict(json.loads(proc.stdout.strip().splitlines()[-1]))
+
+
+def run_speedup(out: Path, repeats: int = 3, baseline: str = BASELINE_COMMIT,
+                tree: Path | None = None,
+                targets: list[tuple[str, int, int]] | None = None) -> pd.DataFrame:
+    """Medians of ``repeats`` fresh runs of each target, current code against ``baseline``.
+
+    Parameters
+    ----------
+    out : Path
+        Results folder.
+    repeats : int
+        Fresh processes per target and code.
+    baseline : str
+        The commit to compare with (its label in the tables).
+    tree : Path, optional
+        The baseline's code tree (default: a worktree of ``baseline`` in /tmp, created if
+        missing; an existing tree is used as it is).
+    targets : list of (instance, n_e, N_e), optional
+        Default :data:`SPEEDUP_TARGETS`.
+
+    Returns
+    -------
+    DataFrame
+        The summary, one row per target; the files listed in the module text are written.
+    """
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    base = baseline_tree(baseline, tree)
+    rows: list[dict[str, Any]] = []
+    targets = list(targets or SPEEDUP_TARGETS)
+    for name, n_e, N_e in targets:
+        for rep in range(repeats):  # interleaved: both versions under the same load
+            for code, root in (("current", REPO), (baseline, base)):
+                r = _fresh_run(root, name, n_e, N_e)
+                row = {"instance": name, "n_e": n_e, "N_e": N_e, "code": code, "run": rep,
+                       **{k: r[k] for k in ("wall", "cpu", "status", "value", "labels", "load")}}
+                for key, prefix in (("phases", "wall "), ("phases_cpu", "cpu ")):
+                    row.update({prefix + k: v for k, v in r[key].items()})
+                rows.append(row)
+                print(f"discrete speedup: {name} ({n_e}, {N_e}) {code} run {rep}: "
+                      f"{r['wall']:.3g} s wall, {r['cpu']:.3g} s CPU, {r['status']}, "
+                      f"load {r['load']:.2f}", file=sys.stderr, flush=True)
+    frame = pd.DataFrame(rows)
+    summary = speedup_summary(frame, baseline)
+    meta = {"baseline": baseline, "baseline_tree": str(base), "repeats": repeats,
+            "targets": targets}
+    write_rows(out, "discrete_speedup", frame, meta=meta)
+    write_rows(out, "discrete_speedup_summary", summary, meta=meta)
+    from optnav.io import atomic_write
+
+    with atomic_write(out / "discrete_speedup.md") as fh:
+        fh.write(speedup_markdown(frame, summary, baseline, repeats))
+    plot_speedup(frame, summary, baseline, out / "discrete_speedup.png")
+    return summary
+
+
+def speedup_summary(frame: pd.DataFrame, baseline: str) -> pd.DataFrame:
+    """Per target: medians of wall and CPU seconds per code, ratios baseline/current, the
+    largest relative value difference and the statuses."""
+    out = []
+    for (name, n_e, N_e), grp in frame.groupby(["instance", "n_e", "N_e"], sort=False):
+        cur, old = grp[grp.code == "current"], grp[grp.code == baseline]
+        row: dict[str, Any] = {"instance": name, "n_e": n_e, "N_e": N_e}
+        for label, part in (("current", cur), ("baseline", old)):
+            row[f"{label}_wall_s"] = float(part.wall.median())
+            row[f"{label}_cpu_s"] = float(part.cpu.median())
+            row[f"{label}_status"] = "/".join(sorted(set(part.status)))
+        row["speedup_wall"] = row["baseline_wall_s"] / row["current_wall_s"]
+        row["speedup_cpu"] = row["baseline_cpu_s"] / row["current_cpu_s"]
+        ref = float(old.value.iloc[0])
+        row["value"] = float(cur.value.iloc[0])
+        row["value_rel_diff"] = float(((grp.value - ref).abs() / abs(ref)).max())
+        row["labels_current"] = int(cur.labels.median())
+        row["labels_baseline"] = int(old.labels.median())
+        row["load_median"] = float(grp.load.median())
+        out.append(row)
+    return pd.DataFrame(out)
+
+
+def _phase_names(frame: pd.DataFrame) -> list[str]:
+    return [c[len("wall "):] for c in frame.columns if c.startswith("wall ")]
+
+
+def speedup_markdown(frame: pd.DataFrame, summary: pd.DataFrame, baseline: str,
+                     repeats: int) -> str:
+    """The ``--speedup`` tables as Markdown."""
+    cur = frame[frame.code == "current"]
+    phases = _phase_names(frame)
+    med = cur.groupby(["instance", "n_e", "N_e"], sort=False)[
+        [f"wall {p}" for p in phases] + [f"cpu {p}" for p in phases]].median().reset_index()
+    text = [
+        f"_`python -m benchmarks.discrete --speedup`: medians of {repeats} fresh processes per "
+        f"target and code, current code against commit {baseline} (a git worktree in /tmp), "
+        "runs interleaved; load = 1-minute load average during the runs (2 shared cores)._", "",
+        markdown_table(summary, digits=4), "",
+        "Phases of the current code (median seconds, wall then CPU):", "",
+        markdown_table(med, digits=3), "",
+    ]
+    return "\n".join(text)
+
+
+def plot_speedup(frame: pd.DataFrame, summary: pd.DataFrame, baseline: str, path: Path) -> None:
+    """Stacked median phase seconds (wall) of the current code beside the baseline's total."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from optnav.io import atomic_write
+
+    phases = _phase_names(frame)
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    labels = []
+    for x, row in enumerate(summary.itertuples(index=False)):
+        grp = frame[(frame.instance == row.instance) & (frame.code == "current")]
+        bottom = 0.0
+        for j, ph in enumerate(phases):
+            h = float(grp[f"wall {ph}"].median())
+            ax.bar(x - 0.2, h, 0.38, bottom=bottom, color=f"C{j}", label=ph if x == 0 else None)
+            bottom += h
+        ax.bar(x - 0.2, max(0.0, row.current_wall_s - bottom), 0.38, bottom=bottom,
+               color="0.8", label="other (verification, set-up)" if x == 0 else None)
+        ax.bar(x + 0.2, row.baseline_wall_s, 0.38, color="k", alpha=0.6,
+               label=f"{baseline} total" if x == 0 else None)
+        labels.append(f"{row.instance} ({row.n_e},{row.N_e})\nx{row.speedup_wall:.2f} wall, "
+                      f"x{row.speedup_cpu:.2f} CPU")
+    ax.set_xticks(range(len(labels)), labels)
+    ax.set_ylabel("wall seconds (median)")
+    ax.set_title("Exact discrete targets: current code against the baseline")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    with atomic_write(path, "wb") as fh:
+        fig.savefig(fh, format="png", dpi=110)
+    plt.close(fig)
+
+
+def readme_block(out: Path) -> str:
+    """The ``discrete`` block of benchmarks/README.md: the tables and the figures (the
+    ``--speedup`` section when its results exist)."""
     here = Path(__file__).resolve().parent
     rel = os.path.relpath(Path(out).resolve(), here)
     text = (Path(out) / "discrete.md").read_text(encoding="utf-8")
-    return text + f"\n![time against candidates]({rel}/discrete_time.png)\n"
+    text += f"\n![time against candidates]({rel}/discrete_time.png)\n"
+    speed = Path(out) / "discrete_speedup.md"
+    if speed.exists():
+        text += "\nThe exact targets against the baseline code:\n\n"
+        text += speed.read_text(encoding="utf-8")
+        text += f"\n![phases of the exact targets]({rel}/discrete_speedup.png)\n"
+    return text
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -313,11 +508,18 @@ def main(argv: list[str] | None = None) -> int:
     size.add_argument("--quick", action="store_true", help="a few small sizes (seconds)")
     size.add_argument("--full", action="store_true", help="the published grid (default)")
     size.add_argument("--targets", action="store_true", help="only the large targets, no limit")
+    size.add_argument("--speedup", action="store_true",
+                      help="the exact targets against the baseline commit (fresh processes)")
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help="results folder")
     parser.add_argument("--time-limit", type=float, default=None, help="seconds per exact solve")
     parser.add_argument("--brute-max", type=int, default=None, help="largest complete search")
     parser.add_argument("--instance", action="append", choices=sorted(INSTANCES), default=None)
+    parser.add_argument("--repeats", type=int, default=3, help="fresh runs per code (--speedup)")
+    parser.add_argument("--baseline", default=BASELINE_COMMIT, help="baseline commit (--speedup)")
     args = parser.parse_args(argv)
+    if args.speedup:
+        print(markdown_table(run_speedup(args.out, args.repeats, args.baseline), digits=4))
+        return 0
     if args.targets:
         print(markdown_table(run_targets(args.out), digits=4))
         return 0
