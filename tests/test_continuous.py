@@ -425,3 +425,31 @@ def test_direction_kernel_regularises_an_indefinite_matrix() -> None:
     np.testing.assert_allclose(M @ dy, g, rtol=1e-10, atol=1e-12)
     _dy0, shift0 = nw._newton_direction(g, -np.abs(diag) - 1.0, off)
     assert shift0 == 0.0
+
+
+def test_newton_first_on_the_paper_window_skips_the_band_dp() -> None:
+    """On the paper window (D2 out of reach) the default route runs Newton from its
+    interior start first; the split-tangent bound proves tol, so the band DP is skipped,
+    and the plan is certified, verified and not below the discrete (5, 5) optimum."""
+    p = optnav.paper_problem(N=300)
+    plan = solve_continuous(p)
+    assert plan.status is Status.OPTIMAL and plan.gap <= 1e-6
+    assert plan.info["start"].startswith("interior start (Newton first")
+    assert "dp_multiplier" not in plan.info
+    assert [b["method"] for b in plan.info["bounds"]] == ["split-tangent"]
+    plan.verify()
+    discrete = optnav.solve(p, method="exact", n_e=5, N_e=5)
+    assert plan.value >= discrete.value
+
+
+def test_newton_first_falls_through_to_the_band_dp_when_the_bound_misses_tol() -> None:
+    """With a tolerance the cheap bound cannot prove, the band DP route runs after the
+    Newton-first attempt, and the better of the two primal answers is kept."""
+    p = optnav.paper_problem(N=60)
+    plan = solve_continuous(p, tol=1e-13)
+    assert "above tol: band DP route" in plan.info["newton_first"]
+    assert "dp_multiplier" in plan.info
+    reference = solve_continuous(p)
+    assert plan.value >= reference.value * (1 - 1e-12)
+    assert plan.upper_bound >= plan.value
+    plan.verify()

@@ -382,8 +382,10 @@ def _as_deadline(deadline: float) -> Deadline:
 
 
 def _value(p: DistanceProblem, x: FloatArray) -> float:
-    """``sum P`` of samples ``x``."""
-    return math.fsum(p.reception(x))
+    """``sum P`` of samples ``x`` (N+1,) (compensated summation: within an ulp of fsum)."""
+    from optnav.solvers.continuous.backends.newton import _sum
+
+    return _sum(p.reception(x))
 
 
 def _dp_route(p: DistanceProblem, inner_tol: float, max_iterations: int, deadline: float,
@@ -407,9 +409,49 @@ def _dp_route(p: DistanceProblem, inner_tol: float, max_iterations: int, deadlin
     return x, lam, its
 
 
+def _newton_first(p: DistanceProblem, inner_tol: float, max_iterations: int, deadline: float,
+                  tol: float, info: dict[str, Any]) -> tuple[FloatArray, float, int, bool] | None:
+    """Newton from its interior start, tried before the band DP route where it is cheap.
+
+    Only on the compiled fast path (reception ``sp/(op + d)``, risk ``s/d``, ``D2`` out of
+    reach: :attr:`~.backends.newton._Lagrangian.compiled`), where the Lagrangian is concave
+    near the optimum and the split-tangent bound is tight; elsewhere ``None`` at once.
+
+    Returns
+    -------
+    tuple or None
+        The repaired samples (N+1,), the multiplier, the Newton steps and whether the
+        split-tangent bound at that multiplier already proves the relative gap ``<= tol``
+        (then the band DP route is skipped: the answer is certified by the same bound in
+        :func:`certify`); ``None`` when it does not apply or Newton failed.
+    """
+    from optnav.solvers.continuous.backends.newton import _Lagrangian
+    from optnav.solvers.continuous.certificate.tangent import split_tangent_bound
+
+    if not _Lagrangian(p).compiled:
+        return None
+    try:
+        res = BACKENDS["newton"](p, None, inner_tol, max_iterations, deadline)
+    except (SolverError, InvalidParameterError) as exc:
+        info["newton_first"] = f"failed: {exc}"
+        return None
+    if res.lam is None or not (math.isfinite(res.lam) and res.lam >= 0):
+        return None
+    x = repair(p, np.asarray(res.x, dtype=float))
+    value = _value(p, x)
+    bound = split_tangent_bound(p, x, float(res.lam)).value
+    proved = (bound - value) / max(abs(value), 1e-300) <= tol
+    info["newton_first"] = (f"{res.message}; split-tangent gap {(bound - value) / value:.3g}"
+                            + ("" if proved else " above tol: band DP route"))
+    if proved:
+        info["backends"].append({"backend": "newton", "status": res.message})
+        info["start"] = "interior start (Newton first: the split-tangent bound proves tol)"
+    return x, float(res.lam), res.nit, proved
+
+
 def _primal(
     p: DistanceProblem, name: str, backend: str, x_given: FloatArray | None, lam_given: float,
-    inner_tol: float, max_iterations: int, deadline: float, info: dict[str, Any],
+    inner_tol: float, max_iterations: int, deadline: float, info: dict[str, Any], tol: float,
 ) -> tuple[FloatArray, float | None, int, list[str]]:
     """The primal phase: warm start, band DP route, or local solve with fallbacks.
 
@@ -431,8 +473,16 @@ def _primal(
             return warm[0], warm[1], warm[2], errors
     elif x_given is not None:
         x_start = _admissible_start(p, x_given, info)
+    first: tuple[FloatArray, float, int, bool] | None = None
+    if x_start is None and backend == "auto" and HAVE_BAND and p.N <= 20_000:
+        first = _newton_first(p, inner_tol, max_iterations, deadline, tol, info)
+        if first is not None and first[3]:  # the cheap bound already proves tol
+            return first[0], first[1], first[2], errors
     if x_start is None and backend == "auto" and HAVE_BAND and p.N <= 20_000:
         dp = _dp_route(p, inner_tol, max_iterations, deadline, info)
+        if first is not None and _value(p, first[0]) > _value(p, dp[0]):
+            info["primal"] = "Newton from the interior start (better than the band DP route)"
+            return first[0], first[1], first[2], errors
         if dp[1] is not None:  # Newton polished the DP start: done
             return dp[0], dp[1], dp[2], errors
     if x_start is None and name != "newton" and p.N <= 20_000:
@@ -467,7 +517,7 @@ def _solve_continuous(
     inner_tol = min(1e-6, max(1e-12, 1e-2 * tol))
     try:
         x, lam, iterations, errors = _primal(p, name, backend, x_given, lam_given, inner_tol,
-                                             max_iterations, deadline, info)
+                                             max_iterations, deadline, info, tol)
     except DeadlineReached as exc:  # no admissible profile but the least-risk one yet
         x, lam, iterations, errors = retreat_profile(p), None, 0, []
         info["start"] = f"the least-risk retreat profile (time limit in the {exc.where})"
@@ -537,7 +587,10 @@ def _plan(p: DistanceProblem, x: FloatArray, t0: float, status: Status, upper: f
             frac = min(1.0, 2.0 * frac)
         if good is not None:
             lo_f, (hi_f, best) = 0.0, good
+            v_unpulled = ev.value  # the evaluator's value of x itself (over eps)
             for _ in range(10):  # shrink the fraction: each step keeps a feasible path
+                if v_unpulled - best[3].value <= 1e-4 * tol * abs(v_unpulled):
+                    break  # the pull costs far less than the tolerance: nothing to win
                 mid = 0.5 * (lo_f + hi_f)
                 cand = attempt(mid)
                 if cand[3].feasible:

@@ -236,6 +236,14 @@ def _newton_step(
     return None
 
 
+def _sum(v: FloatArray) -> float:
+    """The sum of ``v`` (n,): compiled compensated summation (within an ulp of
+    :func:`math.fsum` here, several times faster at large n), or :func:`math.fsum`."""
+    if HAVE_KERNELS:
+        return float(_nk.compensated_sum(np.ascontiguousarray(v, dtype=float)))
+    return math.fsum(v)
+
+
 def _polish(p: DistanceProblem, x_in: FloatArray, x_out: FloatArray) -> tuple[FloatArray, float, float]:
     """Move from a within-budget point toward an over-budget one while the budget holds.
 
@@ -243,7 +251,7 @@ def _polish(p: DistanceProblem, x_in: FloatArray, x_out: FloatArray) -> tuple[Fl
     found by bisection on the exact tent risk, so the result is feasible by construction.
     """
     def risk(x: FloatArray) -> float:
-        return math.fsum(tent_risk(p, x[:-1], x[1:]))
+        return _sum(tent_risk(p, x[:-1], x[1:]))
 
     lo, hi = 0.0, 1.0
     for _ in range(50):
@@ -253,10 +261,10 @@ def _polish(p: DistanceProblem, x_in: FloatArray, x_out: FloatArray) -> tuple[Fl
         else:
             hi = mid
     x = (1 - lo) * x_in + lo * x_out
-    V = math.fsum(p.reception(x))
-    if V < math.fsum(p.reception(x_in)):
+    V = _sum(p.reception(x))
+    if V < _sum(p.reception(x_in)):
         x = x_in
-        V = math.fsum(p.reception(x))
+        V = _sum(p.reception(x))
     return x, risk(x), V
 
 
@@ -307,8 +315,8 @@ class _Stage:
         s.iterations += its
         s.steps += 1
         x = np.concatenate([[p.d0], ys])
-        R = math.fsum(tent_risk(p, x[:-1], x[1:]))
-        V = math.fsum(p.reception(x))
+        R = _sum(tent_risk(p, x[:-1], x[1:]))
+        V = _sum(p.reception(x))
         self.pts[lam] = (ys, R, V)
         self.moved.append(its > 1)
         return R - p.eps

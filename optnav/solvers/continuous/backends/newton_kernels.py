@@ -23,7 +23,7 @@ import numpy as np
 from optnav._types import FloatArray
 from optnav.solvers._jit import HAVE_NUMBA, jit
 
-__all__ = ["HAVE_NUMBA", "center_steps", "direction", "objective"]
+__all__ = ["HAVE_NUMBA", "center_steps", "compensated_sum", "direction", "objective"]
 
 
 @jit
@@ -227,3 +227,21 @@ def objective(y: FloatArray, d0: float, r: float, s_h: float, D1: float, op: flo
               sp: float, lam: float, mu: float) -> float:
     """``L_lam + mu * barrier`` at ``y`` (n,) (the compiled :func:`_value`)."""
     return _value(y, d0, r, s_h, D1, op, sp, lam, mu)
+
+
+@jit
+def compensated_sum(v: FloatArray) -> float:
+    """Neumaier's compensated sum of ``v`` (n,): error at most ``2 ulp(|sum|) + n^2 u^2
+    sum|v|`` (``u`` the unit round-off), within an ulp of :func:`math.fsum` for the
+    same-signed risks and receptions summed here, at a fraction of its cost."""
+    s = 0.0
+    c = 0.0
+    for i in range(v.size):
+        x = v[i]
+        t = s + x
+        if abs(s) >= abs(x):
+            c += (s - t) + x
+        else:
+            c += (x - t) + s
+        s = t
+    return s + c
