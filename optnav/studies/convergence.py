@@ -169,19 +169,27 @@ def _plan_columns(plan: Plan) -> dict[str, Any]:
 
 
 def continuous_bracket(
-    problem: DistanceProblem, tol: float = 1e-6
+    problem: DistanceProblem, tol: float = 1e-6, *, jump_time_limit: float = 600.0
 ) -> dict[str, Any]:
     """The certified continuous optimum ``V*`` as ``{value, upper_bound, status, seconds, message}``.
 
-    Calls ``optnav.solve(problem, method="continuous", tol=tol)``; if it fails, ``value`` and
-    ``upper_bound`` are ``nan`` and ``message`` says why. Only plans with a rigorous bound
-    (status ``optimal`` or ``bracketed``) provide ``upper_bound``.
+    Calls ``optnav.solve(problem, method="continuous", tol=tol)``. When its plan is not
+    certified to ``tol`` and the window is small (``N <= 200``) with a risk model convex below
+    ``D2``, the jump-class bound (:func:`~optnav.solvers.continuous.certificate.jump.jump_certify`:
+    a dynamic programme over distance cells and the number of pieces wholly below ``D2``, with
+    multiplier and potentials from polished local optima) tightens the bracket, and its best
+    polished profile (verified by the independent evaluator) replaces the plan's value when
+    higher. If the solve fails, ``value`` and ``upper_bound`` are ``nan`` and ``message`` says
+    why. Only rigorous bounds provide ``upper_bound``; ``status`` is ``"optimal"`` when the
+    final relative gap is within ``tol``.
 
     Parameters
     ----------
     problem : DistanceProblem
     tol : float
         Relative gap target passed to the continuous solver.
+    jump_time_limit : float
+        Seconds after which the jump-class bound starts no further programme (``0``: skip it).
     """
     out: dict[str, Any] = {
         "value": math.nan, "upper_bound": math.nan, "status": "unavailable",
@@ -199,7 +207,37 @@ def continuous_bracket(
         upper_bound=plan.upper_bound if plan.status in CERTIFIED else math.nan,
         status=str(plan.status), seconds=plan.seconds, message=plan.message,
     )
+    if _gap(out) > tol and problem.N <= 200 and jump_time_limit > 0:
+        _jump_tighten(problem, plan, out, tol, jump_time_limit)
+        out["seconds"] = time.perf_counter() - start
     return out
+
+
+def _gap(out: dict[str, Any]) -> float:
+    """Relative gap of a bracket dict (``inf`` when the bound is missing)."""
+    v, ub = float(out["value"]), float(out["upper_bound"])
+    if not (math.isfinite(v) and math.isfinite(ub)):
+        return math.inf
+    return (ub - v) / max(abs(v), 1e-300)
+
+
+def _jump_tighten(problem: DistanceProblem, plan: Plan, out: dict[str, Any], tol: float,
+                  time_limit: float) -> None:
+    """Update ``out`` in place with the jump-class certificate where it applies and helps."""
+    from optnav.solvers.continuous.certificate.jump import decline_reason, jump_certify
+
+    if decline_reason(problem):
+        return
+    cert = jump_certify(problem, [np.asarray(plan.distance, dtype=float)], tol=tol,
+                        time_limit=time_limit)
+    if cert.x is not None and cert.value > out["value"]:
+        out["value"] = cert.value
+    if math.isfinite(cert.bound):
+        ub = out["upper_bound"]
+        out["upper_bound"] = cert.bound if math.isnan(ub) else min(float(ub), cert.bound)
+    out["upper_bound"] = max(float(out["upper_bound"]), float(out["value"]))
+    out["status"] = "optimal" if _gap(out) <= tol else "bracketed"
+    out["message"] = f"{out['message']}; {cert.detail} (gap {_gap(out):.3g})"
 
 
 def _nested_status(small: pd.Series, big: pd.Series) -> str:

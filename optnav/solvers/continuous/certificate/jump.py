@@ -636,6 +636,44 @@ LAM_FACTORS: tuple[float, ...] = (0.05, 0.1, 0.2, 0.35, 0.5, 0.7, 0.85, 0.95, 0.
                                   0.995, 1.0, 1.005, 1.01, 1.02, 1.05, 1.2, 1.5, 2.0, 3.0)
 
 
+def _refine_worst(p: DistanceProblem, best: FloatArray, value: float, tol: float,
+                  cand: tuple[FloatArray, float, float, np.ndarray],
+                  run_args: list[tuple[FloatArray, FloatArray, FloatArray, float]],
+                  run: Callable[[FloatArray, np.ndarray, FloatArray, float], FloatArray],
+                  deadline: float) -> None:
+    """Golden-section search on the multiplier for the class with the largest bound.
+
+    Each class's bound is convex in the multiplier (a maximum of affine functions); the
+    search brackets the best multiplier found for that class by its neighbours on the scan.
+    Every evaluation is a rigorous bound (``run`` keeps the elementwise minimum).
+    """
+    x, _, _, deep = cand
+    worst = int(np.argmax(best))
+    if (best[worst] - value) / max(abs(value), 1e-300) <= tol:
+        return
+    own = sorted((float(b[worst]), lam, rho) for b, xx, rho, lam in run_args if xx is x)
+    if not own:
+        return
+    lams = sorted(lam for _, lam, _ in own)
+    lam0, rho = own[0][1], own[0][2]
+    i = lams.index(lam0)
+    lo, hi = lams[max(i - 1, 0)], lams[min(i + 1, len(lams) - 1)]
+    g = (math.sqrt(5.0) - 1.0) / 2.0
+    a, b = hi - g * (hi - lo), lo + g * (hi - lo)
+    fa, fb = run(x, deep, rho, a)[worst], run(x, deep, rho, b)[worst]
+    for _ in range(10):
+        if time.perf_counter() > deadline or hi - lo < 1e-5 * lam0:
+            break
+        if fa < fb:
+            hi, b, fb = b, a, fa
+            a = hi - g * (hi - lo)
+            fa = run(x, deep, rho, a)[worst]
+        else:
+            lo, a, fa = a, b, fb
+            b = lo + g * (hi - lo)
+            fb = run(x, deep, rho, b)[worst]
+
+
 def jump_certify(problem: DistanceProblem, starts: list[FloatArray], *, tol: float = 1e-6,
                  K: int = 16, time_limit: float = 120.0) -> JumpCertificate:
     """Polish the ``starts``, then bound the optimum with the jump-class DP.
@@ -678,19 +716,27 @@ def jump_certify(problem: DistanceProblem, starts: list[FloatArray], *, tol: flo
     geom = _geometry(p, K)
     best: FloatArray | None = None
     runs = 0
+    run_args: list[tuple[FloatArray, FloatArray, FloatArray, float]] = []
+
+    def run(x: FloatArray, deep: np.ndarray, rho: FloatArray, lam: float) -> FloatArray:
+        nonlocal best, runs
+        s = potentials(p, x, deep, lam)
+        b = class_bounds(p, K, lam, s, geom=geom, rho=rho, centre=x)
+        best = b if best is None else np.minimum(best, b)
+        runs += 1
+        return b
+
     for rank, (_, (x, _, lam, deep)) in enumerate(scored[:4]):
         lam = lam if math.isfinite(lam) and lam > 0 else 1.0
         rho = np.cumsum(p.reception.second_derivative(x)[::-1])[::-1]
         if not getattr(p.reception, "convex", False):
             rho = np.zeros_like(rho)
-        factors = LAM_FACTORS if rank == 0 else LAM_FACTORS[::3]
-        for f in factors:
+        for f in (LAM_FACTORS if rank == 0 else LAM_FACTORS[::3]):
             if time.perf_counter() > deadline:
                 break
-            s = potentials(p, x, deep, lam * f)
-            b = class_bounds(p, K, lam * f, s, geom=geom, rho=rho, centre=x)
-            best = b if best is None else np.minimum(best, b)
-            runs += 1
+            run_args.append((run(x, deep, rho, lam * f), x, rho, lam * f))
+    if best is not None and time.perf_counter() <= deadline:
+        _refine_worst(p, best, value, tol / 4, scored[0][1], run_args, run, deadline)
     assert best is not None
     finite = best[np.isfinite(best)]
     bound = max(float(finite.max()) if finite.size else -math.inf, value)
