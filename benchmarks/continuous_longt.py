@@ -8,7 +8,8 @@ N+1 reduction (``casadi-ipopt``), each in a fresh process. Writes
 ``continuous_longT.csv/.json/.md``, ``continuous_longT_ratios.csv/.json`` and
 ``continuous_longT_time.png`` into ``--out`` (default ``benchmarks/results/continuous``).
 
-Usage: ``python -m benchmarks.continuous_longt [--quick] [--out DIR]`` (also run by
+Usage: ``python -m benchmarks.continuous_longt [--quick] [--out DIR] [--sizes 100,1e6]
+[--geometries paper,beyond-D2] [--methods optnav-switch] [--merge]`` (also run by
 ``python -m benchmarks.continuous --longt-only`` and at the end of ``--full``).
 """
 
@@ -39,12 +40,16 @@ from optnav._types import FloatArray
 #: built in the worker). ``paper`` and ``beyond-D2`` reach ``D2`` (the optimum goes there
 #: and comes back); the other two keep ``D2`` out of the optimum's reach.
 LONGT_GEOMETRIES = ("paper", "beyond-D2", "exp-reception", "D2=1000")
-LONGT_SIZES = [100, 1000, 10_000, 100_000]
+LONGT_SIZES = [100, 1000, 10_000, 100_000, 1_000_000]
 LONGT_QUICK_SIZES = [100]
-LONGT_METHODS = ("optnav-lagrange", "optnav-solve", "casadi-ipopt")
+LONGT_METHODS = ("optnav-lagrange", "optnav-switch", "optnav-solve", "casadi-ipopt")
 #: Largest N per method (full mode): optnav.solve's own route (band DP start, Newton, every
 #: bound of the policy) is far slower than the Lagrangian certificate alone.
-LONGT_LIMITS = {"optnav-lagrange": 100_000, "optnav-solve": 1000, "casadi-ipopt": 100_000}
+LONGT_LIMITS = {"optnav-lagrange": 100_000, "optnav-switch": 1_000_000, "optnav-solve": 1000,
+                "casadi-ipopt": 100_000}
+#: Geometries where D2 is in reach (a Lagrangian duality gap): the mode-class certificate
+#: ``optnav-switch`` runs there (and only there above N = 1e4).
+SWITCH_GEOMETRIES = ("paper", "beyond-D2")
 
 
 def longt_problem(geometry: str, N: int) -> Any:
@@ -55,9 +60,10 @@ def longt_problem(geometry: str, N: int) -> Any:
     from optnav.models.exponential import ExponentialReception
     from optnav.solvers.continuous.reduction import rate_limit, retreat_profile, total_risk
 
-    changes: dict[str, Any] = {"paper": {}, "beyond-D2": {"d0": 100.0},
+    table: dict[str, dict[str, Any]] = {"paper": {}, "beyond-D2": {"d0": 100.0},
                                "exp-reception": {"reception": ExponentialReception(length=30.0)},
-                               "D2=1000": {"D2": 1000.0}}[geometry]
+                               "D2=1000": {"D2": 1000.0}}
+    changes = table[geometry]
     p = optnav.paper_problem(N=N, T=float(N), eps=1.0, **changes)
     k = np.arange(N + 1.0)
     near = np.maximum(p.D1, p.d0 - k * rate_limit(p))
@@ -113,6 +119,7 @@ def _longt_worker(geometry: str, N: int, method: str, queue: Any) -> None:
     instance first, outside the timing."""
     import optnav
     from optnav.solvers.continuous.certificate.lagrange import lagrange_certify
+    from optnav.solvers.continuous.certificate.switch import switch_certify
     from optnav.solvers.continuous.reduction import rate_limit, retreat_profile
 
     p = longt_problem(geometry, N)
@@ -124,6 +131,10 @@ def _longt_worker(geometry: str, N: int, method: str, queue: Any) -> None:
             lagrange_certify(small, x_s, math.fsum(small.reception(x_s)), tol=1e-6)
         elif method == "optnav-solve":
             optnav.solve(longt_problem(geometry, 50), method="continuous")
+        elif method == "optnav-switch":
+            small = longt_problem(geometry, 50)
+            x_s = retreat_profile(small)
+            switch_certify(small, x_s, math.fsum(small.reception(x_s)), max_dps=2)
         t0, c0 = time.perf_counter(), time.process_time()
         if method == "optnav-lagrange":
             x0 = retreat_profile(p)
@@ -135,6 +146,15 @@ def _longt_worker(geometry: str, N: int, method: str, queue: Any) -> None:
             row.update(status="optimal" if (ub - value) / value <= 1e-6 else "bracketed",
                        value_repaired=value,
                        detail=f"{res.primal}; {res.bound.detail}"[:300])
+        elif method == "optnav-switch":
+            x0 = retreat_profile(p)
+            sw = switch_certify(p, x0, math.fsum(p.reception(x0)), tol=1e-6,
+                                deadline=time.perf_counter() + TIME_LIMIT)
+            seconds = time.perf_counter() - t0
+            value, feasible, _ = _evaluate(p, sw.x)
+            ub = sw.bound.value
+            row.update(status="optimal" if (ub - value) / value <= 1e-6 else "bracketed",
+                       value_repaired=value, detail=f"{sw.primal}; {sw.bound.detail}"[:300])
         elif method == "optnav-solve":
             plan = optnav.solve(p, method="continuous", tol=1e-6)
             seconds = time.perf_counter() - t0
@@ -191,12 +211,42 @@ def _longt_one(geometry: str, N: int, method: str, quick: bool) -> dict[str, Any
     return row
 
 
+def _selected(geometry: str, N: int, method: str, quick: bool) -> bool:
+    """Whether the full run measures ``method`` at ``(geometry, N)`` (a 2-core budget)."""
+    if N > LONGT_LIMITS[method] or (quick and method == "optnav-solve"):
+        return False
+    if method == "optnav-switch":
+        return geometry in SWITCH_GEOMETRIES
+    # above 1e4: one geometry for the others (the Lagrangian certificate and IPOPT took
+    # 150-411 s at 1e4 where D2 is in reach)
+    return N < 100_000 or geometry == "exp-reception"
+
+
+def _merge(out: Path, rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The rows of ``out``'s last ``continuous_longT.json`` with ``rows`` replacing those of
+    the same (geometry, N, method), in the order geometry, N, method."""
+    import json
+
+    path = out / "continuous_longT.json"
+    old = json.loads(path.read_text())["rows"] if path.exists() else []
+    key = lambda r: (r["geometry"], int(r["N"]), r["method"])  # noqa: E731
+    merged = {key(r): r for r in old}
+    merged.update({key(r): r for r in rows})
+    g_order = {g: i for i, g in enumerate(LONGT_GEOMETRIES)}
+    m_order = {m: i for i, m in enumerate(LONGT_METHODS)}
+    return sorted(merged.values(), key=lambda r: (g_order.get(r["geometry"], 99), int(r["N"]),
+                                                  m_order.get(r["method"], 99)))
+
+
 def run_longt(out: Path = DEFAULT_OUT, quick: bool = False,
               sizes: list[int] | None = None,
-              geometries: tuple[str, ...] = LONGT_GEOMETRIES) -> list[dict[str, Any]]:
-    """Run the long-T family (optnav's Lagrangian certificate, optnav.solve, CasADi+IPOPT on
-    the same reduction) and write ``continuous_longT.csv/.json/.md`` and
-    ``continuous_longT_time.png`` into ``out``; returns the rows."""
+              geometries: tuple[str, ...] = LONGT_GEOMETRIES,
+              methods: tuple[str, ...] = LONGT_METHODS,
+              merge: bool = False) -> list[dict[str, Any]]:
+    """Run the long-T family (optnav's Lagrangian certificate, the mode-class certificate,
+    optnav.solve, CasADi+IPOPT on the same reduction) and write
+    ``continuous_longT.csv/.json/.md`` and ``continuous_longT_time.png`` into ``out``;
+    ``merge``: keep the other rows of the last run. Returns the rows written."""
     import os
 
     out = Path(out)
@@ -207,30 +257,31 @@ def run_longt(out: Path = DEFAULT_OUT, quick: bool = False,
     rows = []
     for geometry in geoms:
         for N in sizes:
-            for method in LONGT_METHODS:
-                if (quick and method == "optnav-solve") or (
-                        N >= 100_000 and geometry != "exp-reception"):
-                    continue  # (the largest size on one geometry only: a 2-core budget)
-                if N <= LONGT_LIMITS[method]:
-                    rows.append(_longt_one(geometry, N, method, quick))
-                    r = rows[-1]
-                    print(f"longT {geometry:<13} N={N:>7} {method:<15} {r['seconds']:8.2f} s "
-                          f"value={r['value']:.10g} gap={r['gap']:.2e} {r['status']}",
-                          flush=True)
+            for method in methods:
+                if not _selected(geometry, N, method, quick):
+                    continue
+                rows.append(_longt_one(geometry, N, method, quick))
+                r = rows[-1]
+                rows[-1]["load_average"] = os.getloadavg()[0]
+                print(f"longT {geometry:<13} N={N:>7} {method:<15} {r['seconds']:8.2f} s "
+                      f"value={r['value']:.10g} gap={r['gap']:.2e} {r['status']}", flush=True)
     load = 0.5 * (load0 + os.getloadavg()[0])
+    if merge:
+        rows = _merge(out, rows)
     write_longt(out, rows, quick, load)
     return rows
 
 
 def _longt_ratios(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Per geometry and N: optnav-lagrange time / IPOPT time, and value differences."""
+    """Per geometry, N and optnav certificate: its time / IPOPT's, and value differences."""
     key = {(r["geometry"], r["N"], r["method"]): r for r in rows}
     out = []
     for (g, N, m), r in key.items():
         ip = key.get((g, N, "casadi-ipopt"))
-        if m != "optnav-lagrange" or ip is None:
+        if m not in ("optnav-lagrange", "optnav-switch") or ip is None:
             continue
-        out.append({"geometry": g, "N": N, "optnav_s": r["seconds"], "ipopt_s": ip["seconds"],
+        out.append({"geometry": g, "N": N, "method": m, "optnav_s": r["seconds"],
+                    "ipopt_s": ip["seconds"],
                     "ipopt_first_start_s": ip.get("first_start_seconds", math.nan),
                     "time_ratio_optnav_over_ipopt": r["seconds"] / ip["seconds"],
                     "value": r["value"], "ipopt_value": ip["value"],
@@ -278,7 +329,14 @@ def write_longt(out: Path, rows: list[dict[str, Any]], quick: bool, load: float)
             "maximisers at the dual-optimal multiplier sit near D1 and at D2: every path "
             "between them pays a transition of (D2 - D1)/(h delta) stages whatever N, so the "
             "Lagrangian duality gap is a constant, about 1/N relative, and those rows stay "
-            "`bracketed`.\n\n"
+            "`bracketed`. `optnav-switch` (`certificate.switch.switch_certify`, those two "
+            "geometries only): the best phase profile (`certificate.phases`: approach, hold, "
+            "full-rate move to or from D2, hold) as the primal, and the bound max over mode "
+            "classes (which of the regions x <= D1 + 0.05 (D2 - D1) and x >= D1 + 0.999 "
+            "(D2 - D1) the path met last, and how often it switched) of min over lam of each "
+            "class's Lagrangian bound (band DP over (move bucket, class, cell), split times "
+            "from each tent's own move, stationary stages jumped over by a max-plus "
+            "super-solution).\n\n"
             f"Load average during the run: {load:.1f} (2 cores, shared with other jobs: "
             "wall times are inflated several times, for every method alike).\n\n"
             + markdown_table(table, digits=10) + "\n"
@@ -287,7 +345,8 @@ def write_longt(out: Path, rows: list[dict[str, Any]], quick: bool, load: float)
     with atomic_write(out / "continuous_longT.md") as fh:
         fh.write(text)
     fig, ax = plt.subplots(figsize=(6.8, 4.6))
-    styles = {"optnav-lagrange": "o-", "optnav-solve": "s--", "casadi-ipopt": "^:"}
+    styles = {"optnav-lagrange": "o-", "optnav-switch": "D-", "optnav-solve": "s--",
+              "casadi-ipopt": "^:"}
     for g in dict.fromkeys(r["geometry"] for r in rows):
         for m in LONGT_METHODS:
             pts = sorted((r["N"], r["seconds"]) for r in rows if r["geometry"] == g
@@ -306,14 +365,33 @@ def write_longt(out: Path, rows: list[dict[str, Any]], quick: bool, load: float)
     plt.close(fig)
 
 
+def readme_block(out: Path = DEFAULT_OUT) -> str:
+    """The Markdown block of the last run (``continuous_longT.md`` in ``out``) for the
+    benchmarks README, its image path made relative to ``benchmarks/``."""
+    path = Path(out) / "continuous_longT.md"
+    if not path.exists():
+        return "### Long-T family\n\n(not run yet: `python -m benchmarks.continuous_longt`)\n"
+    rel = Path(out).resolve().relative_to(Path(__file__).resolve().parent).as_posix() \
+        if Path(out).resolve().is_relative_to(Path(__file__).resolve().parent) else str(out)
+    return path.read_text().replace("](continuous_longT_time.png)",
+                                    f"]({rel}/continuous_longT_time.png)")
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     mode = ap.add_mutually_exclusive_group()
     mode.add_argument("--quick", action="store_true", help="N = 100 on one geometry (seconds)")
     mode.add_argument("--full", action="store_true", help="every size and geometry (default)")
     ap.add_argument("--out", type=Path, default=DEFAULT_OUT, help="results folder")
+    ap.add_argument("--sizes", type=lambda t: [int(float(v)) for v in t.split(",")],
+                    default=None, help="comma-separated N (default: all)")
+    ap.add_argument("--geometries", type=lambda t: tuple(t.split(",")), default=LONGT_GEOMETRIES)
+    ap.add_argument("--methods", type=lambda t: tuple(t.split(",")), default=LONGT_METHODS)
+    ap.add_argument("--merge", action="store_true",
+                    help="keep the other rows of the last run (replace the ones re-measured)")
     args = ap.parse_args(argv)
-    run_longt(args.out, quick=args.quick)
+    run_longt(args.out, quick=args.quick, sizes=args.sizes, geometries=args.geometries,
+              methods=args.methods, merge=args.merge)
     return 0
 
 

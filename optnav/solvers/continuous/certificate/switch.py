@@ -56,7 +56,8 @@ from optnav.solvers.continuous.certificate.tube import (
 )
 from optnav.solvers.continuous.reduction import rate_limit
 
-__all__ = ["SwitchResult", "class_bounds", "dir_bounds", "switch_bound"]
+__all__ = ["SwitchCertificate", "SwitchResult", "class_bounds", "dir_bounds", "switch_bound",
+           "switch_certify"]
 
 
 @jit
@@ -643,3 +644,63 @@ def dir_bounds(p: DistanceProblem, lam: float, *, K: int = 8, buckets: int = 5,
     best = np.max(V[0, :, lo[N]:hi[N] + 1], axis=1)
     absmax = float(np.max(np.abs(U))) + float(np.max(np.abs(first)))
     return np.asarray(best + lam * p.eps + _margin(p, lam, absmax), dtype=float)
+
+
+@dataclasses.dataclass(frozen=True)
+class SwitchCertificate:
+    """Outcome of :func:`switch_certify`.
+
+    Attributes
+    ----------
+    bound : Bound
+        The mode-class bound (method ``"switch"``).
+    x : (N+1,) ndarray
+        The best admissible profile: the given one or a phase profile, metres.
+    value : float
+        Its ``sum P``.
+    primal : str
+        Where ``x`` came from (``""``: the given profile).
+    result : SwitchResult
+        The per-class bounds and multipliers.
+    """
+
+    bound: Bound
+    x: FloatArray
+    value: float
+    primal: str
+    result: SwitchResult
+
+
+def switch_certify(p: DistanceProblem, x: FloatArray, value: float, *, tol: float = 1e-6,
+                   K: int = 4, switches: int = 1, buckets: int = 5, max_dps: int = 24,
+                   deadline: float = math.inf) -> SwitchCertificate:
+    """Phase primal plus mode-class bound: the long-T certificate when ``D2`` is in reach.
+
+    Parameters
+    ----------
+    p : DistanceProblem
+    x : (N+1,) ndarray
+        An admissible profile, metres; kept when no phase profile beats it.
+    value : float
+        Its ``sum P``.
+    tol : float
+        Target relative gap (classes at or below it are not refined).
+    K, switches, buckets, max_dps
+        As in :func:`switch_bound`.
+    deadline : float
+        ``time.perf_counter()`` value.
+
+    Returns
+    -------
+    SwitchCertificate
+    """
+    from optnav.solvers.continuous.certificate.phases import phase_primal
+
+    xb, vb, note = np.asarray(x, dtype=float), float(value), ""
+    for v, family, xp, _a in phase_primal(p):
+        if v > vb:
+            xb, vb, note = xp, v, f"phase profile ({family})"
+        break
+    res = switch_bound(p, xb, vb, tol=tol, K=K, switches=switches, buckets=buckets,
+                       max_dps=max_dps, deadline=deadline)
+    return SwitchCertificate(res.bound, xb, vb, note, res)
