@@ -185,3 +185,43 @@ def test_phase_seconds_cover_the_solve():
                            "bound tables", "label search"}
     assert all(v >= 0 for v in phases.values())
     assert set(plan.info["phase_cpu_seconds"]) == set(phases)
+
+
+@SETTINGS
+@given(instances(), st.sampled_from([1, 3, 50]))
+def test_beam_incumbent_never_changes_the_optimum(case, width):
+    """With or without the beam that seeds the incumbent (any width), the optimum is the same
+    and equals complete search; the beam's incumbent is never above it."""
+    prob, n_e, N_e = case
+    brute = _brute(prob, n_e, N_e)
+    if brute is None:
+        return
+    old = exact_module.BEAM_WIDTH
+    try:
+        exact_module.BEAM_WIDTH = 0
+        plain = _exact(prob, n_e, N_e)
+        exact_module.BEAM_WIDTH = width
+        beamed = _exact(prob, n_e, N_e)
+    finally:
+        exact_module.BEAM_WIDTH = old
+    assert "beam_labels" not in plain.info
+    assert math.isclose(beamed.value, brute.value, rel_tol=1e-12)
+    assert math.isclose(plain.value, brute.value, rel_tol=1e-12)
+    assert beamed.status is optnav.Status.OPTIMAL
+    if "beam_incumbent" in beamed.info:
+        assert beamed.info["beam_incumbent"] <= brute.value * (1 + 1e-12)
+
+
+def test_beam_prunes_the_d2_window():
+    """On the window starting beyond D2 the beam's incumbent cuts the labels by orders of
+    magnitude (2.3e6 without it at (50, 50)); the same optimum with and without."""
+    prob = optnav.paper_problem(d0=115.0, eps=0.2)
+    old = exact_module.BEAM_WIDTH
+    try:
+        exact_module.BEAM_WIDTH = 0
+        plain = optnav.solve_discrete(prob, 20, 20, method="exact")
+    finally:
+        exact_module.BEAM_WIDTH = old
+    beamed = optnav.solve_discrete(prob, 20, 20, method="exact")
+    assert beamed.value == plain.value
+    assert beamed.info["labels"] * 20 < plain.info["labels"], (beamed.info, plain.info)

@@ -90,6 +90,11 @@ LAMBDA_FACTORS = (0.9, 1.0, 1.1)
 #: Relative rounding margin added to every floating-point bound (sums of at most a few
 #: hundred terms of size <= the scale, each rounded to 1e-16 relative).
 BOUND_RTOL = 1e-11
+#: Labels per layer of the beam search that seeds the incumbent (:meth:`_Search.beam_incumbent`;
+#: 0: none), run when the dual's relative gap exceeds :data:`BEAM_GAP` (every time the dual does not
+#: settle the class: the beam took the labels at (100, 100) from 3.0e6 to 2.2e5).
+BEAM_WIDTH = 2000
+BEAM_GAP = 0.0
 #: Candidate labels generated per vectorised block (small temporaries stay in cache).
 _BLOCK = 2**16
 #: Candidates accumulated in one layer before dominance is applied to them (memory bound).
@@ -333,6 +338,53 @@ class _Search:
             raise _Limit("time limit")
         if self.labels_created + extra > self.max_labels:
             raise _Limit("label limit")
+
+    # -- a primal heuristic -----------------------------------------------------------------
+    def beam_incumbent(self, width: int) -> int:
+        """Raise the incumbent by a forward beam search before the exact search.
+
+        The same extension as the search (feasibility, bound and dominance pruning, the
+        Lagrangian completions of :meth:`improve_incumbent`), keeping at each layer only the
+        ``width`` labels of largest bound; the best complete path the evaluator accepts
+        replaces the incumbent when better. Only a feasible path is taken, so the exact
+        search after it is unchanged but for a higher incumbent (tighter pruning). Label
+        counts are not charged to the search; a time or label limit ends the beam quietly
+        (the search then stops at its first check).
+
+        Returns
+        -------
+        int
+            Labels the beam created.
+        """
+        saved = (self.labels_created, self.pruned_bound, self.pruned_dominance,
+                 self.pruned_feasibility)
+        side = self.forward_start()
+        try:
+            while side.layer < self.st.N_e:
+                self._extend(side, forward=True)
+                if side.size > width:
+                    keep = np.sort(np.argpartition(-side.bound, width - 1)[:width])
+                    side.level, side.value = side.level[keep], side.value[keep]
+                    side.risk, side.bound = side.risk[keep], side.bound[keep]
+                    side.parents[-1], side.choices[-1] = side.parents[-1][keep], side.choices[-1][keep]
+        except _Limit:
+            pass
+        created = self.labels_created - saved[0]
+        (self.labels_created, self.pruned_bound, self.pruned_dominance,
+         self.pruned_feasibility) = saved
+        if side.layer < self.st.N_e or side.size == 0:
+            return created
+        order = np.argsort(-side.value, kind="stable")
+        for idx in order[:8]:  # complete paths, best first (a few boundary checks at most)
+            v, r = float(side.value[idx]), float(side.risk[idx])
+            if not v > self.incumbent:
+                break
+            ks = self.forward_path(side, int(idx))
+            if self.accept(ks, r):
+                self.incumbent, self.incumbent_path = v, ks
+                self.improvements += 1
+                break
+        return created
 
     # -- sides ---------------------------------------------------------------------------
     def forward_start(self) -> _Side:
@@ -965,6 +1017,10 @@ def _label_search(search: _Search, prep: _Prepared, N_e: int, progress: bool | N
     stopped), the limit that stopped the search (``""``: none) and the meeting layer; fills
     ``prep.info`` with the label counts.
     """
+    gap = (prep.dual.bound - prep.dual.value) / max(abs(prep.dual.bound), 1e-300)
+    if BEAM_WIDTH and gap > BEAM_GAP:
+        prep.info["beam_labels"] = search.beam_incumbent(BEAM_WIDTH)
+        prep.info["beam_incumbent"] = search.incumbent
     fwd = search.forward_start()
     bwd = search.backward_start()
     stopped = _run_search(search, fwd, bwd, N_e, progress)
