@@ -3,29 +3,40 @@
 Instance: the paper's window (d0 = 50 m, T = 50 s, eps = 0.95, P = 1/(1.2+d), C = 1/d) with
 ``N`` samples, ``N`` from 1e2 (1e3) to 1e6. Methods, each given its best formulation:
 
-``optnav-newton``   :func:`optnav.solve_continuous` (Lagrangian barrier Newton + certificate);
-``optnav-cvxpy``    the same with the cvxpy/Clarabel convex-concave backend (small N);
-``cvxpy-naive-ccp`` a plain convex-concave loop a cvxpy user would write: samples joined by
-                    straight lines, risk by the trapezoid rule with ``inv_pos`` (conservative
-                    for convex C), P linearised, re-solved until the value stalls;
-``casadi-ipopt``    CasADi Opti + IPOPT on the exact N+1 reduction with the closed-form tent risk
-                    (its best formulation: N+1 variables, smooth closed-form constraints,
-                    derivatives by CasADi's automatic differentiation), a local optimum
-                    without a bound;
-``scipy-slsqp``     SLSQP on the same reduction (dense; small N only).
+``optnav``            ``optnav.solve(p, method="continuous", tol=1e-6)``, the default route
+                      (Newton first, the certificate policy, the independent evaluator, a
+                      verified Plan), after a tiny solve in the same process has loaded
+                      numba's caches (import and JIT loading excluded, like IPOPT's plugin);
+``optnav-first-call`` the same call as the process's first solve (numba's import and its
+                      cache load, or its compilation when the cache is cold, included);
+``optnav-cvxpy``      the same with the cvxpy/Clarabel convex-concave backend (small N);
+``cvxpy-naive-ccp``   a plain convex-concave loop a cvxpy user would write: samples joined by
+                      straight lines, risk by the trapezoid rule with ``inv_pos`` (conservative
+                      for convex C), P linearised, re-solved until the value stalls;
+``casadi-ipopt``      CasADi Opti + IPOPT on the exact N+1 reduction with the closed-form tent
+                      risk (N+1 variables, smooth closed-form constraints, derivatives by
+                      CasADi's automatic differentiation), from the same start as optnav's
+                      Newton (the interior half-rate ramp ``d0 + 0.5 h delta k``), a local
+                      optimum without a bound; ``casadi`` is imported and IPOPT run once on a
+                      tiny instance before the clock starts (its Opti model is built inside);
+``scipy-slsqp``       SLSQP on the same reduction from the same start (dense; small N only).
 
 Every answer is re-evaluated by optnav's independent evaluator (value, exact risk along the
 returned path, feasibility); peers' values are reported as returned with a ``feasible`` flag.
-Each run is a fresh process (spawn) reporting its own peak resident memory.
+Each run is a fresh process (spawn) reporting its own peak resident memory; every cell
+(method, N) runs ``--repeats`` times (default 3) and the tables give medians.
 
-Writes into ``--out`` (default ``benchmarks/results/continuous``): ``continuous.csv/.json``
-(``N, method, seconds, cpu_seconds, value, value_repaired, upper_bound, gap, feasible,
+Writes into ``--out`` (default ``benchmarks/results/continuous``): ``continuous_runs.csv``
+(every run), ``continuous.csv/.json`` (medians per cell: ``N, method, runs, seconds,
+seconds_min, seconds_max, cpu_seconds, value, value_repaired, upper_bound, gap, feasible,
 peak_rss_mib, status``; ``value_repaired`` is a peer's value after the repair optnav applies to
 its own samples (rates clipped, then pulled toward the retreat profile until the exact budget
 holds); ``cpu_seconds`` is the process CPU time, fairer than wall time on a shared machine),
 ``continuous_ratios.csv`` (peer time / optnav time and value difference per N),
-``continuous_fit.json`` (fitted time exponent of optnav from 1e3 up), ``continuous.md`` and
-``continuous_time.png`` (log-log time against N, all methods).
+``continuous_vs_ipopt.csv`` (optnav and its first call against IPOPT per N, the issue's
+target), ``continuous_fit.json`` (fitted time exponent of optnav from 1e3 up),
+``continuous.md`` and ``continuous_time.png`` (log-log time against N: the paper window,
+and the long-T family read from ``continuous_longT.csv`` when present).
 
 MPC re-solve (``mpc_resolve``, also alone with ``--mpc-only``): the paper window (N = 50)
 re-solved with ``start=`` a previous plan after a change of ``d0`` by U(-0.5, 0.5) m and of
@@ -34,7 +45,9 @@ from the previous re-solve (as a closed loop would). The cold solve of each pert
 window runs in the same process as the baseline. Writes ``continuous_mpc.csv/.json/.md``
 and ``continuous_mpc.png`` (time histogram).
 
-Usage: ``python -m benchmarks.continuous [--quick | --full | --mpc-only] [--out DIR]``.
+Usage: ``python -m benchmarks.continuous [--quick | --full | --mpc-only | --paper-only]
+[--repeats K] [--out DIR]`` (``--paper-only``: the paper-window table without the MPC and
+long-T parts).
 """
 
 from __future__ import annotations
@@ -58,10 +71,15 @@ DEFAULT_OUT = Path(__file__).resolve().parent / "results" / "continuous"
 FULL_SIZES = [100, 1000, 10_000, 100_000, 1_000_000]
 QUICK_SIZES = [30]
 #: Largest N each method is run at (full mode).
-LIMITS = {"optnav-newton": 1_000_000, "optnav-cvxpy": 100, "cvxpy-naive-ccp": 1000,
-          "casadi-ipopt": 100_000, "scipy-slsqp": 100}
-QUICK_LIMITS = {"optnav-newton": 30, "optnav-cvxpy": 30, "cvxpy-naive-ccp": 30,
-                "casadi-ipopt": 30, "scipy-slsqp": 30}
+LIMITS = {"optnav": 1_000_000, "optnav-first-call": 1_000_000, "optnav-cvxpy": 100,
+          "cvxpy-naive-ccp": 1000, "casadi-ipopt": 1_000_000, "scipy-slsqp": 100}
+QUICK_LIMITS = {m: 30 for m in LIMITS}
+#: Fresh processes per cell (method, N); the tables give medians.
+REPEATS = 3
+#: Cells run fewer times than ``--repeats`` (minutes per run): (method, N) -> runs.
+FEWER_RUNS = {("casadi-ipopt", 1_000_000): 1}
+#: The relative gap asked of optnav at every N.
+TOL = 1e-6
 #: Seconds after which a run is abandoned (reported as ``timeout``).
 TIME_LIMIT = 900.0
 
@@ -114,6 +132,14 @@ def _naive_ccp(problem: Any, quick: bool) -> dict[str, Any]:
     return {"x": x_cur, "iterations": its, "status": "local"}
 
 
+def _common_start(problem: Any) -> FloatArray:
+    """The start every local peer gets, optnav's Newton start: the interior half-rate ramp
+    ``d0 + 0.5 h delta k`` (N+1,), metres."""
+    from optnav.solvers.continuous.reduction import rate_limit
+
+    return problem.d0 + 0.5 * rate_limit(problem) * np.arange(problem.N + 1.0)
+
+
 def _tent_risk_symbolic(ca: Any, a: Any, b: Any, h: float, r: float) -> Any:
     m = 0.5 * (a + b + r)
     return (ca.log(m / a) + ca.log(m / b)) / h
@@ -132,7 +158,7 @@ def _casadi(problem: Any) -> dict[str, Any]:
     opti.subject_to(x >= p.D1)
     opti.subject_to(opti.bounded(-r, b - a, r))
     opti.subject_to(ca.sum1(_tent_risk_symbolic(ca, a, b, h, r)) <= p.eps)
-    opti.set_initial(x, p.d0 + 0.5 * r * np.arange(N + 1))
+    opti.set_initial(x, _common_start(p))
     opti.solver("ipopt", {"print_time": False}, {"print_level": 0, "sb": "yes", "tol": 1e-10,
                                                   "max_iter": 3000})
     try:
@@ -181,31 +207,47 @@ def _slsqp(problem: Any, quick: bool) -> dict[str, Any]:
     cons = [{"type": "ineq", "fun": risk_c, "jac": risk_g},
             {"type": "ineq", "fun": lambda y: r - (D @ y - off), "jac": lambda y: -D},
             {"type": "ineq", "fun": lambda y: r + (D @ y - off), "jac": lambda y: D}]
-    y0 = p.d0 + 0.5 * r * np.arange(1, N + 1)
+    y0 = _common_start(p)[1:]
     res = minimize(f, y0, jac=fg, constraints=cons, bounds=[(p.D1, None)] * N, method="SLSQP",
                    options={"maxiter": 100 if quick else 1000, "ftol": 1e-14})
     return {"x": full(res.x), "iterations": int(res.nit), "status": "local" if res.success else "failed"}
+
+
+def _warm_up(method: str, quick: bool) -> None:
+    """Load what a method needs before its clock starts: numba's caches for ``optnav``,
+    casadi and the IPOPT plugin for ``casadi-ipopt`` (one solve on N = 20 each)."""
+    import optnav
+
+    tiny = optnav.paper_problem(N=20)
+    if method == "optnav":
+        optnav.solve(tiny, method="continuous", tol=TOL)
+    elif method == "casadi-ipopt":
+        _casadi(tiny)
+    elif method in ("optnav-cvxpy", "cvxpy-naive-ccp"):
+        import cvxpy  # noqa: F401  (import time excluded, as for the others)
+    elif method == "scipy-slsqp":
+        import scipy.optimize  # noqa: F401
 
 
 def _worker(method: str, N: int, quick: bool, queue: Any) -> None:
     import optnav
 
     p = optnav.paper_problem(N=N)
-    tol = 1e-6 if N <= 10_000 else 1e-4
-    t0 = time.perf_counter()
-    c0 = time.process_time()
     row: dict[str, Any] = {"N": N, "method": method}
     try:
+        _warm_up(method, quick)
+        t0 = time.perf_counter()
+        c0 = time.process_time()
         if method.startswith("optnav"):
-            backend = "newton" if method == "optnav-newton" else "cvxpy"
-            iters = 200 if backend == "newton" else (10 if quick else 60)
-            plan = optnav.solve(p, method="continuous", tol=tol, backend=backend, max_iterations=iters)
+            options: dict[str, Any] = {}
+            if method == "optnav-cvxpy":
+                options = {"backend": "cvxpy", "max_iterations": 10 if quick else 60}
+            plan = optnav.solve(p, method="continuous", tol=TOL, **options)
             seconds = time.perf_counter() - t0
             plan.verify()
             row.update(seconds=seconds, value=plan.value, upper_bound=plan.upper_bound,
                        gap=plan.gap, feasible=True, value_repaired=plan.value,
-                       status=str(plan.status),
-                       iterations=plan.iterations)
+                       status=str(plan.status), iterations=plan.iterations)
         else:
             runner = {"cvxpy-naive-ccp": lambda: _naive_ccp(p, quick), "casadi-ipopt": lambda: _casadi(p),
                       "scipy-slsqp": lambda: _slsqp(p, quick)}[method]
@@ -221,14 +263,15 @@ def _worker(method: str, N: int, quick: bool, queue: Any) -> None:
             row.update(seconds=seconds, value=value, upper_bound=math.nan, gap=math.nan,
                        feasible=feasible, value_repaired=repaired, status=out["status"],
                        iterations=out["iterations"])
+        row["cpu_seconds"] = time.process_time() - c0
     except ImportError as exc:
         row.update(seconds=math.nan, value=math.nan, upper_bound=math.nan, gap=math.nan,
-                   feasible=False, status=f"missing ({exc.name})", iterations=0)
+                   feasible=False, status=f"missing ({exc.name})", iterations=0,
+                   cpu_seconds=math.nan)
     except Exception as exc:  # a peer failing is a result, not a crash of the benchmark
-        row.update(seconds=time.perf_counter() - t0, value=math.nan, upper_bound=math.nan,
+        row.update(seconds=math.nan, value=math.nan, upper_bound=math.nan,
                    gap=math.nan, feasible=False, status=f"error: {type(exc).__name__}: {exc}"[:200],
-                   iterations=0)
-    row["cpu_seconds"] = time.process_time() - c0
+                   iterations=0, cpu_seconds=math.nan)
     row["peak_rss_mib"] = _peak_rss_mib()
     queue.put(row)
 
@@ -269,7 +312,7 @@ def _run_one(method: str, N: int, quick: bool) -> dict[str, Any]:
     return row
 
 
-def _fit_exponent(rows: list[dict[str, Any]], method: str = "optnav-newton") -> dict[str, Any]:
+def _fit_exponent(rows: list[dict[str, Any]], method: str = "optnav") -> dict[str, Any]:
     """Least-squares slope of log(time) against log(N) for N >= 1e3 (wall and CPU time)."""
     out: dict[str, Any] = {"method": method}
     for key in ("seconds", "cpu_seconds"):
@@ -286,11 +329,11 @@ def _fit_exponent(rows: list[dict[str, Any]], method: str = "optnav-newton") -> 
 
 
 def _ratios(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    base = {r["N"]: r for r in rows if r["method"] == "optnav-newton" and math.isfinite(r["seconds"])}
+    base = {r["N"]: r for r in rows if r["method"] == "optnav" and math.isfinite(r["seconds"])}
     out = []
     for r in rows:
         b = base.get(r["N"])
-        if b is None or r["method"] == "optnav-newton":
+        if b is None or r["method"] == "optnav":
             continue
         out.append({
             "N": r["N"], "method": r["method"],
@@ -304,25 +347,48 @@ def _ratios(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return out
 
 
-def _plot(rows: list[dict[str, Any]], path: Path) -> None:
+def _plot(rows: list[dict[str, Any]], path: Path, longt: Path | None = None) -> None:
+    """Log-log time against N: the paper window (median of the runs, min-max bars) and,
+    when ``longt`` (``continuous_longT.csv``) exists, the long-T family beside it."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import pandas as pd
 
     from optnav.io import atomic_write
 
-    fig, ax = plt.subplots(figsize=(6.4, 4.4))
+    frame = pd.read_csv(longt) if longt is not None and Path(longt).exists() else None
+    fig, axes = plt.subplots(1, 2 if frame is not None else 1, figsize=(12 if frame is not None
+                             else 6.4, 4.6), squeeze=False)
+    ax = axes[0, 0]
     for method in dict.fromkeys(r["method"] for r in rows):
-        pts = sorted((r["N"], r["seconds"]) for r in rows
+        pts = sorted((r["N"], r["seconds"], r.get("seconds_min", r["seconds"]),
+                      r.get("seconds_max", r["seconds"])) for r in rows
                      if r["method"] == method and math.isfinite(r["seconds"]))
         if pts:
-            ax.loglog([n for n, _ in pts], [s for _, s in pts], "o-", label=method)
+            n, t = [q[0] for q in pts], [q[1] for q in pts]
+            err = [[q[1] - q[2] for q in pts], [q[3] - q[1] for q in pts]]
+            ax.errorbar(n, t, yerr=err, fmt="o-", capsize=2, label=method)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
     ax.set_xlabel("samples N")
-    ax.set_ylabel("seconds (one fresh process each)")
-    ax.set_title("Continuous problem, paper window: time against N")
+    ax.set_ylabel("seconds (median of fresh processes)")
+    ax.set_title("Paper window (T = 50 s)")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend()
+    ax.legend(fontsize=8)
+    if frame is not None:
+        ax2 = axes[0, 1]
+        for (geometry, method), grp in frame.groupby(["geometry", "method"], sort=False):
+            grp = grp[np.isfinite(grp["seconds"].astype(float))].sort_values("N")
+            if len(grp):
+                ax2.loglog(grp["N"], grp["seconds"], "o-" if method.startswith("optnav") else "s--",
+                           label=f"{geometry}: {method}", ms=4)
+        ax2.set_xlabel("samples N (T = N s)")
+        ax2.set_ylabel("seconds")
+        ax2.set_title("Long-T family (continuous_longT.csv)")
+        ax2.grid(True, which="both", alpha=0.3)
+        ax2.legend(fontsize=6, ncol=2)
     fig.tight_layout()
     with atomic_write(path, "wb") as fh:
         fig.savefig(fh, format="png", dpi=110)
@@ -410,7 +476,7 @@ def _write_mpc(out: Path, rows: list[dict[str, Any]], warm: dict[str, list[Any]]
         fh.write(markdown_table(pd.DataFrame(rows), digits=4) +
                  "\n![MPC re-solve times](continuous_mpc.png)\n")
     fig, ax = plt.subplots(figsize=(6, 3.5))
-    bins = np.logspace(-4, 0, 60)
+    bins = [float(b) for b in np.logspace(-4, 0, 60)]
     for proto, res in warm.items():
         ax.hist([r[0] for r in res], bins=bins, alpha=0.6, label=f"warm ({proto})")
     ax.hist(cold_t, bins=bins, alpha=0.6, label="cold")
@@ -425,59 +491,132 @@ def _write_mpc(out: Path, rows: list[dict[str, Any]], warm: dict[str, list[Any]]
     plt.close(fig)
 
 
-def run(out: Path = DEFAULT_OUT, quick: bool = False,
-        methods: tuple[str, ...] | None = None) -> list[dict[str, Any]]:
-    """Run the benchmark and write its files into ``out``; returns the rows.
+def _median_row(runs: list[dict[str, Any]]) -> dict[str, Any]:
+    """One cell's runs as one row: medians of the times and memory, the run of median wall
+    time for the answer (value, bound, status), ``runs`` the count and the time range."""
+    ok = [r for r in runs if math.isfinite(r.get("seconds", math.nan))]
+    if not ok:
+        return {**runs[0], "runs": len(runs), "seconds_min": math.nan, "seconds_max": math.nan}
+    ok.sort(key=lambda r: r["seconds"])
+    row = dict(ok[(len(ok) - 1) // 2])
+    secs = [r["seconds"] for r in ok]
+    row.update(runs=len(ok), seconds=float(np.median(secs)), seconds_min=min(secs),
+               seconds_max=max(secs),
+               cpu_seconds=float(np.median([r.get("cpu_seconds", math.nan) for r in ok])),
+               peak_rss_mib=float(np.median([r.get("peak_rss_mib", math.nan) for r in ok])))
+    if len(ok) < len(runs):
+        row["status"] = f"{row['status']} ({len(runs) - len(ok)} of {len(runs)} runs failed)"
+    return row
 
-    ``methods`` restricts the methods run (default: all of :data:`LIMITS`).
+
+def run(out: Path = DEFAULT_OUT, quick: bool = False, methods: tuple[str, ...] | None = None,
+        repeats: int | None = None) -> list[dict[str, Any]]:
+    """Run the benchmark and write its files into ``out``; returns the median rows.
+
+    ``methods`` restricts the methods run (default: all of :data:`LIMITS`); ``repeats`` is
+    the number of fresh processes per cell (default :data:`REPEATS`, 1 in quick mode).
     """
-
+    import os
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     sizes = QUICK_SIZES if quick else FULL_SIZES
     limits = QUICK_LIMITS if quick else LIMITS
+    k = repeats if repeats is not None else (1 if quick else REPEATS)
+    loads = [os.getloadavg()[0]]
+    runs: list[dict[str, Any]] = []
     rows = []
     for N in sizes:
         for method, cap in limits.items():
             if N <= cap and (methods is None or method in methods):
-                rows.append(_run_one(method, N, quick))
-    write_outputs(out, rows, quick)
+                cell = []
+                for i in range(min(k, FEWER_RUNS.get((method, N), k))):
+                    cell.append({**_run_one(method, N, quick), "run": i})
+                    loads.append(os.getloadavg()[0])
+                runs.extend(cell)
+                rows.append(_median_row(cell))
+    write_outputs(out, rows, quick, runs=runs, load=float(np.median(loads)))
     return rows
 
 
-def write_outputs(out: Path, rows: list[dict[str, Any]], quick: bool) -> None:
-    """Write the CSV/JSON tables, the fit, the Markdown summary and the plot for ``rows``."""
+def _vs_ipopt(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per N: optnav's median time (warm, first call) against CasADi+IPOPT's, and ratios."""
+    by = {(r["N"], r["method"]): r for r in rows}
+    out = []
+    for N in sorted({r["N"] for r in rows}):
+        ours, first, ip = by.get((N, "optnav")), by.get((N, "optnav-first-call")), \
+            by.get((N, "casadi-ipopt"))
+        if ours is None:
+            continue
+        ip_s = ip["seconds"] if ip is not None and str(ip["status"]).startswith("local") \
+            else math.nan
+        first_s = first["seconds"] if first is not None else math.nan
+        out.append({
+            "N": N, "optnav_seconds": ours["seconds"], "optnav_first_call_seconds": first_s,
+            "ipopt_seconds": ip_s, "optnav_over_ipopt": ours["seconds"] / ip_s,
+            "first_call_over_ipopt": first_s / ip_s,
+            "optnav_gap": ours["gap"], "optnav_status": ours["status"],
+            "ipopt_value_rel_diff": (ip["value_repaired"] - ours["value"]) / ours["value"]
+            if ip is not None else math.nan,
+            "runs": f"{ours.get('runs', 1)}/{ip.get('runs', 0) if ip is not None else 0}",
+        })
+    return out
+
+
+def write_outputs(out: Path, rows: list[dict[str, Any]], quick: bool,
+                  runs: list[dict[str, Any]] | None = None, load: float = math.nan) -> None:
+    """Write the CSV/JSON tables, the fit, the Markdown summary and the plot for ``rows``
+    (median rows; ``runs`` every run, ``load`` the median 1-minute load average)."""
     import pandas as pd
 
     from optnav.io import atomic_write
 
     fit = _fit_exponent(rows)
     ratios = _ratios(rows)
-    meta = {"mode": "quick" if quick else "full", "fit": fit, "instance": "paper_problem(N=N)"}
+    versus = _vs_ipopt(rows)
+    meta = {"mode": "quick" if quick else "full", "fit": fit, "instance": "paper_problem(N=N)",
+            "tol": TOL, "load_average_median": load}
     write_rows(out, "continuous", rows, meta=meta)
+    if runs is not None:
+        write_rows(out, "continuous_runs", runs, meta=meta)
     write_rows(out, "continuous_ratios", ratios, meta=meta)
+    write_rows(out, "continuous_vs_ipopt", versus, meta=meta)
     with atomic_write(out / "continuous_fit.json") as fh:
         json.dump(json_clean(fit), fh, indent=1)
         fh.write("\n")
-    cols = ["N", "method", "seconds", "cpu_seconds", "value", "value_repaired", "upper_bound",
-            "gap", "feasible", "peak_rss_mib", "status"]
+    cols = [c for c in ["N", "method", "runs", "seconds", "seconds_min", "seconds_max",
+                        "cpu_seconds", "value", "value_repaired", "upper_bound", "gap",
+                        "feasible", "peak_rss_mib", "status"] if c in pd.DataFrame(rows).columns]
     table = pd.DataFrame(rows)[cols]
     exp, exp_cpu = fit.get("exponent"), fit.get("exponent_cpu")
-    text = (markdown_table(table, digits=10) + "\n" +
-            (markdown_table(pd.DataFrame(ratios), digits=4) if ratios else "") +
-            f"\nFitted time exponent of optnav-newton from N = 1e3 up: wall {exp:.3g}, "
-            f"CPU {exp_cpu:.3g}.\n\n![time against N](continuous_time.png)\n"
-            if exp is not None and exp_cpu is not None else "\n")
+    text = (f"Medians over fresh processes per cell (`runs`), tol {TOL:g} at every N, "
+            f"median 1-minute load average {load:.2f} on the 2-core machine during the run.\n\n"
+            + (markdown_table(pd.DataFrame(versus), digits=4) + "\n" if versus else "")
+            + markdown_table(table, digits=10) + "\n"
+            + (markdown_table(pd.DataFrame(ratios), digits=4) if ratios else ""))
+    if exp is not None and exp_cpu is not None:
+        text += (f"\nFitted time exponent of optnav from N = 1e3 up: wall {exp:.3g}, "
+                 f"CPU {exp_cpu:.3g}.\n")
+    text += "\n![time against N](continuous_time.png)\n"
     with atomic_write(out / "continuous.md") as fh:
         fh.write(text)
-    _plot(rows, out / "continuous_time.png")
+    _plot(rows, out / "continuous_time.png", longt=out / "continuous_longT.csv")
 
 
 def readme_block(out: Path) -> str:
     """The Markdown block for benchmarks/README.md (the tables of the last run)."""
     path = Path(out) / "continuous.md"
     text = path.read_text(encoding="utf-8") if path.exists() else "_Not run yet._\n"
+    try:  # the README sits in benchmarks/: images relative to it
+        rel0 = Path(out).resolve().relative_to(Path(__file__).resolve().parent).as_posix()
+    except ValueError:
+        rel0 = str(out)
+    text = ("_Paper window: `python -m benchmarks.continuous --paper-only` (the table below; "
+            "`--full` also runs the MPC re-solve and the long-T family). The first table is "
+            "the issue's target: optnav's median time against CasADi+IPOPT's at each N, both "
+            "from the same start, import and JIT loading excluded; `optnav-first-call` "
+            "includes numba's import and cache load._\n\n"
+            + text.replace("](continuous_time.png)", f"]({rel0}/continuous_time.png)"))
     longt = Path(out) / "continuous_longT.md"
     if not longt.exists():
         return text
@@ -496,12 +635,19 @@ def main(argv: list[str] | None = None) -> int:
     mode.add_argument("--full", action="store_true", help="N up to 1e6 (default)")
     mode.add_argument("--mpc-only", action="store_true", help="only the MPC re-solve rows")
     mode.add_argument("--longt-only", action="store_true", help="only the long-T family")
+    mode.add_argument("--paper-only", action="store_true",
+                      help="only the paper-window table (no MPC, no long-T)")
+    ap.add_argument("--repeats", type=int, default=None,
+                    help=f"fresh processes per cell (default {REPEATS}; 1 with --quick)")
     ap.add_argument("--out", type=Path, default=DEFAULT_OUT, help="results folder")
     args = ap.parse_args(argv)
     from benchmarks.continuous_longt import run_longt
 
     if args.longt_only:
         run_longt(args.out)
+        return 0
+    if args.paper_only:
+        _print_rows(run(args.out, repeats=args.repeats))
         return 0
     if args.mpc_only or not args.quick:
         for r in mpc_resolve(args.out, repeats=20 if args.quick else 100):
@@ -510,12 +656,17 @@ def main(argv: list[str] | None = None) -> int:
                   f"optimal {r['optimal']}/{r['repeats']}, max gap {r['max_gap']:.1e}")
         if args.mpc_only:
             return 0
-    rows = run(args.out, quick=args.quick)
+    rows = run(args.out, quick=args.quick, repeats=args.repeats)
     run_longt(args.out, quick=args.quick)
-    for r in rows:
-        print(f"N={r['N']:>8} {r['method']:<16} {r['seconds']:9.3f} s value={r['value']:.10g} "
-              f"gap={r['gap']:.2e} rss={r['peak_rss_mib']:.0f} MiB {r['status']}")
+    _print_rows(rows)
     return 0
+
+
+def _print_rows(rows: list[dict[str, Any]]) -> None:
+    """One line per median row."""
+    for r in rows:
+        print(f"N={r['N']:>8} {r['method']:<18} {r['seconds']:9.4f} s value={r['value']:.10g} "
+              f"gap={r['gap']:.2e} rss={r['peak_rss_mib']:.0f} MiB {r['status']}")
 
 
 if __name__ == "__main__":
