@@ -21,6 +21,7 @@ Usage: ``python -m benchmarks.convergence [--quick | --full] [--out DIR] [--time
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from pathlib import Path
@@ -86,7 +87,8 @@ def run(
         continuous[name] = table.attrs["continuous"]
         save_convergence_figures(table, out, prefix=f"convergence_{name}", title=name)
         rates = fit_rates(table)
-        md += [f"## {name} ({INSTANCES[name] or 'paper window'})", "", to_markdown(table)]
+        md += [f"## {name} ({INSTANCES[name] or 'paper window'})", "",
+               _vstar_line(table.attrs["continuous"]), "", to_markdown(table)]
         if not rates.empty:
             md += ["Fitted log-log slopes of the gap:", "", markdown_table(rates), ""]
         tables.append(table)
@@ -102,6 +104,14 @@ def run(
     with atomic_write(Path(out) / "convergence.md") as fh:
         fh.write("\n".join(md) + "\n")
     return cells
+
+
+def _vstar_line(cont: dict[str, Any]) -> str:
+    """One line on how ``V*`` was certified: bracket, relative gap, seconds, method."""
+    v, ub = float(cont["value"]), float(cont["upper_bound"])
+    gap = (ub - v) / abs(v) if v and math.isfinite(ub) else math.inf
+    return (f"V* in [{v:.10g}, {ub:.10g}] (relative gap {gap:.2g}, status {cont['status']}, "
+            f"{float(cont['seconds']):.3g} s): {cont['message']}")
 
 
 def readme_block(out: Path) -> str:

@@ -224,3 +224,21 @@ def test_convergence_records_absurd_classes_as_refused_with_their_size() -> None
     assert row["status"] == "not_run"
     assert "exceed the limit" in row["message"]
     assert row["candidates"] == float("inf")
+
+
+def test_continuous_bracket_tightens_a_d2_window_with_the_jump_bound() -> None:
+    """A small window that crosses D2, with a target below the solver's own gap: the
+    jump-class step keeps a bracket of the solver's plan and of the exact discrete optimum,
+    never wider than the solver's, and the message names the bound."""
+    from optnav.studies.convergence import _jump_tighten
+
+    p = optnav.paper_problem(N=12, T=12.0, d0=111.5, eps=0.03)
+    plan = optnav.solve(p, method="continuous", tol=1e-3)
+    out = {"value": plan.value, "upper_bound": plan.upper_bound, "status": str(plan.status),
+           "seconds": plan.seconds, "message": plan.message}
+    _jump_tighten(p, plan, out, 1e-14, 60.0)
+    assert "jump-class DP" in out["message"]
+    assert out["value"] >= plan.value
+    assert out["value"] <= out["upper_bound"] <= plan.upper_bound
+    disc = optnav.solve_discrete(p, 2, 12, method="exact")
+    assert disc.value <= out["upper_bound"]
