@@ -95,6 +95,13 @@ def test_kernels_equal_the_numpy_code(problem, n_e, N_e, numpy_only):
         a, b = getattr(st_f, name)(lams), getattr(st_r, name)(lams)
         for field in ("score", "value", "risk", "choice"):
             np.testing.assert_array_equal(getattr(a, field), getattr(b, field), err_msg=name)
+    # the forward table pruned by the node bound against the incumbent, as the search uses it
+    G_f, G_r = st_f.lagrangian_backward(lams), st_r.lagrangian_backward(lams)
+    margin = exact_module.BOUND_RTOL * fast.scale
+    a = st_f.lagrangian_forward(lams, prune=(G_f.score, fast.eps_tol, fast.dual.value, margin))
+    b = st_r.lagrangian_forward(lams, prune=(G_r.score, ref.eps_tol, ref.dual.value, margin))
+    for field in ("score", "value", "risk", "choice"):
+        np.testing.assert_array_equal(getattr(a, field), getattr(b, field), err_msg=field)
     ks_a = st_f.lagrangian_path(fast.dual.lam * 1.001)
     ks_b = st_r.lagrangian_path(fast.dual.lam * 1.001)
     np.testing.assert_array_equal(ks_a[0], ks_b[0])
@@ -159,9 +166,12 @@ def test_pruning_never_drops_the_optimum(case):
     lams = np.unique(np.asarray(exact_module.LAMBDA_FACTORS) * prep.dual.lam)
     G, F = st_.lagrangian_backward(lams), st_.lagrangian_forward(lams)
     margin = exact_module.BOUND_RTOL * prep.scale
+    Fp = st_.lagrangian_forward(lams, prune=(G.score, prep.eps_tol, prep.dual.value, margin))
     for i, m in enumerate(levels):
         node = F.score[i, m] + G.score[i, m] + lams * prep.eps_tol
         assert float(node.min()) + margin >= v, (i, m, node, v)
+        pruned = Fp.score[i, m] + G.score[i, m] + lams * prep.eps_tol  # pruned table too
+        assert float(pruned.min()) + margin >= v, (i, m, pruned, v)
     assert prep.info["dual_bound"] >= v
 
 

@@ -299,7 +299,9 @@ class _Search:
         self.lams = lams
         # completions and prefixes: bounds and incumbents (DeadlineReached past the deadline)
         self.Gt = st.lagrangian_backward(lams, deadline)
-        self.Ft = st.lagrangian_forward(lams, deadline)
+        # the forward table skips the levels whose node bound misses the incumbent
+        self.Ft = st.lagrangian_forward(lams, deadline,
+                                        prune=(self.Gt.score, eps, incumbent, BOUND_RTOL * scale))
         # bound tables laid out (layer, level, multiplier) so a label's row is contiguous
         self.G = self.Gt.score
         self.F = self.Ft.score

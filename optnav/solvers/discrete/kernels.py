@@ -135,7 +135,8 @@ def lagrangian_forward_kernel(patterns: FloatArray, pattern: IntArray, risk0: Fl
                               admissible: np.ndarray, n_e: int, start: int, lams: FloatArray,
                               lo: IntArray, hi: IntArray, F: FloatArray, Fv: FloatArray,
                               Fr: FloatArray, choice: np.ndarray, bk: IntArray, i_lo: int,
-                              i_hi: int) -> None:
+                              i_hi: int, G: FloatArray, eps: float, incumbent: float,
+                              margin: float, prune: bool) -> None:
     """Fill the forward tables ``F``, ``Fv``, ``Fr`` (N_e + 1, M, nl) and ``choice``
     (nl, N_e, M) in place for intervals ``i_lo`` to ``i_hi - 1`` (initialised as
     ``StageTables.lagrangian_forward`` does: ``F`` -inf but 0 at ``d0`` in layer 0); the band
@@ -146,6 +147,11 @@ def lagrangian_forward_kernel(patterns: FloatArray, pattern: IntArray, risk0: Fl
     and a strict ``>`` keeps the first maximiser: the same tables as pulling every rate index
     of every level (only the finite starts of layer ``i`` and the edges ending in the band
     of layer ``i + 1`` are visited; every other edge scores ``-inf``).
+
+    With ``prune``, a start level whose node bound ``min_l (F[i, s, l] + G[i, s, l]) +
+    lams[l]*eps`` plus ``margin`` is below ``incumbent`` (``G`` (N_e + 1, M, nl) the backward
+    scores at the same multipliers) is on no path better than the incumbent: its score is set
+    to ``-inf`` and nothing is pushed from it.
     """
     M, K = risk0.shape
     nl = lams.size
@@ -157,6 +163,15 @@ def lagrangian_forward_kernel(patterns: FloatArray, pattern: IntArray, risk0: Fl
         Fn = F[i + 1]
         s_lo, s_hi = (start, start + 1) if i == 0 else (lo[i], hi[i])
         for s in range(s_hi - 1, s_lo - 1, -1):
+            if prune:
+                node = np.inf
+                for li in range(nl):
+                    t = (Fi[s, li] + G[i, s, li]) + lams[li] * eps
+                    if t < node:
+                        node = t
+                if not node + margin >= incumbent:
+                    Fi[s, :] = -np.inf
+                    continue
             k0, k1 = _dest_range(s, n_e, K, a, b)
             for k in range(k0, k1):
                 if not admissible[s, k]:

@@ -265,10 +265,17 @@ class StageTables:
         pred = np.clip(raw, 0, M - 1)
         return pred, inside & self.admissible[pred, np.arange(K)[None, :]]
 
-    def lagrangian_forward(self, lams: FloatArray, deadline: Deadline | None = None
+    def lagrangian_forward(self, lams: FloatArray, deadline: Deadline | None = None,
+                           prune: tuple[FloatArray, float, float, float] | None = None
                            ) -> LagrangianTable:
         """Best ``sum(value - lams[l]*risk)`` from ``d0`` to each level of each layer
         (``deadline`` as for :meth:`lagrangian_backward`).
+
+        ``prune = (G, eps, incumbent, margin)``, with ``G`` the ``score`` (N_e + 1, M, nl) of
+        :meth:`lagrangian_backward` at the same multipliers: the levels of layers
+        ``0..N_e - 1`` whose node bound ``min_l (F + G + lams[l]*eps)`` plus ``margin`` is
+        below ``incumbent`` get score ``-inf`` and extend no prefix (no path through them
+        beats the incumbent; for every other path the table still bounds its prefixes).
 
         Returns
         -------
@@ -286,11 +293,14 @@ class StageTables:
             F[0, self.start] = 0.0
             lo, hi = self.band_limits()
             scratch = np.zeros((M, nl), dtype=np.int64)
+            Gp, eps_p, inc_p, margin_p = prune if prune is not None else (F, 0.0, 0.0, 0.0)
             for i_lo, i_hi in _layer_chunks(N_e, nl * M * self.n_rates, backward=False):
                 _check(deadline, "Lagrangian forward programme")
                 lagrangian_forward_kernel(self.patterns, self.pattern, self.risk0,
                                           self.admissible, self.n_e, self.start, lams, lo, hi,
-                                          F, Fv, Fr, choice, scratch, i_lo, i_hi)
+                                          F, Fv, Fr, choice, scratch, i_lo, i_hi, Gp,
+                                          float(eps_p), float(inc_p), float(margin_p),
+                                          prune is not None)
             return LagrangianTable(score=F, value=Fv, risk=Fr, choice=choice)
         F = np.full((nl, N_e + 1, M), -np.inf)
         Fv = np.zeros((nl, N_e + 1, M))
@@ -305,6 +315,10 @@ class StageTables:
         weights = [np.where(valid[None], w[:, pred, kidx], -np.inf) for w in self.pattern_weights(lams)]
         for i in range(N_e):
             _check(deadline, "Lagrangian forward programme")
+            if prune is not None:  # the node bound of the kernel, the same operations
+                Gp, eps_p, inc_p, margin_p = prune
+                node = ((F[:, i, :] + Gp[i].T) + lams[:, None] * eps_p).min(axis=0)
+                F[:, i, ~(node + margin_p >= inc_p)] = -np.inf
             b = self.band(i + 1)  # levels reachable at layer i + 1
             cand = F[:, i, :][:, pred[b]] + weights[self.pattern[i]][:, b]
             ch = np.argmax(cand, axis=2)
