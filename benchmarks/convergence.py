@@ -15,7 +15,9 @@ Writes ``convergence.csv/.json`` (every cell), ``convergence_rates.csv/.json`` (
 log-log slopes), ``convergence.md`` (Markdown tables) and per instance
 ``convergence_<instance>_loglog.png`` and ``..._heatmap.png`` into ``--out``.
 
-Usage: ``python -m benchmarks.convergence [--quick | --full] [--out DIR] [--time-limit S]``.
+Usage: ``python -m benchmarks.convergence [--quick | --full] [--out DIR] [--time-limit S]``;
+``--jump-study`` writes ``jump_certificate.csv/.json`` (how the d2_matters ``V*`` is certified,
+and an ablation of the jump-class bound) instead.
 """
 
 from __future__ import annotations
@@ -106,6 +108,68 @@ def run(
     return cells
 
 
+def jump_study(out: Path, instance: str = "d2_matters",
+               ablation_K: tuple[int, ...] = (8, 16, 32)) -> pd.DataFrame:
+    """How the jump-class bound certifies ``V*`` on one instance, with an ablation.
+
+    Writes ``jump_certificate.csv/.json`` into ``out``: one row per measurement
+
+    * ``solver``: ``optnav.solve(method="continuous", tol=1e-6)`` alone (value, bound, s);
+    * ``lagrangian``: the Lagrangian grid bound alone, minimised over a multiplier scan
+      (the duality gap of the jump);
+    * ``jump``: :func:`jump_certify` (value, bound, gap, s, programmes) and, per class, its
+      bound (``class_<n>`` rows);
+    * ``ablation``: the bound of the optimum's class at the polished multiplier for each
+      cell count ``K`` with and without the quadratic potentials.
+
+    Returns the rows as a DataFrame.
+    """
+    import numpy as np
+
+    from optnav.solvers.continuous.certificate import jump
+    from optnav.solvers.continuous.certificate.grid import grid_bound
+
+    p = optnav.paper_problem(**INSTANCES[instance])
+    rows: list[dict[str, Any]] = []
+    t = time.perf_counter()
+    plan = optnav.solve(p, method="continuous", tol=1e-6)
+    rows.append({"kind": "solver", "K": math.nan, "quadratic": "", "value": plan.value,
+                 "bound": plan.upper_bound, "seconds": time.perf_counter() - t,
+                 "detail": plan.message})
+    t = time.perf_counter()
+    lag = min(grid_bound(p, lam, work=4e7).value for lam in np.geomspace(1e-3, 1.0, 31))
+    rows.append({"kind": "lagrangian", "K": math.nan, "quadratic": "", "value": math.nan,
+                 "bound": lag, "seconds": time.perf_counter() - t,
+                 "detail": "grid_bound minimised over 31 multipliers in [1e-3, 1]"})
+    t = time.perf_counter()
+    cert = jump.jump_certify(p, [np.asarray(plan.distance, dtype=float)])
+    rows.append({"kind": "jump", "K": 16, "quadratic": "yes", "value": cert.value,
+                 "bound": cert.bound, "seconds": time.perf_counter() - t, "detail": cert.detail})
+    for n, b in enumerate(cert.classes):
+        rows.append({"kind": f"class_{n}", "K": 16, "quadratic": "yes", "value": cert.value,
+                     "bound": float(b), "seconds": math.nan, "detail": ""})
+    assert cert.x is not None
+    x = cert.x
+    deep = jump._pattern(p, x)
+    _, _, lam = jump.polish(p, x, deep)
+    n_star = int(deep.sum())
+    s = jump.potentials(p, x, deep, lam)
+    rho = np.cumsum(p.reception.second_derivative(x)[::-1])[::-1]
+    for K in ablation_K:
+        for quad in (False, True):
+            t = time.perf_counter()
+            b = jump.class_bounds(p, K, lam, s, rho=rho if quad else None, centre=x)
+            rows.append({"kind": "ablation", "K": K, "quadratic": "yes" if quad else "no",
+                         "value": cert.value, "bound": float(b[n_star]),
+                         "seconds": time.perf_counter() - t,
+                         "detail": f"class {n_star} at lam = {lam:.6g} (one programme)"})
+    table = pd.DataFrame(rows)
+    table["rel_gap"] = (table["bound"] - table["value"]) / table["value"]
+    write_rows(out, "jump_certificate", table,
+               meta={"instance": instance, "problem": INSTANCES[instance]})
+    return table
+
+
 def _vstar_line(cont: dict[str, Any]) -> str:
     """One line on how ``V*`` was certified: bracket, relative gap, seconds, method."""
     v, ub = float(cont["value"]), float(cont["upper_bound"])
@@ -142,7 +206,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
     parser.add_argument("--time-limit", type=float, default=None, help="exact solver seconds per cell")
     parser.add_argument("--instance", action="append", choices=sorted(INSTANCES), default=None)
+    parser.add_argument("--jump-study", action="store_true",
+                        help="only the jump-class certificate study of d2_matters")
     args = parser.parse_args(argv)
+    if args.jump_study:
+        print(markdown_table(jump_study(args.out)))
+        return 0
     cells = run(args.out, args.quick, time_limit=args.time_limit, progress=True,
                 instances=tuple(args.instance) if args.instance else None)
     print((args.out / "convergence.md").read_text())

@@ -149,7 +149,7 @@ def test_declines_without_a_convex_risk() -> None:
 @pytest.mark.slow
 def test_d2_instance_certified_to_1e_6() -> None:
     """The Theorem 1 study's d2_matters window (d0 = 115 m, eps = 0.2, N = 50): V* to 1e-6
-    (measured gap 8.8e-7: [0.4611960726, 0.4611964790])."""
+    (measured gap 5.1e-7: [0.4611960726, 0.4611963085])."""
     p = optnav.paper_problem(d0=115.0, eps=0.2)
     cert = jump.jump_certify(p, [], time_limit=300.0)
     assert cert.gap <= 1e-6
