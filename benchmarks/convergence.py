@@ -190,6 +190,16 @@ def readme_block(out: Path) -> str:
                      for line in text.splitlines())
     lines = ["Fitted log-log slopes of the gap V* − V (all instances):", "",
              markdown_table(rates) if not rates.empty else "_no resolved gaps_", "", text, ""]
+    jump_csv = Path(out) / "jump_certificate.csv"
+    if jump_csv.exists():  # how the d2_matters V* is certified (--jump-study)
+        jt = pd.read_csv(jump_csv)
+        keep = jt[~jt["kind"].astype(str).str.startswith("class_")].copy()
+        for col in ("value", "bound"):
+            keep[col] = keep[col].map(lambda v: f"{v:.10g}")
+        keep["quadratic"] = keep["quadratic"].fillna("")
+        lines += ["#### How V* of d2_matters is certified (`--jump-study`)", "",
+                  markdown_table(keep[["kind", "K", "quadratic", "value", "bound", "rel_gap",
+                                       "seconds"]]), ""]
     for name in INSTANCES:
         for kind in ("loglog", "heatmap"):
             png = Path(out) / f"convergence_{name}_{kind}.png"
