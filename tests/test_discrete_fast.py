@@ -192,7 +192,7 @@ def test_phase_seconds_cover_the_solve():
     plan = optnav.solve_discrete(optnav.paper_problem(), 8, 8, method="exact")
     phases = plan.info["phase_seconds"]
     assert set(phases) == {"stage tables", "least-risk programmes", "Lagrangian dual",
-                           "bound tables", "label search"}
+                           "bound tables", "beam search", "label search"}
     assert all(v >= 0 for v in phases.values())
     assert set(plan.info["phase_cpu_seconds"]) == set(phases)
 

@@ -297,14 +297,11 @@ class _Search:
         self.eps_tol = eps_tol
         self.accept = accept
         self.lams = lams
-        # completions and prefixes: bounds and incumbents (DeadlineReached past the deadline)
+        # completions: bounds and incumbents (DeadlineReached past the deadline); the prefix
+        # table follows in :meth:`prefix_tables`, once the beam has raised the incumbent
         self.Gt = st.lagrangian_backward(lams, deadline)
-        # the forward table skips the levels whose node bound misses the incumbent
-        self.Ft = st.lagrangian_forward(lams, deadline,
-                                        prune=(self.Gt.score, eps, incumbent, BOUND_RTOL * scale))
         # bound tables laid out (layer, level, multiplier) so a label's row is contiguous
         self.G = self.Gt.score
-        self.F = self.Ft.score
         self.lead = int(np.argmin(np.abs(lams - lam_star)))  # a first, cheap filter
         self.Rsuf = min_risk_suffix
         self.Rpre = min_risk_prefix
@@ -323,6 +320,13 @@ class _Search:
         self.pruned_bound = 0
         self.pruned_dominance = 0
         self.pruned_feasibility = 0
+
+    def prefix_tables(self) -> None:
+        """The forward (prefix) Lagrangian tables, skipping the levels whose node bound misses
+        the current incumbent (raises ``DeadlineReached`` past the deadline)."""
+        self.Ft = self.st.lagrangian_forward(
+            self.lams, self.deadline, prune=(self.Gt.score, self.eps, self.incumbent, self.margin))
+        self.F = self.Ft.score
 
     # -- bounds --------------------------------------------------------------------------
     def _ub(self, table: FloatArray, layer: int, level: IntArray, value: FloatArray,
@@ -691,15 +695,24 @@ def _least_risk_path(st: StageTables, min_choice: ChoiceArray) -> IntArray:
     return ksm
 
 
+#: The dual stops once its bracket of multipliers is this narrow (relative): the search's
+#: multipliers (:data:`LAMBDA_FACTORS` times the best one) need no more, every value of the
+#: dual is a valid bound, and the beam search then supplies the incumbent. 0: to the end.
+DUAL_RTOL = 1e-4
+
+
 def _dual(st: StageTables, eps_tol: float, min_choice: ChoiceArray, deadline: Deadline,
           accept: _Acceptance) -> DualBound:
-    """Minimise the Lagrangian dual ``g(lam) = max_path [value - lam*(risk - eps_tol)]`` exactly.
+    """Minimise the Lagrangian dual ``g(lam) = max_path [value - lam*(risk - eps_tol)]``.
 
     ``g`` is the upper envelope of one line per path; starting from the best unconstrained path
     (risk above the budget) and the least-risk path (feasible), each step evaluates ``g`` by
-    dynamic programming at the intersection of the current two lines and keeps the new path
-    on the side of the budget it falls; it stops when the new path lies on the intersection
-    (or at the deadline: every ``g`` evaluated is a valid bound).
+    dynamic programming at the intersection of the current two lines (every other step, once
+    both ends are finite, at the root of the secant of the risk instead) and keeps the new
+    path on the side of the budget it falls; it stops when the new path lies on the
+    intersection (the exact minimum), when the bracket of multipliers is :data:`DUAL_RTOL`
+    narrow, or at the deadline. Every ``g`` evaluated is a valid bound; the smallest is
+    returned.
 
     Parameters
     ----------
@@ -762,6 +775,9 @@ def _dual(st: StageTables, eps_tol: float, min_choice: ChoiceArray, deadline: De
             lo, lam_lo = (v, r), lam
         else:
             hi, lam_hi = (v, r), lam
+        if lam_lo > 0 and np.isfinite(lam_hi) and lam_hi - lam_lo <= DUAL_RTOL * lam_hi:
+            # close enough for the search's multipliers
+            break
     return DualBound(lam=best_lam, bound=bound, path=inc[0], value=inc[1], risk=inc[2],
                      steps=steps, optimal=False, stopped=stopped)
 
@@ -983,21 +999,32 @@ def solve_exact(
         return plan(dual.path, dual.value, Status.OPTIMAL, None,
                     "unconstrained optimum meets the budget", time.perf_counter() - t0)
 
-    def dual_bracket(where: str) -> Plan:
+    def dual_bracket(where: str, search: _Search | None = None) -> Plan:
         info.update(labels=0, peak_labels=0, stopped="time limit")
         seconds = time.perf_counter() - t0
-        return plan(dual.path, dual.value, Status.BRACKETED, info["dual_bound"],
+        ks, value = dual.path, dual.value
+        if search is not None and search.incumbent_path is not None:  # the beam's
+            ks, value = np.asarray(search.incumbent_path, dtype=np.int64), search.incumbent
+        return plan(ks, value, Status.BRACKETED, info["dual_bound"],
                     f"time limit reached after {seconds:.3g} s (in the {where}); "
                     "best plan with the dual bound", seconds)
 
     if dual.stopped or deadline.expired():
         return dual_bracket("Lagrangian dual")
     lams = np.unique(np.asarray(LAMBDA_FACTORS) * dual.lam)
+    search: _Search | None = None
     try:
         search = _Search(st, prep.eps_tol, prep.eps_tol, lams, dual.lam, dual.value, prep.scale,
                          deadline, label_cap, progress, prep.Rsuf, prep.Rpre, prep.accept)
+        phases.mark("bound tables")
+        gap = (dual.bound - dual.value) / max(abs(dual.bound), 1e-300)
+        if BEAM_WIDTH and gap > BEAM_GAP:  # before the prefix table: it prunes by the incumbent
+            info["beam_labels"] = search.beam_incumbent(BEAM_WIDTH)
+            info["beam_incumbent"] = search.incumbent
+            phases.mark("beam search")
+        search.prefix_tables()
     except DeadlineReached as exc:
-        return dual_bracket(exc.where)
+        return dual_bracket(exc.where, search)
     phases.mark("bound tables")
     ks_best, value, upper, stopped, layer = _label_search(search, prep, N_e, progress)
     phases.mark("label search")
@@ -1019,10 +1046,6 @@ def _label_search(search: _Search, prep: _Prepared, N_e: int, progress: bool | N
     stopped), the limit that stopped the search (``""``: none) and the meeting layer; fills
     ``prep.info`` with the label counts.
     """
-    gap = (prep.dual.bound - prep.dual.value) / max(abs(prep.dual.bound), 1e-300)
-    if BEAM_WIDTH and gap > BEAM_GAP:
-        prep.info["beam_labels"] = search.beam_incumbent(BEAM_WIDTH)
-        prep.info["beam_incumbent"] = search.incumbent
     fwd = search.forward_start()
     bwd = search.backward_start()
     stopped = _run_search(search, fwd, bwd, N_e, progress)
