@@ -154,3 +154,12 @@ def test_d2_instance_certified_to_1e_6() -> None:
     cert = jump.jump_certify(p, [], time_limit=300.0)
     assert cert.gap <= 1e-6
     assert cert.value >= 0.46119607
+
+
+def test_declines_a_programme_above_the_work_cap() -> None:
+    """The cap on state transitions per programme is checked before any work is done."""
+    p = optnav.paper_problem(d0=115.0, eps=0.2)
+    assert jump._work(p, 16) == pytest.approx(6.45e7, rel=0.01)
+    cert = jump.jump_certify(p, [], max_work=1e6)
+    assert cert.bound == math.inf and cert.x is None
+    assert "too large" in cert.detail

@@ -674,8 +674,18 @@ def _refine_worst(p: DistanceProblem, best: FloatArray, value: float, tol: float
             fb = run(x, deep, rho, b)[worst]
 
 
+def _work(p: DistanceProblem, K: int) -> float:
+    """State transitions of one programme: ``N * cells * offsets * classes``."""
+    J = _jump(p)
+    n_cls = 1 + (min(p.N, math.floor(p.eps / (J * p.delta))) if J > 0 else 0)
+    r = rate_limit(p)
+    cells = (min(p.d0 + p.N * r, p.d_max) - max(p.D1, p.d0 - p.N * r)) / (r / K) + 3
+    return float(p.N * cells * (2 * K + 3) * n_cls)
+
+
 def jump_certify(problem: DistanceProblem, starts: list[FloatArray], *, tol: float = 1e-6,
-                 K: int = 16, time_limit: float = 120.0) -> JumpCertificate:
+                 K: int = 16, time_limit: float = 120.0,
+                 max_work: float = 3e8) -> JumpCertificate:
     """Polish the ``starts``, then bound the optimum with the jump-class DP.
 
     Parameters
@@ -690,6 +700,9 @@ def jump_certify(problem: DistanceProblem, starts: list[FloatArray], *, tol: flo
     time_limit : float
         Seconds (wall clock) after which no further programme is started; the bound so far
         is still rigorous.
+    max_work : float
+        Declined when one programme would exceed this many state transitions
+        (``N * cells * (2K+3) * classes``; the d2_matters window needs 6.5e7, about 0.3 s).
 
     Returns
     -------
@@ -697,6 +710,8 @@ def jump_certify(problem: DistanceProblem, starts: list[FloatArray], *, tol: flo
     """
     p = problem
     reason = decline_reason(p)
+    if not reason and _work(p, K) > max_work:
+        reason = f"too large: {_work(p, K):.3g} state transitions per programme > {max_work:.3g}"
     if reason or _kernel() is None:
         return JumpCertificate(None, -math.inf, math.inf, np.full(1, math.inf), 0,
                                reason or "numba missing")
