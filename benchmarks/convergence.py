@@ -57,7 +57,8 @@ def run(
     out : Path
         Results folder.
     quick : bool
-        Small grid (n_e in 1, 2, 4; N_e in 1, 2, 5) for CI; else the full grid.
+        Small grid (n_e in 1, 2, 4; N_e in 1, 2, 5) for CI, without the jump-class bound
+        (so d2_matters' V* stays the solver's bracket); else the full grid, with it.
     time_limit : float, optional
         Seconds per cell for the exact solver (default 20). Quick mode sets no time limit
         (only the solver's label cap), so its cells do not depend on the machine's speed.
@@ -84,7 +85,7 @@ def run(
         problem = optnav.paper_problem(**INSTANCES[name])
         table = convergence_study(
             problem, grid["n_e"], grid["N_e"], instance=name, time_limit_per_cell=limit,
-            progress=progress,
+            progress=progress, jump_time_limit=0.0 if quick else 600.0,
         )
         continuous[name] = table.attrs["continuous"]
         save_convergence_figures(table, out, prefix=f"convergence_{name}", title=name)

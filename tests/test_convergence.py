@@ -209,6 +209,8 @@ CONVERGENCE_ROWS: list[Row] = [
     ("figures prefix escapes", lambda: _figures(prefix="../x"), _IPE, "prefix"),
     ("figures out a file", lambda: _figures(out="/dev/null"), OutputError, "not a folder"),
     ("converge tol negative", lambda: _convergence(continuous_tol=-1.0), _IPE, "tol"),
+    ("converge jump limit negative", lambda: _convergence(jump_time_limit=-1.0), _IPE,
+     "jump_time_limit"),
 ]
 
 

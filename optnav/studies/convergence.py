@@ -382,6 +382,7 @@ def convergence_study(
     continuous_tol: float = 1e-6,
     progress: bool = False,
     max_labels_per_cell: int | None = None,
+    jump_time_limit: float = 600.0,
 ) -> pd.DataFrame:
     """Measure Theorem 1 on a grid of discrete classes: ``V(n_e, N_e)`` against ``V*``.
 
@@ -409,6 +410,9 @@ def convergence_study(
     max_labels_per_cell : int, optional
         Passed to the solvers that take a ``max_labels`` cap (a deterministic work limit);
         past it the cell is a bracket.
+    jump_time_limit : float, seconds
+        Budget of the jump-class bound that tightens an uncertified ``V*`` (see
+        :func:`continuous_bracket`); ``0`` skips it.
 
     Returns
     -------
@@ -442,7 +446,8 @@ def convergence_study(
     solver = _pick_method(method)
     tol = real("continuous_tol", continuous_tol, lo=0.0, lo_open=True)
     limits = _cell_limits(time_limit_per_cell, max_labels_per_cell, max_candidates)
-    cont, rows = _run_grid(problem, cells, solver, limits, tol, instance, progress)
+    jump_limit = real("jump_time_limit", jump_time_limit, lo=0.0)
+    cont, rows = _run_grid(problem, cells, solver, limits, tol, instance, progress, jump_limit)
     table = pd.DataFrame(rows)
     table.insert(0, "instance", instance)
     table = _add_gap_columns(table, cont)
@@ -478,6 +483,7 @@ def _run_grid(
     tol: float,
     instance: str,
     progress: bool,
+    jump_limit: float = 600.0,
 ) -> tuple[dict[str, Any], list[dict[str, Any]]]:
     """The continuous bracket, then one row per cell, with an optional progress bar."""
     bar = None
@@ -487,7 +493,7 @@ def _run_grid(
         bar = tqdm(total=len(cells) + 1, desc=f"converge {instance}", unit="cell")
     rows: list[dict[str, Any]] = []
     try:
-        cont = continuous_bracket(problem, tol)
+        cont = continuous_bracket(problem, tol, jump_time_limit=jump_limit)
         if bar is not None:
             bar.update(1)
         for n, m in cells:
