@@ -163,3 +163,11 @@ def test_declines_a_programme_above_the_work_cap() -> None:
     cert = jump.jump_certify(p, [], max_work=1e6)
     assert cert.bound == math.inf and cert.x is None
     assert "too large" in cert.detail
+
+
+def test_no_time_left_gives_no_bound() -> None:
+    """A zero time limit: no programme runs, the bound is infinite (no claim), not an error."""
+    p = _instance(6, 111.0, 0.4, 1.2)
+    cert = jump.jump_certify(p, [retreat_profile(p)], time_limit=0.0)
+    assert cert.bound == math.inf
+    assert cert.runs == 0

@@ -752,7 +752,9 @@ def jump_certify(problem: DistanceProblem, starts: list[FloatArray], *, tol: flo
             run_args.append((run(x, deep, rho, lam * f), x, rho, lam * f))
     if best is not None and time.perf_counter() <= deadline:
         _refine_worst(p, best, value, tol / 4, scored[0][1], run_args, run, deadline)
-    assert best is not None
+    if best is None:   # the time limit ran out before the first programme
+        return JumpCertificate(x_best, value, math.inf, np.full(1, math.inf), 0,
+                               "time limit before the first programme")
     finite = best[np.isfinite(best)]
     bound = max(float(finite.max()) if finite.size else -math.inf, value)
     if np.any(best == math.inf):
