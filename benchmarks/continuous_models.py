@@ -51,6 +51,8 @@ N_DEFAULT = 1000
 N_QUICK = 100
 IPOPT_STARTS = 10
 OPTNAV_REPEATS = 3
+#: A case whose first optnav run takes longer than this (seconds) is not repeated.
+SLOW_SECONDS = 20.0
 TABLE6 = ([10.0, 30.0, 50.0, 70.0, 90.0, 110.0], [0.9, 0.75, 0.5, 0.3, 0.15, 0.05])
 STEP_AT, STEP_NEAR, STEP_FAR = 40.0, 0.05, 0.01
 #: Width (metres) of the logistic smoothing of the step given to IPOPT (its answers are
@@ -224,10 +226,15 @@ def _worker(name: str, N: int, queue: Any) -> None:
         p = case_problem(name, N)
         row["eps"] = p.eps
         times, plan = [], None
+        cpu = []
         for _ in range(OPTNAV_REPEATS):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             plan = optnav.solve(p, method="continuous", tol=1e-6)
             times.append(time.perf_counter() - t0)
+            cpu.append(time.process_time() - c0)
+            if times[-1] > SLOW_SECONDS:
+                break  # a slow case is timed once (the 2-core machine is shared)
+        row.update(optnav_runs=len(times), optnav_cpu_seconds=statistics.median(cpu))
         assert plan is not None
         _, feasible, _ = _evaluate(p, np.asarray(plan.distance, float))
         row.update(optnav_seconds=statistics.median(times), optnav_seconds_max=max(times),
@@ -294,9 +301,10 @@ def run(out: Path = DEFAULT_OUT, quick: bool = False,
     return rows
 
 
-COLUMNS = ["case", "N", "optnav_seconds", "optnav_value", "optnav_bound", "optnav_gap",
-           "optnav_status", "ipopt_seconds", "ipopt_median_start_seconds", "ipopt_best_value",
-           "ipopt_local", "ipopt_raw_feasible", "optnav_minus_ipopt_rel"]
+COLUMNS = ["case", "N", "optnav_seconds", "optnav_cpu_seconds", "optnav_runs", "optnav_value",
+           "optnav_bound", "optnav_gap", "optnav_status", "ipopt_seconds",
+           "ipopt_median_start_seconds", "ipopt_best_value", "ipopt_local", "ipopt_raw_feasible",
+           "optnav_minus_ipopt_rel"]
 
 
 def write(out: Path, rows: list[dict[str, Any]], quick: bool, load: float) -> None:
@@ -320,7 +328,8 @@ def write(out: Path, rows: list[dict[str, Any]], quick: bool, load: float) -> No
             "The long-T instance (paper geometry, 1-second sampling, eps halfway between always "
             "retreating and always approaching) with one model replaced per case. `optnav`: "
             f"`optnav.solve(method=\"continuous\", tol=1e-6)`, median of {OPTNAV_REPEATS} runs "
-            "after a warm-up; `optnav_gap` = (bound - value)/value. `ipopt`: CasADi + IPOPT on the "
+            f"after a warm-up (one run when it takes over {SLOW_SECONDS:.0f} s; wall and CPU seconds); "
+            "`optnav_gap` = (bound - value)/value. `ipopt`: CasADi + IPOPT on the "
             f"same N+1 reduction from {IPOPT_STARTS} starts (total time; the best answer optnav's "
             "evaluator finds feasible, repaired when needed; a table is given to IPOPT as a "
             "B-spline of its curve). `optnav_minus_ipopt_rel` >= 0: optnav is not below the best "

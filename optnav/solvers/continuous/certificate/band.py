@@ -268,7 +268,8 @@ def _candidates(p: DistanceProblem, t_in: FloatArray,
 
 def second_order_cells(p: DistanceProblem, lam: float, lo: FloatArray, up: FloatArray,
                        t_in: FloatArray, t_out: FloatArray, phi_lo: FloatArray,
-                       phi_up: FloatArray) -> FloatArray:
+                       phi_up: FloatArray, P2_lo: FloatArray | None = None,
+                       C1_lo: FloatArray | None = None) -> FloatArray:
     """Second-order upper bounds of ``phi = P - lam (A(., t_in) + A(., t_out))`` on the cells
     ``[lo, up]`` (within ``[D1, D2]``), ``inf`` where the models give no curvature bound.
 
@@ -294,6 +295,9 @@ def second_order_cells(p: DistanceProblem, lam: float, lo: FloatArray, up: Float
         Times of the two half-tents, seconds in ``[0, delta]``.
     phi_lo, phi_up : (n,) ndarray
         ``phi`` at the cell ends.
+    P2_lo, C1_lo : (n,) ndarray, optional
+        The lower bounds of ``P''`` and of ``C'`` on the cells, when the caller has them
+        (they do not depend on the times or ``lam``).
 
     Returns
     -------
@@ -311,10 +315,12 @@ def second_order_cells(p: DistanceProblem, lam: float, lo: FloatArray, up: Float
             Pb = np.asarray(P(lo[inside] if jump else bi), float)
             phi_b = Pb - lam * (_A_t(p, bi, t_in[inside]) + _A_t(p, bi, t_out[inside]))
             top[inside] = np.maximum(top[inside], phi_b)
-    P2_lo, _ = P.second_derivative_bound(lo, up)
+    if P2_lo is None:
+        P2_lo, _ = P.second_derivative_bound(lo, up)
     curv = -np.asarray(P2_lo, float)
     if lam > 0.0:
-        C1_lo, _ = C.derivative_bound(lo, np.minimum(up, p.D2))
+        if C1_lo is None:
+            C1_lo, _ = C.derivative_bound(lo, np.minimum(up, p.D2))
         for t in (t_in, t_out):
             ht = p.h * t
             _, sup = C.derivative_bound(np.minimum(lo + ht, p.D2), np.minimum(up + ht, p.D2))
@@ -331,23 +337,50 @@ def _A_t(p: DistanceProblem, x: FloatArray, t: FloatArray) -> FloatArray:
     return np.where(t > 0.0, (antiderivative(p, x + p.h * t) - antiderivative(p, x)) / p.h, 0.0)
 
 
+class _GridTerms:
+    """What the cell bounds of one grid need that depends neither on the split times nor on
+    ``lam``: the cells' ends, ``P`` and ``G`` there, and the models' curvature bounds."""
+
+    def __init__(self, p: DistanceProblem, grid: Grid) -> None:
+        g = grid.points()
+        self.up = np.minimum(g, p.D2)
+        lo = np.maximum(np.concatenate([[g[0] - grid.s], g[:-1]]), p.D1)
+        self.lo = np.minimum(lo, self.up)
+        self.P_lo = np.asarray(p.reception(self.lo), float)
+        self.P_up = np.asarray(p.reception(self.up), float)
+        self.G_lo = np.asarray(antiderivative(p, self.lo), float)
+        self.G_up = np.asarray(antiderivative(p, self.up), float)
+        self.second = _second_order_ok(p)
+        self.P2_lo: FloatArray | None = None
+        self.C1_lo: FloatArray | None = None
+        if self.second:
+            self.P2_lo = np.asarray(p.reception.second_derivative_bound(self.lo, self.up)[0], float)
+            self.C1_lo = np.asarray(p.risk.derivative_bound(self.lo, self.up)[0], float)
+
+    def A(self, p: DistanceProblem, at_up: bool, t: float) -> FloatArray:
+        """``A(x, t)`` at the cells' tops (``at_up``) or bottoms."""
+        x, G = (self.up, self.G_up) if at_up else (self.lo, self.G_lo)
+        if t <= 0.0:
+            return np.zeros(x.shape)
+        return (antiderivative(p, x + p.h * t) - G) / p.h
+
+
 def _cell_bounds(p: DistanceProblem, grid: Grid, lam: float, t_in: float,
-                 t_out: float) -> FloatArray:
+                 t_out: float, terms: _GridTerms | None = None) -> FloatArray:
     """Upper bounds (M,) of ``phi = P - lam (A(., t_in) + A(., t_out))`` on each cell
     ``(g_{j-1}, g_j] cap [D1, D2]``: first order, or the smaller of that and
-    :func:`second_order_cells` when the models give curvature bounds."""
-    g = grid.points()
-    up = np.minimum(g, p.D2)
-    lo = np.maximum(np.concatenate([[g[0] - grid.s], g[:-1]]), p.D1)
-    lo = np.minimum(lo, up)
-    A_up = _A(p, up, t_in) + _A(p, up, t_out)
-    first = np.asarray(p.reception(lo), float) - lam * A_up
-    if not _second_order_ok(p):
+    :func:`second_order_cells` when the models give curvature bounds. ``terms``: the grid's
+    cached :class:`_GridTerms` (computed here when not given)."""
+    T = terms if terms is not None else _GridTerms(p, grid)
+    A_up = T.A(p, True, t_in) + T.A(p, True, t_out)
+    first = T.P_lo - lam * A_up
+    if not T.second:
         return first
-    phi_up = np.asarray(p.reception(up), float) - lam * A_up
-    phi_lo = np.asarray(p.reception(lo), float) - lam * (_A(p, lo, t_in) + _A(p, lo, t_out))
-    tt = np.full(lo.shape, 1.0)
-    second = second_order_cells(p, lam, lo, up, t_in * tt, t_out * tt, phi_lo, phi_up)
+    phi_up = T.P_up - lam * A_up
+    phi_lo = T.P_lo - lam * (T.A(p, False, t_in) + T.A(p, False, t_out))
+    tt = np.full(T.lo.shape, 1.0)
+    second = second_order_cells(p, lam, T.lo, T.up, t_in * tt, t_out * tt, phi_lo, phi_up,
+                                P2_lo=T.P2_lo, C1_lo=T.C1_lo)
     return np.minimum(first, second)
 
 
@@ -394,13 +427,14 @@ def band_bound(p: DistanceProblem, lam: float, x_split: FloatArray, K: int,
     code = q_in * (Q + 2) + (q_out + 1)
     uniq, pair = np.unique(code, return_inverse=True)
     U = np.empty((uniq.size, grid.M))
+    terms = _GridTerms(p, grid)
     for i, c in enumerate(uniq):
         if i % 64 == 0:
             _check(deadline, "band bound")
         qi, qo = divmod(int(c), Q + 2)
         t_in = p.delta - qi * p.delta / Q
         t_out = (qo - 1) * p.delta / Q if qo > 0 else 0.0
-        U[i] = _cell_bounds(p, grid, lam, max(t_in, 0.0), max(t_out, 0.0))
+        U[i] = _cell_bounds(p, grid, lam, max(t_in, 0.0), max(t_out, 0.0), terms)
     s0 = q[0] * p.delta / Q
     v0 = float(p.reception(np.array([p.d0]))[0] - lam * _A(p, np.array([p.d0]), s0)[0])
     # Rounding: quadrature-based antiderivatives carry 1e-12 relative error, closed forms a
@@ -428,6 +462,14 @@ def band_search(p: DistanceProblem, x: FloatArray, lam: float, value: float, tol
     The second-order cell error falls like ``K^-2``, so the next ``K`` is predicted from
     the last gap. Returns ``(bound, K of the last evaluation)``; every evaluation is a
     valid bound and the smallest is returned.
+
+    Long horizons (``N > 200``): when the first grid misses ``tol`` (by at most 1 %), the
+    refinement is the
+    two-level tube bound's (:func:`.tube.tube_search`, same relaxation, fine grid only in
+    the cells that can still beat ``value``, both rounding directions: on stages that run
+    at the full rate, rounding up lets a descent gain a cell per stage, a first-order error
+    that refining the band grid only halves per doubling). Its bound is returned when
+    smaller, with ``K = -1``.
     """
     from optnav.solvers import _deadline
 
@@ -445,6 +487,12 @@ def band_search(p: DistanceProblem, x: FloatArray, lam: float, value: float, tol
         best = min(best, b)
         gap = (best - value) / max(abs(value), 1e-300)
         spent = _deadline.clock() - t
+        if tol < gap <= 1e-2 and p.N > 200 and math.isinf(last_gap):
+            # (a gap above 1 % at r/8 is not the grid's: a duality gap no grid can close)
+            from optnav.solvers.continuous.certificate.tube import tube_search
+
+            tb, _detail = tube_search(p, lam, x, value, tol, deadline)
+            return (tb, -1) if tb < best else (best, K)
         if gap <= tol or K >= K_max or gap > 0.5 * last_gap:
             return best, K  # met, or the gap is not the grid's (a duality gap)
         last_gap = gap
@@ -509,6 +557,38 @@ def dp_start(p: DistanceProblem, K: int = 2, iterations: int = 30,
     return _splice(p, x_lo, x_hi), hi
 
 
+def _ordered_splice(p: DistanceProblem, first: FloatArray,
+                    second: FloatArray) -> FloatArray | None:
+    """``first`` up to stage ``j``, then toward ``second`` within the rate bound (never
+    below ``D1``), with ``j`` at the budget's crossing found by bisection (the end of the
+    range that meets the budget decides the direction); ``None`` when neither end does."""
+    from optnav.solvers.continuous.reduction import total_risk
+
+    r = rate_limit(p)
+
+    def spliced(j: int) -> FloatArray:
+        y = first.copy()
+        for k in range(j + 1, y.size):
+            y[k] = max(min(max(second[k], y[k - 1] - r), y[k - 1] + r), p.D1)
+        return y
+
+    ok_lo = total_risk(p, spliced(0)) <= p.eps
+    ok_hi = total_risk(p, spliced(p.N)) <= p.eps
+    if not (ok_lo or ok_hi):
+        return None
+    if ok_lo and ok_hi:
+        a, b = spliced(0), spliced(p.N)
+        return a if math.fsum(p.reception(a)) >= math.fsum(p.reception(b)) else b
+    good, bad = (0, p.N) if ok_lo else (p.N, 0)  # spliced(good) within budget, (bad) over
+    while abs(good - bad) > 1:
+        mid = (good + bad) // 2
+        if total_risk(p, spliced(mid)) <= p.eps:
+            good = mid
+        else:
+            bad = mid
+    return spliced(good)
+
+
 def _splice(p: DistanceProblem, x_over: FloatArray, x_in: FloatArray) -> FloatArray:
     """Best admissible time splice of the two maximisers bracketing the multiplier's
     breakpoint: ``x_over`` (over budget) up to stage ``j``, then opening at the full rate
@@ -526,14 +606,20 @@ def _splice(p: DistanceProblem, x_over: FloatArray, x_in: FloatArray) -> FloatAr
 
     best, best_v = x_in, math.fsum(p.reception(x_in))
     lo, hi = 0, p.N  # risk grows with j: spliced(0) ~ x_in side, spliced(N) = x_over
-    if total_risk(p, spliced(lo)) > p.eps:
-        return best
-    while hi - lo > 1:
-        mid = (lo + hi) // 2
-        if total_risk(p, spliced(mid)) <= p.eps:
-            lo = mid
-        else:
-            hi = mid
-    y = spliced(lo)
-    v = math.fsum(p.reception(y))
-    return y if v > best_v else best
+    if total_risk(p, spliced(lo)) <= p.eps:
+        while hi - lo > 1:
+            mid = (lo + hi) // 2
+            if total_risk(p, spliced(mid)) <= p.eps:
+                lo = mid
+            else:
+                hi = mid
+        y = spliced(lo)
+        v = math.fsum(p.reception(y))
+        if v > best_v:
+            best, best_v = y, v
+    # the other order (x_in first, then toward x_over): better when the over-budget
+    # maximiser's costly part is best spent at the end (no return from it)
+    z = _ordered_splice(p, x_in, x_over)
+    if z is not None and math.fsum(p.reception(z)) > best_v:
+        best = z
+    return best

@@ -367,10 +367,17 @@ def tube_search(p: DistanceProblem, lam: float, x_split: FloatArray, value: floa
     m = m0
     best, detail, last = math.inf, "", math.inf
     down = False
-    for trial in (False, True):  # the better rounding direction, on the first grid
+    # the better rounding direction, on the first grid: the profile's dominant direction at
+    # the full rate first (rounding down suits descents), the other only when it misses tol
+    r = rate_limit(p)
+    steps = np.diff(np.asarray(x_split, dtype=float))
+    descends = float(np.sum(steps < -0.5 * r)) > float(np.sum(steps > 0.5 * r))
+    for trial in ((True, False) if descends else (False, True)):
         b, d = tube_bound(p, lam, x_split, target, K_c=K_c, m=m, deadline=deadline, down=trial)
         if b < best:
             best, detail, down = b, f"{d}, rounded {'down' if trial else 'up'}", trial
+        if (best - value) / max(abs(value), 1e-300) <= tol or time.perf_counter() > deadline:
+            return best, detail
     while True:
         t = time.perf_counter()
         b, d = tube_bound(p, lam, x_split, target, K_c=K_c, m=m, deadline=deadline, down=down)
