@@ -60,3 +60,34 @@ def test_band_bound_tight_on_the_paper_window():
     plan = optnav.solve(p, method="continuous")
     b = band_bound(p, plan.info["multiplier"], np.asarray(plan.distance), 16, Q=2**20)
     assert plan.value <= b <= plan.value * (1 + 1e-7)
+
+
+def test_dp_start_splices_both_orders_on_a_step_risk():
+    """A step risk (jump at 40 m) at long T: the two grid maximisers bracketing the budget
+    use different turnpikes; the splice in the other order (the within-budget turnpike
+    first, the costly near one at the end, with no return) is admissible and at least as
+    good as the within-budget maximiser, and dp_start returns the better of both orders."""
+    import optnav
+    from optnav.solvers.continuous.certificate.band import _ordered_splice
+
+    risk = optnav.CallableRisk(lambda d: np.where(d < 40.0, 0.05, 0.01), breakpoints=[40.0],
+                               derivative_bound=lambda lo, hi: (0.0, 0.0),
+                               second_derivative_bound=lambda lo, hi: (0.0, 0.0))
+    p = _long(300, 50.0, 0.5).replace(risk=risk)
+    k = np.arange(301.0)
+    near = np.maximum(p.D1, p.d0 - k * rate_limit(p))
+    p = p.replace(eps=0.5 * (total_risk(p, retreat_profile(p)) + total_risk(p, near)))
+    x, lam = dp_start(p)
+    within, _ = grid_path(p, lam, 2)
+    over, _ = grid_path(p, 0.8 * lam, 2)
+    assert total_risk(p, over) > p.eps >= total_risk(p, within)
+    z = _ordered_splice(p, within, over)
+    assert z is not None
+    r = rate_limit(p)
+    for y in (z, x):
+        assert abs(y[0] - p.d0) < 1e-12 and y.min() >= p.D1
+        assert np.all(np.abs(np.diff(y)) <= r * (1 + 1e-12))
+        assert total_risk(p, y) <= p.eps
+    value = math.fsum(p.reception(x))
+    assert math.fsum(p.reception(z)) >= math.fsum(p.reception(within))
+    assert value >= math.fsum(p.reception(within))  # dp_start's within-budget end is this one
