@@ -139,7 +139,7 @@ def _longt_worker(geometry: str, N: int, method: str, queue: Any) -> None:
         if method == "optnav-lagrange":
             x0 = retreat_profile(p)
             res = lagrange_certify(p, x0, math.fsum(p.reception(x0)), tol=1e-6,
-                                   deadline=time.perf_counter() + TIME_LIMIT)
+                                   deadline=time.perf_counter() + TIME_LIMIT, phases=True)
             seconds = time.perf_counter() - t0
             value, feasible, _ = _evaluate(p, res.x)
             ub = res.bound.value

@@ -143,3 +143,16 @@ def test_tube_bound_dominates_random_admissible_profiles(N, d0, frac, lam, m, cu
     target = min(Ls) + cut * (max(Ls) - min(Ls))
     bound, _ = tube_bound(p, lam, split, target, K_c=1, m=m)
     assert bound >= max(Ls) - 1e-12 * abs(max(Ls))
+
+
+def test_phase_primal_candidate_on_exp_reception():
+    """``phases=True`` adds the best phase profile to the primal candidates: never worse, still
+    admissible, and the bound stays above it (exp-reception, N = 1000)."""
+    p = long_t(1000, reception=ExponentialReception(length=30.0))
+    x0 = retreat_profile(p)
+    v0 = math.fsum(p.reception(x0))
+    base = lagrange_certify(p, x0, v0, tol=1e-6)
+    with_ph = lagrange_certify(p, x0, v0, tol=1e-6, phases=True)
+    assert with_ph.value >= base.value * (1 - 1e-12)
+    assert _admissible(p, with_ph.x)
+    assert with_ph.bound.value >= with_ph.value * (1 - 1e-12)

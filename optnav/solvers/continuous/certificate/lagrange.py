@@ -48,7 +48,14 @@ from optnav.solvers.continuous.certificate.bound import Bound
 from optnav.solvers.continuous.certificate.tube import tube_bound, tube_search
 from optnav.solvers.continuous.reduction import rate_limit, repair, total_risk
 
-__all__ = ["DualPoint", "LagrangeResult", "lagrange_certify", "multiplier_search", "splice"]
+__all__ = ["PHASE_MIN_N", "PHASE_MIN_SECONDS", "DualPoint", "LagrangeResult",
+           "lagrange_certify", "multiplier_search", "splice"]
+
+#: Horizons from which the phase profiles (:mod:`.phases`) join the primal candidates, and the
+#: time that must be left before the deadline (their search takes about 2-5 s whatever N
+#: and does not check the deadline).
+PHASE_MIN_N = 1000
+PHASE_MIN_SECONDS = 30.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -230,7 +237,7 @@ def _polish(p: DistanceProblem, x0: FloatArray | None, lam0: float,
 
 def _primal(p: DistanceProblem, x: FloatArray, value: float, over: DualPoint | None,
             within: DualPoint, deadline: float, t0: float,
-            polish: bool = True) -> tuple[FloatArray, float, str, float]:
+            polish: bool = True, phases: bool = False) -> tuple[FloatArray, float, str, float]:
     """Best of the given profile, the splices, and the polished best splice (Newton until
     ``deadline`` or twice the time since ``t0``, a ``perf_counter`` value).
 
@@ -238,6 +245,13 @@ def _primal(p: DistanceProblem, x: FloatArray, value: float, over: DualPoint | N
     cands: list[tuple[float, str, FloatArray]] = [(value, "", x)]
     w = repair(p, within.x)
     cands.append((math.fsum(p.reception(w)), "Lagrangian maximiser within budget", w))
+    if phases and p.N >= PHASE_MIN_N and deadline - time.perf_counter() > PHASE_MIN_SECONDS:
+        # long stationary horizons: the best phase profile (approach, hold, move to or
+        # from D2, hold); exact and admissible, O(transition) per trial whatever N
+        from optnav.solvers.continuous.certificate.phases import phase_primal
+
+        for v, family, x_ph, _a in phase_primal(p, iters=30)[:1]:
+            cands.append((v, f"phase profile ({family})", x_ph))
     if over is not None:
         for a, b, name in ((over.x, within.x, "over->within"), (within.x, over.x,
                                                                "within->over")):
@@ -268,7 +282,7 @@ def _primal(p: DistanceProblem, x: FloatArray, value: float, over: DualPoint | N
 
 def lagrange_certify(p: DistanceProblem, x: FloatArray, value: float, *, tol: float,
                      lam: float = math.nan, deadline: float = math.inf,
-                     K_search: int = 1) -> LagrangeResult:
+                     K_search: int = 1, phases: bool = False) -> LagrangeResult:
     """Lagrangian dual bound at the dual-optimal multiplier, and the best primal met on the way.
 
     Parameters
@@ -289,6 +303,10 @@ def lagrange_certify(p: DistanceProblem, x: FloatArray, value: float, *, tol: fl
         valid when it stops early.
     K_search : int
         Grid cells per rate step of the multiplier search.
+    phases : bool
+        Also try the best phase profile (:func:`.phases.phase_primal`) as a primal when
+        ``N >= PHASE_MIN_N`` and more than ``PHASE_MIN_SECONDS`` are left (exp-reception,
+        N = 1e4: 5098.0488 instead of the splice's 5097.9348; about 2-5 s more).
 
     Returns
     -------
@@ -300,7 +318,7 @@ def lagrange_certify(p: DistanceProblem, x: FloatArray, value: float, *, tol: fl
     if within is None:
         return LagrangeResult(Bound(math.inf, "lagrange", math.nan, "no multiplier bracketed"),
                               x, value, "", dps)
-    xb, vb, note, lam_pol = _primal(p, x, value, over, within, deadline, t0)
+    xb, vb, note, lam_pol = _primal(p, x, value, over, within, deadline, t0, phases=phases)
     # min over lam of the grid dual is a lower estimate of min g: far above the primal, the
     # duality gap is real and no grid refinement can close it (one coarse bound then)
     grid_dual = within.lagrangian + within.lam * p.eps

@@ -404,37 +404,63 @@ def switch_bound(p: DistanceProblem, x: FloatArray, value: float, *, tol: float 
                         best.copy(), best_lam.copy(), dps)
 
 
+def _v_vertex(t: list[float], f: list[float], i: int) -> float | None:
+    """Abscissa where the line through points ``i-2, i-1`` meets the line through ``i, i+1``
+    (or ``i-1, i`` with ``i+1, i+2``), inside ``(t[i-1], t[i+1])``: the vertex of a convex
+    piecewise-linear ``f`` with two pieces there (``None`` when neither applies)."""
+    def meet(a: int, b: int, c: int, d: int) -> float | None:
+        if min(a, b, c, d) < 0 or max(a, b, c, d) >= len(t):
+            return None
+        s1 = (f[b] - f[a]) / (t[b] - t[a])
+        s2 = (f[d] - f[c]) / (t[d] - t[c])
+        if not (s1 < 0.0 < s2):
+            return None
+        x = (f[c] - s2 * t[c] - f[a] + s1 * t[a]) / (s1 - s2)
+        return x if t[i - 1] < x < t[i + 1] else None
+
+    for cand in (meet(i - 2, i - 1, i, i + 1), meet(i - 1, i, i + 1, i + 2)):
+        if cand is not None and min(abs(cand - v) for v in t) > 1e-12:
+            return cand
+    return None
+
+
 def _minimise_class(at: Callable[[float], FloatArray], c: int, lam: float,
-                    target: float) -> None:
-    """Golden-section search of the convex ``g_c`` over ``log lam`` from ``lam`` (a bracket
-    by doubling steps first); stops at the target or when the bracket is 1e-7 relative."""
+                    target: float, iters: int = 14) -> None:
+    """Minimise the convex ``g_c`` over ``log lam`` from ``lam``: walk downhill with doubling
+    steps until the minimum is bracketed, then take the vertex of the two-piece linear fit
+    (exact for a "V", the usual shape: two maximisers meet at the class's multiplier), a
+    golden step when no fit applies; stops at the target, after ``iters`` steps or when the
+    bracket is 1e-10 wide."""
     g = lambda t: float(at(math.exp(t))[c])  # noqa: E731
+    pts: dict[float, float] = {}
+
+    def ev(t: float) -> float:
+        if t not in pts:
+            pts[t] = g(t)
+        return pts[t]
+
     t0 = math.log(lam)
-    f0 = g(t0)
-    step = 0.01
-    lo, hi = t0 - step, t0 + step
-    flo, fhi = g(lo), g(hi)
-    while flo < f0 or fhi < f0:  # walk downhill, doubling the step
-        if not (math.isfinite(flo) and math.isfinite(fhi)) or min(flo, fhi, f0) <= target:
+    step = 2e-3
+    for t in (t0 - step, t0, t0 + step):
+        ev(t)
+    for _ in range(iters):
+        ts = sorted(pts)
+        fs = [pts[t] for t in ts]
+        if not all(math.isfinite(v) for v in fs) or min(fs) <= target:
             return
-        step *= 2.0
-        if flo < fhi:
-            hi, fhi, t0, f0 = t0, f0, lo, flo
-            lo, flo = t0 - step, g(t0 - step)
-        else:
-            lo, flo, t0, f0 = t0, f0, hi, fhi
-            hi, fhi = t0 + step, g(t0 + step)
-    gr = (math.sqrt(5.0) - 1.0) / 2.0
-    while hi - lo > 1e-7 and min(f0, flo, fhi) > target:
-        a1, a2 = hi - gr * (hi - lo), lo + gr * (hi - lo)
-        f1, f2 = g(a1), g(a2)
-        if not (math.isfinite(f1) and math.isfinite(f2)):
+        i = int(np.argmin(fs))
+        if i == 0 or i == len(ts) - 1:  # not bracketed: step outward, doubling
+            step *= 2.0
+            ev(ts[0] - step if i == 0 else ts[-1] + step)
+            continue
+        if ts[i + 1] - ts[i - 1] < 1e-10:
             return
-        if f1 <= f2:
-            hi = a2
-        else:
-            lo = a1
-        f0 = min(f1, f2)
+        x = _v_vertex(ts, fs, i)
+        if x is None:
+            wide = (ts[i - 1], ts[i]) if ts[i] - ts[i - 1] > ts[i + 1] - ts[i] else (ts[i],
+                                                                                  ts[i + 1])
+            x = 0.5 * (wide[0] + wide[1])
+        ev(x)
 
 
 # --- direction-bucketed relaxation: split times from the path's own moves -----------------
