@@ -12,17 +12,21 @@ The solver therefore combines
 
 1. **Lagrangian relaxation** solved exactly by dynamic programming over the levels: for a
    multiplier ``lambda >= 0`` the best path of ``value - lambda*(risk - eps)`` is a plain
-   longest path; minimising over ``lambda`` (exactly, by intersecting the lines of the
-   paths found) gives the dual bound and feasible incumbents, and the backward/forward DP
-   tables ``G_lambda(i, L)`` / ``F_lambda(i, L)`` give, for several multipliers, an upper
-   bound on every completion of a partial path.
-2. **Label search from both ends** (meet in the middle): forward labels (prefix value, prefix
+   longest path; minimising over ``lambda`` (by intersecting the lines of the paths found,
+   alternating with secant steps on the risk, down to a bracket of :data:`DUAL_RTOL`) gives
+   the dual bound and feasible incumbents, and the backward/forward DP tables
+   ``G_lambda(i, L)`` / ``F_lambda(i, L)`` give, for several multipliers, an upper bound on
+   every completion of a partial path.
+2. **A beam search** (:data:`BEAM_WIDTH` labels a layer, forward, on the ``G`` tables) seeds
+   the incumbent with a near-optimal feasible path; the prefix tables ``F`` are then built
+   skipping every level whose node bound ``F + G + lambda*eps`` misses that incumbent.
+3. **Label search from both ends** (meet in the middle): forward labels (prefix value, prefix
    risk) from ``d0`` and backward labels (suffix value, suffix risk) from every end level,
-   extending whichever side is smaller, with three prunings, all vectorised in numpy:
-   *feasibility* (prefix risk + least risk to finish ``> eps``), *bound* (the Lagrangian
-   bound of the best completion is below the incumbent) and *dominance* per level (sort by
-   risk, keep strict running maxima of value).
-3. **Combination** at the meeting layer: per level, each forward label is paired with the
+   extending whichever side is smaller, with three prunings: *feasibility* (prefix risk +
+   least risk to finish ``> eps``), *bound* (the Lagrangian bound of the best completion is
+   below the incumbent) and *dominance* per level (sort by risk, keep strict running maxima
+   of value; compiled as a counting sort by level and a sort by risk per level).
+4. **Combination** at the meeting layer: per level, each forward label is paired with the
    best backward label that fits the remaining budget (a sorted search), which is exact.
 
 The result is the optimum of the class, the same as complete search (:mod:`.enumerate`), with the
@@ -30,13 +34,17 @@ same feasibility slacks. When a time or label limit stops the search, the best p
 returned as ``BRACKETED`` with a rigorous upper bound: the smaller of the Lagrangian dual bound
 and the largest completion bound over the last complete layer of labels, plus a rounding margin.
 
-The Lagrangian and least-risk programmes and the label extension are compiled with numba
-(:mod:`.kernels`, bitwise the same tables and labels as the numpy code used without numba).
+The Lagrangian and least-risk programmes, the label extension, the dominance and the best
+completions are compiled with numba (:mod:`.kernels`, bitwise the same tables and labels as
+the numpy code used without numba); the candidates of a layer go into one reused buffer (fresh
+memory is slow to fault in on the benchmark machine). ``plan.info["phase_seconds"]`` and
+``["phase_cpu_seconds"]`` time the phases.
 
-Reach (``benchmarks/discrete.py``, 2 shared cores): the paper's window is exact at (10, 10)
-(1.7e13 profiles) in a few hundredths of a second with about 1e4 labels, at (50, 50) in under a
-second and at (100, 100) in about 17 s (12 s CPU, 2.9e6 labels) under a load of 8; the
-window starting beyond ``D2`` at (50, 50) in about 40 s. Two things end the reach: the level
+Reach (``benchmarks/discrete.py --speedup``, 2 shared cores): the paper's window at (100, 100)
+takes about 5 s of CPU (2.9e5 labels; 11-12 s CPU, 3.0e6 labels before the beam, the node
+pruning and the compiled dominance), and the window starting beyond ``D2`` at (50, 50) about
+0.4 s of CPU (1.1e4 labels; 31 s and 2.3e6 labels before); wall seconds depend on the load
+(see the benchmark's table). Two things end the reach: the level
 lattice (``2 n_e N_e + 1`` levels times ``2 n_e + 1`` rates per layer) makes every dynamic
 programme cost ``O(n_e^2 N_e^2)``, and the labels that survive are those whose bound lies
 within the duality gap of the incumbent, so a larger gap means more labels. The Lagrangian
@@ -92,8 +100,10 @@ LAMBDA_FACTORS = (0.9, 1.0, 1.1)
 BOUND_RTOL = 1e-11
 #: Labels per layer of the beam search that seeds the incumbent (:meth:`_Search.beam_incumbent`;
 #: 0: none), run when the dual's relative gap exceeds :data:`BEAM_GAP` (every time the dual does not
-#: settle the class: the beam took the labels at (100, 100) from 3.0e6 to 2.2e5).
-BEAM_WIDTH = 2000
+#: settle the class). Paper window (100, 100): 3.0e6 labels without it, 2.9e5 with it at
+#: widths 300-2000 (same incumbent; beam 0.12 s CPU at 300, 0.8 s at 2000); D2 window (50, 50):
+#: 2.3e6 without, 1.1e4 at 300.
+BEAM_WIDTH = 300
 BEAM_GAP = 0.0
 #: Candidate labels generated per vectorised block (small temporaries stay in cache).
 _BLOCK = 2**16
