@@ -309,6 +309,15 @@ COLUMNS = ["case", "N", "optnav_seconds", "optnav_cpu_seconds", "optnav_runs", "
 
 def write(out: Path, rows: list[dict[str, Any]], quick: bool, load: float) -> None:
     """``continuous_models.csv/.json/.md`` and ``continuous_models.png``."""
+    meta = {"mode": "quick" if quick else "full", "load_average": load,
+            "family": "longt_problem geometry (paper, T=N, eps halfway), one model replaced",
+            "ipopt_starts": IPOPT_STARTS, "optnav_repeats": OPTNAV_REPEATS}
+    write_rows(out, "continuous_models", rows, meta=meta)
+    render(out, rows, load)
+
+
+def render(out: Path, rows: list[dict[str, Any]], load: float) -> None:
+    """``continuous_models.md`` and ``continuous_models.png`` from the rows."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -317,23 +326,23 @@ def write(out: Path, rows: list[dict[str, Any]], quick: bool, load: float) -> No
 
     from optnav.io import atomic_write
 
-    meta = {"mode": "quick" if quick else "full", "load_average": load,
-            "family": "longt_problem geometry (paper, T=N, eps halfway), one model replaced",
-            "ipopt_starts": IPOPT_STARTS, "optnav_repeats": OPTNAV_REPEATS}
-    write_rows(out, "continuous_models", rows, meta=meta)
     frame = pd.DataFrame(rows)
     table = frame[[c for c in COLUMNS if c in frame.columns]]
-    text = ("### Model families (N = 1e3, T = N, eps halfway)\n\n"
+    sizes = sorted({int(r["N"]) for r in rows})
+    text = (f"### Model families (N = {', '.join(map(str, sizes))}, T = N, eps halfway)\n\n"
             "`python -m benchmarks.continuous_models` (`results/continuous/continuous_models.*`). "
             "The long-T instance (paper geometry, 1-second sampling, eps halfway between always "
             "retreating and always approaching) with one model replaced per case. `optnav`: "
             f"`optnav.solve(method=\"continuous\", tol=1e-6)`, median of {OPTNAV_REPEATS} runs "
             f"after a warm-up (one run when it takes over {SLOW_SECONDS:.0f} s; wall and CPU seconds); "
             "`optnav_gap` = (bound - value)/value. `ipopt`: CasADi + IPOPT on the "
-            f"same N+1 reduction from {IPOPT_STARTS} starts (total time; the best answer optnav's "
-            "evaluator finds feasible, repaired when needed; a table is given to IPOPT as a "
-            "B-spline of its curve). `optnav_minus_ipopt_rel` >= 0: optnav is not below the best "
-            "IPOPT start. The `-callable` rows are the same curves without derivative bounds: "
+            f"same N+1 reduction from {IPOPT_STARTS} starts (total time; the best answer within "
+            "1e-9 of every constraint by `benchmarks.continuous._evaluate`, repaired by optnav "
+            "when not; a table is given to IPOPT as a B-spline of its curve, the step as a "
+            "logistic smoothing of width 0.25 m). `optnav_minus_ipopt_rel` >= 0: optnav is not "
+            "below the best IPOPT start; differences of a few 1e-12 either way are that 1e-9 "
+            "budget allowance (optnav's plans keep the budget to 1e-12). The `-callable` rows "
+            "are the same curves without derivative bounds: "
             "their cells get first-order bounds only.\n\n"
             f"Load average during the run: {load:.1f} (2 cores shared with other jobs).\n\n"
             + markdown_table(table, digits=8) + "\n"
@@ -386,7 +395,15 @@ def main(argv: list[str] | None = None) -> int:
     mode.add_argument("--full", action="store_true", help="every case at N = 1e3 (default)")
     ap.add_argument("--out", type=Path, default=DEFAULT_OUT / "continuous", help="results folder")
     ap.add_argument("--case", action="append", choices=CASES, help="only these cases (repeatable)")
+    ap.add_argument("--render-only", action="store_true",
+                    help="run nothing: rewrite the .md and .png from the .json in --out")
     args = ap.parse_args(argv)
+    if args.render_only:
+        import json
+
+        data = json.loads((args.out / "continuous_models.json").read_text(encoding="utf-8"))
+        render(args.out, data["rows"], float(data["meta"].get("load_average", math.nan)))
+        return 0
     run(args.out, quick=args.quick, cases=tuple(args.case) if args.case else None)
     return 0
 

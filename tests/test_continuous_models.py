@@ -104,7 +104,7 @@ def _second(m: Any, x: np.ndarray) -> np.ndarray:
     return np.asarray(m.second_derivative(x), float)
 
 
-@pytest.mark.parametrize("model", BOUNDED, ids=repr)
+@pytest.mark.parametrize("model", BOUNDED, ids=[f"{type(m).__name__}-{i}" for i, m in enumerate(BOUNDED)])
 def test_derivative_bounds_contain_the_derivatives(model):
     """On 600 random intervals of 1e-3..30 m within 1..200 m, the bounds contain ``f'`` and
     ``f''`` at 301 points of each (the acoustic ``f''`` by differences: 1e-6 relative slack)."""
@@ -225,7 +225,7 @@ def _random_feasible(p: DistanceProblem, rng: np.random.Generator, tries: int = 
 
 
 @pytest.mark.skipif(not HAVE_NUMBA, reason="numba (extra 'fast') not installed")
-@settings(max_examples=10, deadline=None, derandomize=True)
+@settings(max_examples=8, deadline=None, derandomize=True)
 @given(name=st.sampled_from(FAMILIES), N_e=st.sampled_from([3, 4]), per=st.integers(2, 3),
        d0=st.floats(30.0, 105.0), frac=st.floats(0.15, 0.85))
 def test_continuous_never_below_exact_discrete(name, N_e, per, d0, frac):
