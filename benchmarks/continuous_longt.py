@@ -365,6 +365,38 @@ def write_longt(out: Path, rows: list[dict[str, Any]], quick: bool, load: float)
     plt.close(fig)
 
 
+def switch_rates(out: Path = DEFAULT_OUT, grids: tuple[tuple[int, int], ...] = ((4, 9), (8, 17)),
+                 lam: float = 0.809, sizes: tuple[int, int] = (1000, 2000)) -> list[dict[str, Any]]:
+    """The per-stage rate of the mode-class relaxation against the exact best hold (paper
+    geometry): ``(bound(N2) - bound(N1))/(N2 - N1)`` per layer at ``lam``, no jump, for each
+    ``(K, buckets)``; writes ``continuous_longT_switch_rates.csv/.json``. The excess of the
+    low-hold layers over the exact hold is what keeps the bound about 5e-4 above the optimum
+    at every N."""
+    import os
+
+    from optnav.solvers.continuous.certificate.switch import dir_bounds
+    from optnav.solvers.continuous.reduction import tent_risk
+
+    rows = []
+    for K, nb in grids:
+        vals = {}
+        for N in sizes:
+            p = longt_problem("paper", N)
+            vals[N] = dir_bounds(p, lam, K=K, buckets=nb, switches=1, jump=False) - lam * p.eps
+        rate = (vals[sizes[1]] - vals[sizes[0]]) / (sizes[1] - sizes[0])
+        a = np.linspace(p.D1, p.D1 + 2.0, 20001)
+        hold = np.asarray(p.reception(a), float) - lam * tent_risk(p, a, a)
+        top = float(np.asarray(p.reception(np.array([p.D2])), float)[0])
+        rows.append({"K": K, "buckets": nb, "lam": lam, "rate_low_layer": float(rate[1]),
+                     "rate_high_layer": float(rate[2]), "exact_best_low_hold": float(hold.max()),
+                     "exact_high_hold": top, "excess_low": float(rate[1] - hold.max()),
+                     "predicted_excess_lam_h_dC_(delta/2K)^2": lam * p.h / p.D1 ** 2
+                     * (p.delta / (2 * K)) ** 2, "load_average": os.getloadavg()[0]})
+    write_rows(Path(out), "continuous_longT_switch_rates", rows,
+               meta={"family": "paper_problem(T=N), eps halfway", "sizes": list(sizes)})
+    return rows
+
+
 def readme_block(out: Path = DEFAULT_OUT) -> str:
     """The Markdown block of the last run (``continuous_longT.md`` in ``out``) for the
     benchmarks README, its image path made relative to ``benchmarks/``."""
@@ -387,9 +419,15 @@ def main(argv: list[str] | None = None) -> int:
                     default=None, help="comma-separated N (default: all)")
     ap.add_argument("--geometries", type=lambda t: tuple(t.split(",")), default=LONGT_GEOMETRIES)
     ap.add_argument("--methods", type=lambda t: tuple(t.split(",")), default=LONGT_METHODS)
+    ap.add_argument("--rates", action="store_true",
+                    help="only the relaxation's per-stage rates (continuous_longT_switch_rates)")
     ap.add_argument("--merge", action="store_true",
                     help="keep the other rows of the last run (replace the ones re-measured)")
     args = ap.parse_args(argv)
+    if args.rates:
+        for row in switch_rates(args.out):
+            print(row)
+        return 0
     run_longt(args.out, quick=args.quick, sizes=args.sizes, geometries=args.geometries,
               methods=args.methods, merge=args.merge)
     return 0

@@ -26,8 +26,29 @@ corrections, floating-point margins): the cell of a sample determines its side o
 a band DP whose state is (cell, crossing count) bounds every class at once. Each stage costs
 ``O(L M)`` for ``M`` cells (two sliding-window maxima per layer, restricted to a side).
 
-The bound is rigorous for any ``theta``, ``L``, grid and multipliers: it is never below the
-value of any admissible path (tested against exact/brute discrete optima and random paths).
+The bound is rigorous for any regions, layer count, grid, buckets and multipliers: it is never
+below the value of any admissible path (tested against exact/brute discrete optima and against
+random paths, each below its own class's bound).
+
+Two relaxations are provided: :func:`class_bounds` takes the split times from a profile (as
+:mod:`.tube`), :func:`dir_bounds` from each tent's own move (the state also holds the bucket of
+the next cell offset), which makes the operator stage-independent so that long runs of stages
+are jumped over with a max-plus super-solution (``T(W) <= W + rho`` per layer, ``rho``
+non-decreasing along the layer graph, hence ``T^m(W) <= W + m rho``): N = 1e6 costs about what
+N = 1e4 does.
+
+What it achieves (long-T family, paper and beyond-D2, ``K = 4``): the mode classes remove the
+time-share gap (the Lagrangian certificate's 3.5e-2 and 6.9e-2 at N = 1e3 become 7.1e-4 and
+5.4e-4, with the phase primal of :mod:`.phases`), but a relative gap of about 5e-4 stays at
+*every* N up to 1e6, so these rows stay ``bracketed``. Its cause is measured
+(``python -m benchmarks.continuous_longt --rates``): within a cell a sample may sit anywhere,
+so a path holding near ``D1`` can be rounded to a zig-zag of +-1 cells whose split times are
+off the hold's by up to ``delta/(2K)``; by the concavity of ``A(x, t)`` in ``t`` the relaxed
+risk then falls by about ``lam h |C'(x)| (delta/2K)^2`` per stage (paper, ``lam = 0.809``:
+3.7e-5 at ``K = 4``, 9.1e-6 at ``K = 8``, against an exact best hold of 8.9865e-3 per stage).
+Closing it to 1e-6 needs about ``K = 170`` near ``D1`` (an adaptive grid, or cell-pair bounds
+whose split follows the samples), not done. The jump loses a constant (not growing with N)
+when a layer inherits a predecessor's higher rate.
 """
 
 from __future__ import annotations
