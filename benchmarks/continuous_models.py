@@ -11,7 +11,8 @@ of always approaching (clamped at ``D1``), with one model replaced per case:
 * ``logistic``: :class:`optnav.models.LogisticReception` (midpoint 50 m, width 8 m);
 * ``inv-square``: :class:`optnav.models.PowerRisk` ``10/d^2``;
 * ``step``: a :class:`optnav.CallableRisk` step (0.05 below 40 m, 0.01 above) with its jump
-  declared (``breakpoints=[40]``) and its derivative bounds ``(0, 0)``;
+  declared (``breakpoints=[40]``), its derivative bounds ``(0, 0)`` and its exact
+  (piecewise-linear) antiderivative;
 * ``logistic-callable`` / ``inv-square-callable``: the same curves as bare callables (no
   derivative bounds): the rows that show what a model without them can be certified to.
 
@@ -64,6 +65,11 @@ def _step(d: FloatArray) -> FloatArray:
     return np.where(np.asarray(d) < STEP_AT, STEP_NEAR, STEP_FAR)
 
 
+def _step_antiderivative(x: FloatArray) -> FloatArray:
+    x = np.asarray(x, dtype=float)
+    return np.where(x < STEP_AT, STEP_NEAR * x, STEP_NEAR * STEP_AT + STEP_FAR * (x - STEP_AT))
+
+
 def _zero_bound(lo: FloatArray, hi: FloatArray) -> tuple[float, float]:
     return 0.0, 0.0
 
@@ -90,7 +96,8 @@ def case_models(name: str) -> dict[str, Any]:
         "inv-square": lambda: {"risk": PowerRisk(scale=10.0, power=2.0)},
         "step": lambda: {"risk": optnav.CallableRisk(
             _step, breakpoints=[STEP_AT], derivative_bound=_zero_bound,
-            second_derivative_bound=_zero_bound, name="step")},
+            second_derivative_bound=_zero_bound, antiderivative=_step_antiderivative,
+            name="step")},
         "logistic-callable": lambda: {"reception": optnav.CallableReception(
             _logistic, name="logistic")},
         "inv-square-callable": lambda: {"risk": optnav.CallableRisk(
@@ -281,8 +288,10 @@ def _one(name: str, N: int, quick: bool) -> dict[str, Any]:
 
 
 def run(out: Path = DEFAULT_OUT, quick: bool = False,
-        cases: tuple[str, ...] | None = None) -> list[dict[str, Any]]:
-    """Run the cases and write the tables and the plot into ``out``; returns the rows."""
+        cases: tuple[str, ...] | None = None, append: bool = False) -> list[dict[str, Any]]:
+    """Run the cases and write the tables and the plot into ``out``; returns the rows.
+    ``append``: the rows of other cases already in ``out``'s JSON are kept (in case order)
+    and the load recorded is the larger of theirs and this run's."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     cases = cases or (QUICK_CASES if quick else CASES)
@@ -297,6 +306,15 @@ def run(out: Path = DEFAULT_OUT, quick: bool = False,
               f"ipopt {r.get('ipopt_seconds', math.nan):6.2f} s "
               f"rel diff {r.get('optnav_minus_ipopt_rel', math.nan):+.2e}", flush=True)
     load = 0.5 * (load0 + os.getloadavg()[0])
+    old = out / "continuous_models.json"
+    if append and old.exists():
+        import json
+
+        data = json.loads(old.read_text(encoding="utf-8"))
+        done = {r["case"] for r in rows}
+        rows = rows + [r for r in data["rows"] if r["case"] not in done]
+        rows.sort(key=lambda r: CASES.index(r["case"]) if r["case"] in CASES else len(CASES))
+        load = max(load, float(data["meta"].get("load_average", 0.0)))
     write(out, rows, quick, load)
     return rows
 
@@ -395,6 +413,8 @@ def main(argv: list[str] | None = None) -> int:
     mode.add_argument("--full", action="store_true", help="every case at N = 1e3 (default)")
     ap.add_argument("--out", type=Path, default=DEFAULT_OUT / "continuous", help="results folder")
     ap.add_argument("--case", action="append", choices=CASES, help="only these cases (repeatable)")
+    ap.add_argument("--append", action="store_true",
+                    help="keep the other cases' rows of the .json in --out (re-run only --case)")
     ap.add_argument("--render-only", action="store_true",
                     help="run nothing: rewrite the .md and .png from the .json in --out")
     args = ap.parse_args(argv)
@@ -404,7 +424,8 @@ def main(argv: list[str] | None = None) -> int:
         data = json.loads((args.out / "continuous_models.json").read_text(encoding="utf-8"))
         render(args.out, data["rows"], float(data["meta"].get("load_average", math.nan)))
         return 0
-    run(args.out, quick=args.quick, cases=tuple(args.case) if args.case else None)
+    run(args.out, quick=args.quick, cases=tuple(args.case) if args.case else None,
+        append=args.append)
     return 0
 
 

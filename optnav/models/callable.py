@@ -32,6 +32,7 @@ class _CallableMixin:
         derivative_bound: BoundFunc | None = None,
         second_derivative_bound: BoundFunc | None = None,
         continuous: bool = False,
+        antiderivative: Callable[[FloatArray], ArrayLike] | None = None,
     ) -> None:
         if not callable(func):
             raise InvalidParameterError(type(self).role, func, "must be callable")
@@ -50,6 +51,11 @@ class _CallableMixin:
         if not isinstance(continuous, bool):
             raise InvalidParameterError(f"{type(self).role}.continuous", continuous, "must be True or False")
         self.continuous_at_breakpoints = continuous
+        if antiderivative is not None and not callable(antiderivative):
+            raise InvalidParameterError(f"{type(self).role}.antiderivative", antiderivative,
+                                        "must be callable")
+        self._anti = antiderivative
+        self.exact_integral = antiderivative is not None
 
     def __call__(self, d: ArrayLike) -> FloatArray:
         x = _as_float_array(d)
@@ -66,6 +72,16 @@ class _CallableMixin:
     def breakpoints(self) -> tuple[float, ...]:
         """The declared distances (metres, increasing) of kinks and jumps of ``func``."""
         return self._breaks
+
+    def integral(self, a: ArrayLike, b: ArrayLike) -> FloatArray:
+        """``antiderivative(b) - antiderivative(a)`` when one was given (exact up to a few ulps
+        of the antiderivative's magnitude), else the generic quadrature."""
+        if self._anti is None:
+            return Model.integral(self, a, b)  # type: ignore[arg-type]
+        a_, b_ = np.broadcast_arrays(_as_float_array(a), _as_float_array(b))
+        G = self._anti
+        return np.asarray(np.asarray(G(b_), dtype=np.float64) - np.asarray(G(a_), dtype=np.float64),
+                          dtype=np.float64)
 
     def derivative_bound(self, lo: ArrayLike, hi: ArrayLike) -> tuple[FloatArray, FloatArray]:
         """The user's ``derivative_bound(lo, hi)``; without one, only ``f' <= 0`` is known."""
@@ -132,6 +148,11 @@ class CallableReception(_CallableMixin, ReceptionModel):
         both ``(0, 0)``.
     continuous : bool, default False
         True when ``func`` is continuous at the declared breakpoints (kinks only).
+    antiderivative : callable, optional
+        An exact antiderivative ``F`` of ``func`` (vectorised, metres times the model's
+        unit): integrals are then ``F(b) - F(a)`` (``exact_integral = True``) instead of
+        the adaptive Gauss-Legendre quadrature, which evaluates ``func`` 40 times per
+        integral (for a step risk, the cost of most of the certificate).
 
     Notes
     -----
