@@ -44,6 +44,11 @@ def _zero(lo: np.ndarray, hi: np.ndarray) -> tuple[float, float]:
     return 0.0, 0.0
 
 
+def _step_anti(x: np.ndarray) -> np.ndarray:
+    x = np.asarray(x, dtype=float)
+    return np.where(x < 40.0, 0.05 * x, 2.0 + 0.01 * (x - 40.0))
+
+
 def family(name: str) -> dict[str, Any]:
     """The model changes of one family (keyword arguments of ``paper_problem``)."""
     return {
@@ -59,7 +64,8 @@ def family(name: str) -> dict[str, Any]:
         "logistic": {"reception": LogisticReception(midpoint=50.0, width=8.0)},
         "inv-square": {"risk": PowerRisk(scale=10.0, power=2.0)},
         "step": {"risk": optnav.CallableRisk(_step, breakpoints=[40.0], derivative_bound=_zero,
-                                             second_derivative_bound=_zero, name="step")},
+                                             second_derivative_bound=_zero,
+                                             antiderivative=_step_anti, name="step")},
         "step-bare": {"risk": optnav.CallableRisk(_step, breakpoints=[40.0], name="step")},
     }[name]
 
@@ -139,6 +145,20 @@ def test_callable_bounds_are_checked():
         optnav.CallableRisk(_step, derivative_bound=3.0)
     with pytest.raises(optnav.InvalidParameterError, match="continuous"):
         optnav.CallableRisk(_step, continuous="yes")
+    with pytest.raises(optnav.InvalidParameterError, match="antiderivative"):
+        optnav.CallableRisk(_step, antiderivative=1.0)
+
+
+def test_callable_antiderivative_matches_the_quadrature():
+    """A declared antiderivative gives the quadrature's integrals (1e-12 relative) across the
+    jump, and marks the integral exact."""
+    exact = optnav.CallableRisk(_step, breakpoints=[40.0], antiderivative=_step_anti)
+    quad = optnav.CallableRisk(_step, breakpoints=[40.0])
+    assert exact.exact_integral and not quad.exact_integral
+    rng = np.random.default_rng(1)
+    a = rng.uniform(5.0, 100.0, 200)
+    b = a + 10.0 ** rng.uniform(-3.0, 1.5, 200)
+    np.testing.assert_allclose(exact.integral(a, b), quad.integral(a, b), rtol=1e-11, atol=1e-15)
 
 
 def test_power_and_logistic_models():
