@@ -1021,21 +1021,10 @@ def solve_exact(
 
     if dual.stopped or deadline.expired():
         return dual_bracket("Lagrangian dual")
-    lams = np.unique(np.asarray(LAMBDA_FACTORS) * dual.lam)
-    search: _Search | None = None
-    try:
-        search = _Search(st, prep.eps_tol, prep.eps_tol, lams, dual.lam, dual.value, prep.scale,
-                         deadline, label_cap, progress, prep.Rsuf, prep.Rpre, prep.accept)
-        phases.mark("bound tables")
-        gap = (dual.bound - dual.value) / max(abs(dual.bound), 1e-300)
-        if BEAM_WIDTH and gap > BEAM_GAP:  # before the prefix table: it prunes by the incumbent
-            info["beam_labels"] = search.beam_incumbent(BEAM_WIDTH)
-            info["beam_incumbent"] = search.incumbent
-            phases.mark("beam search")
-        search.prefix_tables()
-    except DeadlineReached as exc:
-        return dual_bracket(exc.where, search)
-    phases.mark("bound tables")
+    search, expired = _search_setup(prep, deadline, label_cap, progress, phases)
+    if expired:
+        return dual_bracket(expired, search)
+    assert search is not None
     ks_best, value, upper, stopped, layer = _label_search(search, prep, N_e, progress)
     phases.mark("label search")
     seconds = time.perf_counter() - t0
@@ -1046,6 +1035,34 @@ def solve_exact(
     return plan(ks_best, value, Status.OPTIMAL, None,
                 f"label search met at layer {layer}; {search.labels_created} labels",
                 seconds, search.labels_created)
+
+
+def _search_setup(prep: _Prepared, deadline: Deadline, label_cap: int, progress: bool | None,
+                  phases: _Phases) -> tuple[_Search | None, str]:
+    """The label search's tables and the beam's incumbent: the completion tables, the beam
+    (when the dual leaves a gap), then the prefix tables pruned by the incumbent.
+
+    Returns the search (``None`` if its first table did not finish) and where the deadline
+    stopped the set-up (``""``: it did not).
+    """
+    dual, info = prep.dual, prep.info
+    lams = np.unique(np.asarray(LAMBDA_FACTORS) * dual.lam)
+    search: _Search | None = None
+    try:
+        search = _Search(prep.st, prep.eps_tol, prep.eps_tol, lams, dual.lam, dual.value,
+                         prep.scale, deadline, label_cap, progress, prep.Rsuf, prep.Rpre,
+                         prep.accept)
+        phases.mark("bound tables")
+        gap = (dual.bound - dual.value) / max(abs(dual.bound), 1e-300)
+        if BEAM_WIDTH and gap > BEAM_GAP:  # before the prefix table: it prunes by the incumbent
+            info["beam_labels"] = search.beam_incumbent(BEAM_WIDTH)
+            info["beam_incumbent"] = search.incumbent
+            phases.mark("beam search")
+        search.prefix_tables()
+    except DeadlineReached as exc:
+        return search, exc.where
+    phases.mark("bound tables")
+    return search, ""
 
 
 def _label_search(search: _Search, prep: _Prepared, N_e: int, progress: bool | None
