@@ -19,6 +19,7 @@ Instance: the paper's window (d0 = 50 m, T = 50 s, eps = 0.95, P = 1/(1.2+d), C 
                       Newton (the interior half-rate ramp ``d0 + 0.5 h delta k``), a local
                       optimum without a bound; ``casadi`` is imported and IPOPT run once on a
                       tiny instance before the clock starts (its Opti model is built inside);
+                      up to N = 1e5 (at 1e6 one run takes longer than a session can spare);
 ``scipy-slsqp``       SLSQP on the same reduction from the same start (dense; small N only).
 
 Every answer is re-evaluated by optnav's independent evaluator (value, exact risk along the
@@ -72,12 +73,14 @@ FULL_SIZES = [100, 1000, 10_000, 100_000, 1_000_000]
 QUICK_SIZES = [30]
 #: Largest N each method is run at (full mode).
 LIMITS = {"optnav": 1_000_000, "optnav-first-call": 1_000_000, "optnav-cvxpy": 100,
-          "cvxpy-naive-ccp": 1000, "casadi-ipopt": 1_000_000, "scipy-slsqp": 100}
+          "cvxpy-naive-ccp": 1000, "casadi-ipopt": 100_000, "scipy-slsqp": 100}
 QUICK_LIMITS = {m: 30 for m in LIMITS}
 #: Fresh processes per cell (method, N); the tables give medians.
 REPEATS = 3
 #: Cells run fewer times than ``--repeats`` (minutes per run): (method, N) -> runs.
-FEWER_RUNS = {("casadi-ipopt", 1_000_000): 1}
+FEWER_RUNS: dict[tuple[str, int], int] = {}
+#: Cells run after all the others (minutes per run under load): (N, method).
+SLOW_CELLS = {(100_000, "casadi-ipopt")}
 #: The relative gap asked of optnav at every N.
 TOL = 1e-6
 #: Seconds after which a run is abandoned (reported as ``timeout``).
@@ -379,10 +382,15 @@ def _plot(rows: list[dict[str, Any]], path: Path, longt: Path | None = None) -> 
     ax.legend(fontsize=8)
     if frame is not None:
         ax2 = axes[0, 1]
+        colours = {g: f"C{i}" for i, g in enumerate(dict.fromkeys(frame["geometry"]))}
+        styles = {m: ("-", "os^vD"[i % 5]) for i, m in enumerate(
+            m for m in dict.fromkeys(frame["method"]) if m != "casadi-ipopt")}
+        styles["casadi-ipopt"] = ("--", "x")
         for (geometry, method), grp in frame.groupby(["geometry", "method"], sort=False):
             grp = grp[np.isfinite(grp["seconds"].astype(float))].sort_values("N")
-            if len(grp):
-                ax2.loglog(grp["N"], grp["seconds"], "o-" if method.startswith("optnav") else "s--",
+            if len(grp):  # colour: geometry; line and marker: method (IPOPT dashed)
+                ls, mk = styles[method]
+                ax2.loglog(grp["N"], grp["seconds"], ls=ls, marker=mk, color=colours[geometry],
                            label=f"{geometry}: {method}", ms=4)
         ax2.set_xlabel("samples N (T = N s)")
         ax2.set_ylabel("seconds")
@@ -432,10 +440,10 @@ def mpc_resolve(out: Path = DEFAULT_OUT, repeats: int = 100) -> list[dict[str, A
         cold = optnav.solve(q, method="continuous")
         cold_t.append(time.perf_counter() - t)
         for proto in ("from-base", "chain"):
-            t = time.perf_counter()
+            t, c = time.perf_counter(), time.process_time()
             plan = optnav.solve(q, method="continuous", start=base_plan if proto == "from-base" else prev)
             dt = time.perf_counter() - t
-            warm[proto].append((dt, plan, cold))
+            warm[proto].append((dt, plan, cold, time.process_time() - c))
             if proto == "chain":
                 prev = plan
     load = 0.5 * (load0 + os.getloadavg()[0])
@@ -447,6 +455,7 @@ def mpc_resolve(out: Path = DEFAULT_OUT, repeats: int = 100) -> list[dict[str, A
         rows.append({
             "protocol": proto, "repeats": repeats, "median_ms": 1e3 * float(np.median(ts)),
             "p90_ms": 1e3 * float(np.percentile(ts, 90)), "max_ms": 1e3 * float(ts.max()),
+            "median_cpu_ms": 1e3 * float(np.median([r[3] for r in res])),
             "cold_median_ms": 1e3 * cold_med, "cold_over_warm": cold_med / float(np.median(ts)),
             "optimal": sum(str(r[1].status) == "optimal" for r in res),
             "warm_converged": sum(str(r[1].info.get("warm", "")).startswith("warm-newton:converged")
@@ -526,16 +535,22 @@ def run(out: Path = DEFAULT_OUT, quick: bool = False, methods: tuple[str, ...] |
     loads = [os.getloadavg()[0]]
     runs: list[dict[str, Any]] = []
     rows = []
-    for N in sizes:
-        for method, cap in limits.items():
-            if N <= cap and (methods is None or method in methods):
-                cell = []
-                for i in range(min(k, FEWER_RUNS.get((method, N), k))):
-                    cell.append({**_run_one(method, N, quick), "run": i})
-                    loads.append(os.getloadavg()[0])
-                runs.extend(cell)
-                rows.append(_median_row(cell))
-    write_outputs(out, rows, quick, runs=runs, load=float(np.median(loads)))
+    cells = [(N, method) for N in sizes for method, cap in limits.items()
+             if N <= cap and (methods is None or method in methods)]
+    # the slowest cells last, so that a run cut short still has every other cell
+    cells.sort(key=lambda c: (c in SLOW_CELLS, sizes.index(c[0])))
+    for N, method in cells:
+        cell = []
+        for i in range(min(k, FEWER_RUNS.get((method, N), k))):
+            cell.append({**_run_one(method, N, quick), "run": i})
+            loads.append(os.getloadavg()[0])
+        runs.extend(cell)
+        med = _median_row(cell)
+        rows.append(med)
+        rows.sort(key=lambda r: (sizes.index(r["N"]), list(limits).index(r["method"])))
+        # written after every cell: the files always hold the cells finished so far
+        write_outputs(out, rows, quick, runs=runs, load=float(np.median(loads)))
+        print(f"cell N={N} {method}: median {med['seconds']:.4g} s of {len(cell)}", flush=True)
     return rows
 
 
@@ -651,7 +666,8 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.mpc_only or not args.quick:
         for r in mpc_resolve(args.out, repeats=20 if args.quick else 100):
-            print(f"mpc {r['protocol']:<10} median {r['median_ms']:.3f} ms (cold "
+            print(f"mpc {r['protocol']:<10} median {r['median_ms']:.3f} ms, CPU "
+                  f"{r['median_cpu_ms']:.3f} ms (cold "
                   f"{r['cold_median_ms']:.2f} ms, x{r['cold_over_warm']:.1f}), "
                   f"optimal {r['optimal']}/{r['repeats']}, max gap {r['max_gap']:.1e}")
         if args.mpc_only:
