@@ -46,9 +46,10 @@ from the previous re-solve (as a closed loop would). The cold solve of each pert
 window runs in the same process as the baseline. Writes ``continuous_mpc.csv/.json/.md``
 and ``continuous_mpc.png`` (time histogram).
 
-Usage: ``python -m benchmarks.continuous [--quick | --full | --mpc-only | --paper-only]
-[--repeats K] [--out DIR]`` (``--paper-only``: the paper-window table without the MPC and
-long-T parts).
+Usage: ``python -m benchmarks.continuous [--quick | --full | --mpc-only | --paper-only |
+--first-call] [--repeats K] [--out DIR]`` (``--paper-only``: the paper-window table without
+the MPC and long-T parts; ``--first-call``: optnav's and IPOPT's first solve in a process,
+``casadi`` imported first, up to N = 1e4, into ``OUT/first_call``).
 """
 
 from __future__ import annotations
@@ -74,6 +75,9 @@ QUICK_SIZES = [30]
 #: Largest N each method is run at (full mode).
 LIMITS = {"optnav": 1_000_000, "optnav-first-call": 1_000_000, "optnav-cvxpy": 100,
           "cvxpy-naive-ccp": 1000, "casadi-ipopt": 100_000, "scipy-slsqp": 100}
+#: Methods run only when asked for (``--first-call``): IPOPT's first solve in a process
+#: (``import casadi`` excluded, its plugin load included), beside optnav's first call.
+EXTRA_LIMITS = {"casadi-ipopt-first-call": 10_000}
 QUICK_LIMITS = {m: 30 for m in LIMITS}
 #: Fresh processes per cell (method, N); the tables give medians.
 REPEATS = 3
@@ -226,6 +230,8 @@ def _warm_up(method: str, quick: bool) -> None:
         optnav.solve(tiny, method="continuous", tol=TOL)
     elif method == "casadi-ipopt":
         _casadi(tiny)
+    elif method == "casadi-ipopt-first-call":
+        import casadi  # noqa: F401  (the import excluded, the first IPOPT solve timed)
     elif method in ("optnav-cvxpy", "cvxpy-naive-ccp"):
         import cvxpy  # noqa: F401  (import time excluded, as for the others)
     elif method == "scipy-slsqp":
@@ -253,6 +259,7 @@ def _worker(method: str, N: int, quick: bool, queue: Any) -> None:
                        status=str(plan.status), iterations=plan.iterations)
         else:
             runner = {"cvxpy-naive-ccp": lambda: _naive_ccp(p, quick), "casadi-ipopt": lambda: _casadi(p),
+                      "casadi-ipopt-first-call": lambda: _casadi(p),
                       "scipy-slsqp": lambda: _slsqp(p, quick)}[method]
             out = runner()
             seconds = time.perf_counter() - t0
@@ -531,6 +538,8 @@ def run(out: Path = DEFAULT_OUT, quick: bool = False, methods: tuple[str, ...] |
     out.mkdir(parents=True, exist_ok=True)
     sizes = QUICK_SIZES if quick else FULL_SIZES
     limits = QUICK_LIMITS if quick else LIMITS
+    if methods is not None:
+        limits = {**limits, **{m: c for m, c in EXTRA_LIMITS.items() if m in methods}}
     k = repeats if repeats is not None else (1 if quick else REPEATS)
     loads = [os.getloadavg()[0]]
     runs: list[dict[str, Any]] = []
@@ -652,6 +661,9 @@ def main(argv: list[str] | None = None) -> int:
     mode.add_argument("--longt-only", action="store_true", help="only the long-T family")
     mode.add_argument("--paper-only", action="store_true",
                       help="only the paper-window table (no MPC, no long-T)")
+    mode.add_argument("--first-call", action="store_true",
+                      help="only the first solve in a process, optnav against IPOPT, N <= 1e4 "
+                           "(into OUT/first_call)")
     ap.add_argument("--repeats", type=int, default=None,
                     help=f"fresh processes per cell (default {REPEATS}; 1 with --quick)")
     ap.add_argument("--out", type=Path, default=DEFAULT_OUT, help="results folder")
@@ -663,6 +675,10 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.paper_only:
         _print_rows(run(args.out, repeats=args.repeats))
+        return 0
+    if args.first_call:  # into a folder of its own: the main table is not overwritten
+        _print_rows(run(args.out / "first_call", repeats=args.repeats,
+                        methods=("optnav-first-call", "casadi-ipopt-first-call")))
         return 0
     if args.mpc_only or not args.quick:
         for r in mpc_resolve(args.out, repeats=20 if args.quick else 100):
