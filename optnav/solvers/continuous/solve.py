@@ -482,6 +482,8 @@ def _primal(
         dp = _dp_route(p, inner_tol, max_iterations, deadline, info)
         if first is not None and _value(p, first[0]) > _value(p, dp[0]):
             info["primal"] = "Newton from the interior start (better than the band DP route)"
+            info["backends"].append({"backend": "newton (interior start)",
+                                     "status": str(info.get("newton_first", ""))})
             return first[0], first[1], first[2], errors
         if dp[1] is not None:  # Newton polished the DP start: done
             return dp[0], dp[1], dp[2], errors
