@@ -253,7 +253,8 @@ def readme_block(out: Path) -> str:
     wall = float(rows["sweep_wall_seconds"].sum())
     lines = [
         f"_Last run: `python -m benchmarks.closed_loop --runs {n}` (seeds {first}-{first + n - 1}, through "
-        f"`optnav.studies.sweeps.sweep` on a 2-worker local Dask cluster; sweeps {wall / 60:.0f} min in all "
+        "`optnav.studies.sweeps.sweep` on a 2-worker local Dask cluster; the closed-loop sweeps "
+        f"{wall / 60:.0f} min in all, the open-loop sweeps not counted, "
         "on the shared 2-core machine). CPU s/run: the worker thread's CPU time (load-robust)._",
         "",
         "| config | runs | below D1 | worst min d (m) | windows over eps | worst risk/eps "
