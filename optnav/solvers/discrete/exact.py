@@ -40,11 +40,12 @@ the numpy code used without numba); the candidates of a layer go into one reused
 memory is slow to fault in on the benchmark machine). ``plan.info["phase_seconds"]`` and
 ``["phase_cpu_seconds"]`` time the phases.
 
-Reach (``benchmarks/discrete.py --speedup``, 2 shared cores): the paper's window at (100, 100)
-takes about 5 s of CPU (2.9e5 labels; 11-12 s CPU, 3.0e6 labels before the beam, the node
-pruning and the compiled dominance), and the window starting beyond ``D2`` at (50, 50) about
-0.4 s of CPU (1.1e4 labels; 31 s and 2.3e6 labels before); wall seconds depend on the load
-(see the benchmark's table). Two things end the reach: the level
+Reach (``benchmarks/discrete.py --speedup``, medians of 3 fresh processes, 2 shared cores):
+the paper's window at (100, 100) in 6.6 s wall / 4.2 s CPU at a load of 4 and 11 s / 4.9 s
+at a load of 10 (2.9e5 labels; the code before the beam, the node pruning and the compiled
+dominance: 14.5 s / 9.1 s and 21 s / 10.8 s, 3.0e6 labels), and the window starting beyond
+``D2`` at (50, 50) in 0.39 s wall / 0.23 s CPU (1.1e4 labels; before: 41-60 s, 30-33 s CPU,
+2.3e6 labels). Two things end the reach: the level
 lattice (``2 n_e N_e + 1`` levels times ``2 n_e + 1`` rates per layer) makes every dynamic
 programme cost ``O(n_e^2 N_e^2)``, and the labels that survive are those whose bound lies
 within the duality gap of the incumbent, so a larger gap means more labels. The Lagrangian
