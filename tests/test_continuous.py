@@ -453,3 +453,36 @@ def test_newton_first_falls_through_to_the_band_dp_when_the_bound_misses_tol() -
     assert plan.value >= reference.value * (1 - 1e-12)
     assert plan.upper_bound >= plan.value
     plan.verify()
+
+
+def test_newton_step_cap_is_a_typed_solver_error() -> None:
+    """``max_newton_steps`` bounds the Newton steps in all: past it a ``step-limit``
+    SolverError (the Newton-first attempt then hands over to the band DP route)."""
+    from optnav.solvers.continuous.backends.newton import solve_budget
+
+    p = optnav.paper_problem(N=100)
+    with pytest.raises(SolverError) as info:
+        solve_budget(p, tol=1e-9, max_newton_steps=5)
+    assert info.value.status == "step-limit"
+    res = solve_budget(p, tol=1e-9, max_newton_steps=1000)
+    assert res.success and res.nit <= 1000
+
+
+def test_split_tangent_declines_past_its_envelope_stage_cap() -> None:
+    """With fewer envelope stages allowed than an instance needs, the split-tangent bound
+    declines (inf) instead of computing the envelopes; with the default it is finite."""
+    from optnav.solvers.continuous.certificate.tangent import split_tangent_bound
+    from optnav.solvers.continuous.reduction import rate_limit, retreat_profile, total_risk
+
+    # a long horizon, D2 out of reach: distances where P'' > lam C'' are reachable
+    p = optnav.paper_problem(N=100, T=100.0, D2=1000.0, eps=1.0)
+    near = np.maximum(p.D1, p.d0 - np.arange(p.N + 1.0) * rate_limit(p))
+    p = p.replace(eps=0.5 * (total_risk(p, retreat_profile(p)) + total_risk(p, near)))
+    plan = solve_continuous(p, backend="newton")
+    lam = plan.info["multiplier"]
+    full = split_tangent_bound(p, np.asarray(plan.distance), lam)
+    if "0 stages by concave envelope" in full.detail:
+        pytest.skip("this instance needs no envelope stage")
+    assert math.isfinite(full.value) and full.value >= plan.value
+    capped = split_tangent_bound(p, np.asarray(plan.distance), lam, max_envelope_stages=0)
+    assert capped.value == math.inf and "not concave" in capped.detail

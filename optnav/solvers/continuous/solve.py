@@ -409,6 +409,11 @@ def _dp_route(p: DistanceProblem, inner_tol: float, max_iterations: int, deadlin
     return x, lam, its
 
 
+#: Newton steps the Newton-first attempt may take in all before the band DP route runs
+#: instead (a long horizon whose Lagrangian is not concave took 7 s at N = 1e3 unbounded).
+_NEWTON_FIRST_STEPS = 1000
+
+
 def _newton_first(p: DistanceProblem, inner_tol: float, max_iterations: int, deadline: float,
                   tol: float, info: dict[str, Any]) -> tuple[FloatArray, float, int, bool] | None:
     """Newton from its interior start, tried before the band DP route where it is cheap.
@@ -430,8 +435,12 @@ def _newton_first(p: DistanceProblem, inner_tol: float, max_iterations: int, dea
 
     if not _Lagrangian(p).compiled:
         return None
-    try:
-        res = BACKENDS["newton"](p, None, inner_tol, max_iterations, deadline)
+    from optnav.solvers.continuous.backends.newton import solve_budget
+
+    try:  # a bounded attempt: the paper window needs 130-370 steps from N = 1e2 to 1e4
+        res = solve_budget(p, tol=inner_tol, deadline=deadline,
+                           max_lam_steps=max(20, max_iterations),
+                           max_newton_steps=_NEWTON_FIRST_STEPS)
     except (SolverError, InvalidParameterError) as exc:
         info["newton_first"] = f"failed: {exc}"
         return None
@@ -439,7 +448,9 @@ def _newton_first(p: DistanceProblem, inner_tol: float, max_iterations: int, dea
         return None
     x = repair(p, np.asarray(res.x, dtype=float))
     value = _value(p, x)
-    bound = split_tangent_bound(p, x, float(res.lam)).value
+    # only when cheap: a Lagrangian non-concave at many stages needs the envelope there
+    # (6.5 s at a long horizon N = 1e3), and then the band DP route is the better bet
+    bound = split_tangent_bound(p, x, float(res.lam), max_envelope_stages=16).value
     proved = (bound - value) / max(abs(value), 1e-300) <= tol
     info["newton_first"] = (f"{res.message}; split-tangent gap {(bound - value) / value:.3g}"
                             + ("" if proved else " above tol: band DP route"))

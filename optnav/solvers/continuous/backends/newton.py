@@ -286,13 +286,14 @@ class _Search:
     """
 
     def __init__(self, problem: DistanceProblem, floor: float, deadline: float,
-                 max_lam_steps: int, iterations: int) -> None:
+                 max_lam_steps: int, iterations: int, max_newton_steps: int | None = None) -> None:
         self.p = problem
         self.obj = _Lagrangian(problem)
         self.floor = floor
         self.deadline = deadline
         self.max_lam_steps = max_lam_steps
         self.iterations = iterations
+        self.max_newton_steps = max_newton_steps
         self.steps = 0
 
 
@@ -313,6 +314,9 @@ class _Stage:
         y0 = self.y_first if ref is None else self.pts[ref][0]
         ys, its = _center(s.obj, y0, lam, self.mu, s.floor, s.deadline)
         s.iterations += its
+        if s.max_newton_steps is not None and s.iterations > s.max_newton_steps:
+            raise SolverError("newton", "step-limit",
+                              f"more than {s.max_newton_steps} Newton steps (multiplier {lam:.6g})")
         s.steps += 1
         x = np.concatenate([[p.d0], ys])
         R = _sum(tent_risk(p, x[:-1], x[1:]))
@@ -322,12 +326,12 @@ class _Stage:
         return R - p.eps
 
 
-def _coarse_solution(p: DistanceProblem, tol: float, deadline: float,
-                     coarse: int) -> tuple[FloatArray, float, int]:
+def _coarse_solution(p: DistanceProblem, tol: float, deadline: float, coarse: int,
+                     max_newton_steps: int | None = None) -> tuple[FloatArray, float, int]:
     """Solve the window with ``N/10`` samples: interpolated start (N+1,), scaled multiplier
     (the risk per sample scales with the sample spacing) and its Newton steps."""
     sub = solve_budget(p.replace(N=max(coarse // 2, p.N // 10)), tol=max(tol, 1e-9),
-                       deadline=deadline, coarse=coarse)
+                       deadline=deadline, coarse=coarse, max_newton_steps=max_newton_steps)
     start = np.interp(p.times, np.linspace(0.0, p.T, sub.x.size), sub.x)
     return start, sub.lam * p.N / (sub.x.size - 1), sub.nit
 
@@ -426,6 +430,7 @@ def solve_budget(
     lam0: float | None = None,
     tol: float = 1e-9,
     max_lam_steps: int = 200,
+    max_newton_steps: int | None = None,
     deadline: float = math.inf,
     coarse: int = 2000,
 ) -> LocalResult:
@@ -450,6 +455,9 @@ def solve_budget(
         Final stage: stop when ``lam*(eps - risk) <= tol * value`` on the feasible side.
     max_lam_steps : int
         Multiplier values tried at most (all stages together).
+    max_newton_steps : int, optional
+        Newton steps allowed in all (the coarse solves' included); past them
+        :class:`SolverError` ``"step-limit"`` (a cheap first attempt gives up early).
     deadline : float
         ``time.perf_counter()`` deadline.
     coarse : int
@@ -472,10 +480,10 @@ def solve_budget(
     p = problem
     warm_levels, coarse_its = None, 0
     if p.N > coarse and start is None:
-        start, lam0, coarse_its = _coarse_solution(p, tol, deadline, coarse)
+        start, lam0, coarse_its = _coarse_solution(p, tol, deadline, coarse, max_newton_steps)
         warm_levels = 4
     y, mus, lam, floor = _schedule(p, start, lam0, warm_levels)
-    search = _Search(p, floor, deadline, max_lam_steps, coarse_its)
+    search = _Search(p, floor, deadline, max_lam_steps, coarse_its, max_newton_steps)
     for i, mu in enumerate(mus):
         if i > 0 and time.perf_counter() > deadline:
             break  # the deadline: the last stage's feasible maximiser stands (not converged)

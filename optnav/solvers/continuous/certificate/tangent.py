@@ -310,7 +310,8 @@ def _separable_tangent(
 
 
 def split_tangent_bound(
-    problem: DistanceProblem, x_hat: FloatArray, lam: float, *, cells: int = 4096
+    problem: DistanceProblem, x_hat: FloatArray, lam: float, *, cells: int = 4096,
+    max_envelope_stages: int = 2000,
 ) -> Bound:
     """Split-tent tangent bound (see the module docstring).
 
@@ -323,6 +324,9 @@ def split_tangent_bound(
         Multiplier ``>= 0`` of the budget (the solver's), units of ``P`` per unit of risk.
     cells : int
         Distance cells used for the concavity check.
+    max_envelope_stages : int, default 2000
+        The bound declines (``inf``) when more stages than this need the concave envelope
+        (each costs a hull on a ``cells``-point grid: about 6 ms).
 
     Returns
     -------
@@ -342,7 +346,7 @@ def split_tangent_bound(
         return Bound(math.inf, name, lam, "profiles can reach D2, where the risk jumps")
     s_star, s, env = _split_times(p, x, _required_opening(p, lam, lo, hi, cells))
     env_idx = np.flatnonzero(env[1:])
-    if env_idx.size > 2000:
+    if env_idx.size > max_envelope_stages:
         return Bound(math.inf, name, lam,
                      f"the Lagrangian is not concave at {env_idx.size} stages at this multiplier")
     xs = x[1:]
