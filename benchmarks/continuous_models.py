@@ -370,14 +370,14 @@ def render(out: Path, rows: list[dict[str, Any]], load: float) -> None:
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(9.5, 4.2))
     names = [str(r["case"]) for r in rows]
     y = np.arange(len(rows))
-    ax1.barh(y - 0.2, [r.get("optnav_seconds", math.nan) for r in rows], 0.4, label="optnav")
-    ax1.barh(y + 0.2, [r.get("ipopt_seconds", math.nan) for r in rows], 0.4,
+    ax1.barh(y - 0.2, [_num(r.get("optnav_seconds")) for r in rows], 0.4, label="optnav")
+    ax1.barh(y + 0.2, [_num(r.get("ipopt_seconds")) for r in rows], 0.4,
              label=f"IPOPT ({IPOPT_STARTS} starts)")
     ax1.set_yticks(y, names, fontsize=7)
     ax1.set_xscale("log")
     ax1.set_xlabel("wall seconds")
     ax1.legend(fontsize=7)
-    gaps = [max(float(r.get("optnav_gap", math.nan)), 1e-12) for r in rows]
+    gaps = [max(_num(r.get("optnav_gap")), 1e-12) for r in rows]
     ax2.barh(y, gaps, 0.5, color="tab:green")
     ax2.axvline(1e-6, color="k", ls=":", lw=1)
     ax2.set_yticks(y, [""] * len(rows))
@@ -388,6 +388,11 @@ def render(out: Path, rows: list[dict[str, Any]], load: float) -> None:
     with atomic_write(out / "continuous_models.png", "wb") as fh:
         fig.savefig(fh, format="png", dpi=110)
     plt.close(fig)
+
+
+def _num(v: Any) -> float:
+    """A float of a row's entry (``nan`` for a missing one: the JSON stores NaN as null)."""
+    return math.nan if v is None else float(v)
 
 
 def readme_block(out: Path) -> str:
