@@ -9,7 +9,10 @@ Ranges (issue 12): ``h`` in [1e-12, 1e2], distances in [1e-3, 1e10], ``T`` in [1
 ``N`` in [1, 1e5] (most cases small: 90 % up to 100, 8 % up to 1e4, 2 % up to 1e5), every kind
 :func:`optnav.model_from_dict` knows (reception ``reciprocal``, ``exponential``, ``acoustic``
 presets, ``table``; risk ``reciprocal``, ``table``) and callables with declared breakpoints
-(a logistic, a ramp with two kinks, a step with a jump; a capped reciprocal risk).
+(a logistic, a ramp with two kinks, a step with a jump; a capped reciprocal risk). A side
+generator turns half of the callable logistics into ``LogisticReception`` (``logistic_model``)
+and a third of the reciprocal risks into ``PowerRisk`` (``power``, exponent 1.5-3), so every
+registered kind is drawn while the main stream stays that of the earlier campaigns.
 
 Unit copies (:data:`UNIT_CHANGES`): lengths times 1e3 or 1e-3, times times 3600, and both. The
 models are the same physical model in the new units (length parameters scaled; an acoustic
@@ -37,6 +40,8 @@ N_MAX = 100_000
 RECEPTION_KINDS = ("reciprocal", "exponential", "acoustic", "table", "logistic", "ramp", "step")
 #: The risk kinds drawn (``optnav.model_from_dict`` kinds, then a callable with a breakpoint).
 RISK_KINDS = ("reciprocal", "table", "capped")
+#: Kinds the side generator substitutes for some draws of the kinds above.
+VARIANT_KINDS = {"reception": ("logistic_model",), "risk": ("power",)}
 ACOUSTIC_PRESETS = ("short-range-hf", "medium-range-telemetry", "long-range-lf")
 #: Unit changes of a copy: (label, length factor m, time factor s); new = old * factor.
 UNIT_CHANGES: tuple[tuple[str, float, float], ...] = (
@@ -94,12 +99,30 @@ def _risk(rng: np.random.Generator, kind: str, scale: float, D2: float) -> dict[
     return {"kind": "capped", "scale": scale, "at": float(rng.uniform(0.1, 1.5)) * D2}
 
 
+def _model_variants(seed: int, index: int, reception: dict[str, Any], risk: dict[str, Any],
+                    L: float) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Registered model kinds that share a draw with an older kind: half of the callable
+    logistic receptions become ``LogisticReception`` and a third of the reciprocal risks a
+    ``PowerRisk``. A side generator decides, so the main stream (and every other field of a
+    case) is the same as before these kinds existed."""
+    side = np.random.default_rng([seed, index, 1])
+    if reception["kind"] == "logistic" and side.random() < 0.5:
+        reception = {"kind": "logistic_model", "midpoint": reception["mid"],
+                     "width": reception["width"], "p0": float(side.uniform(0.2, 1.0))}
+    if risk["kind"] == "reciprocal" and side.random() < 1.0 / 3.0:
+        power = float(side.uniform(1.5, 3.0))
+        risk = {"kind": "power", "scale": risk["scale"] * L ** (power - 1.0), "power": power}
+    return reception, risk
+
+
 def _risk_at(spec: dict[str, Any], d: float) -> float:
     """Roughly the risk rate of ``spec`` at ``d`` (for drawing a budget)."""
     if spec["kind"] == "table":
         return float(np.interp(d, spec["distance"], spec["value"]))
     if spec["kind"] == "capped":
         return float(spec["scale"]) / max(d, spec["at"])
+    if spec["kind"] == "power":
+        return float(spec["scale"]) / d ** float(spec["power"])
     return float(spec["scale"]) / d
 
 
@@ -137,6 +160,7 @@ def wide_case(seed: int, index: int, *, invalid_rate: float = 0.0) -> dict[str, 
     reception = _reception(rng, kind, L, D1, span)
     risk_kind = RISK_KINDS[int(rng.choice(len(RISK_KINDS), p=[0.6, 0.2, 0.2]))]
     risk = _risk(rng, risk_kind, scale, D2)
+    reception, risk = _model_variants(seed, index, reception, risk, L)
     eps = float(T * _risk_at(risk, max(d0, D1)) * 10 ** rng.uniform(-1.5, 1.0))
     case: dict[str, Any] = {
         "fields": dict(d0=d0, T=T, N=N, D1=D1, D2=D2, h=h, eps=eps),
@@ -176,6 +200,10 @@ def scaled_spec(spec: dict[str, Any], m: float, role: str = "risk") -> dict[str,
         return {"kind": "scaled", "base": dict(spec), "factor": m}
     if kind == "table":
         return {**spec, "distance": [m * x for x in spec["distance"]]}
+    if kind == "power":  # scale / d**p = (scale m**p) / (m d)**p
+        return {**spec, "scale": spec["scale"] * m ** spec["power"]}
+    if kind == "logistic_model":
+        return {**spec, "midpoint": m * spec["midpoint"], "width": m * spec["width"]}
     if kind in _LENGTH_KEYS:
         return {**spec, **{k: m * spec[k] for k in _LENGTH_KEYS[kind] if k in spec}}
     if kind == "scaled":
@@ -242,6 +270,8 @@ def build_wide_model(role: str, spec: dict[str, Any]) -> Any:
     cls = optnav.CallableReception if role == "reception" else optnav.CallableRisk
     if kind == "logistic":
         return cls(_logistic(spec["mid"], spec["width"]), name="logistic")
+    if kind == "logistic_model":
+        return optnav.model_from_dict(role, {**spec, "kind": "logistic"})
     if kind == "ramp":
         return cls(_ramp(spec["a"], spec["b"], spec["hi"], spec["lo"]), name="ramp",
                    breakpoints=[spec["a"], spec["b"]])

@@ -242,13 +242,19 @@ def test_wide_cases_span_the_issue_ranges():
     assert np.mean(f["N"] <= 100) > 0.85  # most cases small: the campaign stays affordable
     assert 1e-3 <= f["D1"].min() < 1e-2 and 1e9 < f["D2"].max() <= 1e10
     assert (f["D1"] < f["D2"]).all() and (f["d0"] >= f["D1"]).all() and (f["d0"] <= 1e10).all()
-    assert {c["reception"]["kind"] for c in cases} == set(fuzz_wide_cases.RECEPTION_KINDS)
-    assert {c["risk"]["kind"] for c in cases} == set(fuzz_wide_cases.RISK_KINDS)
-    # every kind model_from_dict knows is drawn
+    variants = fuzz_wide_cases.VARIANT_KINDS
+    drawn_rx = {c["reception"]["kind"] for c in cases}
+    drawn_risk = {c["risk"]["kind"] for c in cases}
+    assert drawn_rx == set(fuzz_wide_cases.RECEPTION_KINDS) | set(variants["reception"])
+    assert drawn_risk == set(fuzz_wide_cases.RISK_KINDS) | set(variants["risk"])
+    # every kind model_from_dict knows is drawn, through model_from_dict itself
     from optnav.models import base
 
-    known = {kind for _, kind in base._REGISTRY}
-    assert known <= set(fuzz_wide_cases.RECEPTION_KINDS) | set(fuzz_wide_cases.RISK_KINDS)
+    built = {(role, type(fuzz_wide_cases.build_wide_model(role, c[role])).__name__)
+             for c in cases[:600] for role in ("reception", "risk")}
+    for role, kind in base._REGISTRY:
+        cls = base._REGISTRY[(role, kind)].__name__
+        assert (role, cls) in built, (role, kind)
     # a case is redrawn alone from (seed, index)
     assert fuzz_wide_cases.wide_case(0, 17) == cases[17]
 
