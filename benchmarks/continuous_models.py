@@ -267,6 +267,13 @@ def _worker(name: str, N: int, queue: Any) -> None:
 
 
 def _one(name: str, N: int, quick: bool) -> dict[str, Any]:
+    load = os.getloadavg()[0]
+    row = _one_run(name, N, quick)
+    row["load_at_start"] = load
+    return row
+
+
+def _one_run(name: str, N: int, quick: bool) -> dict[str, Any]:
     if quick:
         box = _Box()
         _worker(name, N, box)
@@ -322,7 +329,7 @@ def run(out: Path = DEFAULT_OUT, quick: bool = False,
 COLUMNS = ["case", "N", "optnav_seconds", "optnav_cpu_seconds", "optnav_runs", "optnav_value",
            "optnav_bound", "optnav_gap", "optnav_status", "ipopt_seconds",
            "ipopt_median_start_seconds", "ipopt_best_value", "ipopt_local", "ipopt_raw_feasible",
-           "optnav_minus_ipopt_rel"]
+           "optnav_minus_ipopt_rel", "load_at_start"]
 
 
 def write(out: Path, rows: list[dict[str, Any]], quick: bool, load: float) -> None:
