@@ -213,6 +213,7 @@ def solve_continuous(
     max_iterations: int = 200,
     time_limit: float | None = None,
     start: Plan | ArrayLike | None = None,
+    exhaustive: bool = False,
 ) -> Plan:
     """Best admissible distance profile of the continuous problem, with a certified gap.
 
@@ -250,6 +251,11 @@ def solve_continuous(
     start : Plan or (N+1,) array_like, optional
         An admissible profile to start from; by default the best discrete plan (5, 5) for
         the convex-concave loop.
+    exhaustive : bool, default False
+        When the standard bounds leave a gap above ``tol``, also run the costly ones: the
+        mode-class bound with its phase profiles for long horizons (N > 200) that reach
+        ``D2`` (10-20 s of CPU), the jump-class bound for windows (N <= 200) crossing ``D2``
+        (up to about a minute). Either may also improve the plan. Subject to ``time_limit``.
 
     Returns
     -------
@@ -270,7 +276,8 @@ def solve_continuous(
         every local backend is not an error but a certified fallback (see ``plan.message``).
     """
     try:
-        return _solve_continuous(problem, tol, backend, max_iterations, time_limit, start)
+        return _solve_continuous(problem, tol, backend, max_iterations, time_limit, start,
+                                 exhaustive)
     except ArithmeticError as exc:  # overflow deep in the numerics: say so, typed
         raise SolverError(
             "continuous", "numerical-overflow",
@@ -515,9 +522,12 @@ def _solve_continuous(
     max_iterations: int,
     time_limit: float | None,
     start: Plan | ArrayLike | None,
+    exhaustive: bool = False,
 ) -> Plan:
     """:func:`solve_continuous` without the overflow guard."""
     t0 = time.perf_counter()
+    if not isinstance(exhaustive, bool):
+        raise InvalidParameterError("exhaustive", exhaustive, "must be True or False")
     tol, limit = _check_arguments(problem, tol, backend, max_iterations, time_limit)
     deadline = t0 + limit
     p = problem
@@ -544,7 +554,7 @@ def _solve_continuous(
         lam_c = lam_dp  # past the deadline: the band DP's multiplier still gives a cheap bound
     try:  # band DPs reached without a deadline of their own check this one
         with within(_as_deadline(deadline)):
-            cert = certify(p, x, lam_c, tol=tol, deadline=deadline)
+            cert = certify(p, x, lam_c, tol=tol, deadline=deadline, exhaustive=exhaustive)
     except DeadlineReached as exc:  # again past the deadline: the cheap bounds only
         info["certificate"] = f"time limit in the {exc.where}"
         cert = certify(p, x, lam_c, tol=tol, deadline=-math.inf)

@@ -10,6 +10,14 @@ policy only decides which are worth their cost. In order, each only while the re
 3. with numba and N <= 200: the best admissible lattice path (it replaces the local answer
    when better), then the budget-lattice bound minimised over the multiplier;
 4. without the lattice (N <= 200): the coarser budget grid.
+
+With ``exhaustive=True`` two costlier bounds follow when the gap still exceeds ``tol``:
+
+5. N > 200: the mode-class bound of :mod:`.switch` with the phase primal of :mod:`.phases`
+   (long horizons with ``D2`` in reach, where the Lagrangian bound has a duality gap; 10-20 s
+   of CPU from N = 1e3 to 1e6);
+6. N <= 200: the jump-class bound of :mod:`.jump` (windows crossing ``D2``, where the risk
+   jumps; up to about a minute on a 50-sample window).
 """
 
 from __future__ import annotations
@@ -24,8 +32,10 @@ from optnav.solvers.continuous.certificate.band import HAVE_NUMBA as HAVE_BAND
 from optnav.solvers.continuous.certificate.band import band_search
 from optnav.solvers.continuous.certificate.bound import Bound
 from optnav.solvers.continuous.certificate.grid import budget_grid_bound, grid_bound
+from optnav.solvers.continuous.certificate.jump import decline_reason, jump_certify
 from optnav.solvers.continuous.certificate.lagrange import lagrange_certify
 from optnav.solvers.continuous.certificate.lattice import HAVE_NUMBA, lattice_budget
+from optnav.solvers.continuous.certificate.switch import switch_certify
 from optnav.solvers.continuous.certificate.tangent import split_tangent_bound
 from optnav.solvers.continuous.reduction import rate_limit, repair
 
@@ -66,7 +76,7 @@ def _gap(bound: float, value: float) -> float:
 
 
 def certify(problem: DistanceProblem, x: FloatArray, lam: float, *, tol: float,
-            deadline: float = math.inf) -> Certificate:
+            deadline: float = math.inf, exhaustive: bool = False) -> Certificate:
     """Bound the continuous optimum above, trying the bounds in the policy's order.
 
     Parameters
@@ -126,7 +136,35 @@ def certify(problem: DistanceProblem, x: FloatArray, lam: float, *, tol: float,
     if _gap(best, value) > tol and N <= 200 and not lattice_ran and live():
         side = min(400, int(math.sqrt(2e7 / N / 5.0)))  # cells * buckets * N ~ 2e7 at most
         bounds.append(budget_grid_bound(p, cells=max(50, side), buckets=max(250, 5 * side)))
+    if exhaustive:
+        best = min((b.value for b in bounds), default=math.inf)
+        x, value, primal, extra = _exhaustive(p, x, value, primal, best, tol, deadline)
+        bounds.extend(extra)
     return Certificate(bounds=tuple(bounds), x=x, value=value, primal=primal)
+
+
+def _exhaustive(p: DistanceProblem, x: FloatArray, value: float, primal: str, best: float,
+                tol: float, deadline: float) -> tuple[FloatArray, float, str, list[Bound]]:
+    """Steps 5 and 6 of the policy: the mode-class bound (N > 200, with its phase primal) or
+    the jump-class bound (N <= 200, with its polished primal), while the gap exceeds ``tol``
+    and the deadline has not passed; returns the (possibly better) profile and the bounds."""
+    if _gap(best, value) <= tol or time.perf_counter() > deadline:
+        return x, value, primal, []
+    if p.N > 200:
+        if not HAVE_BAND:
+            return x, value, primal, []
+        sw = switch_certify(p, x, value, tol=tol, deadline=deadline)
+        if sw.value > value:
+            x, value, primal = sw.x, sw.value, sw.primal or "phase profile"
+        return x, value, primal, [sw.bound]
+    if decline_reason(p) or not HAVE_NUMBA:
+        return x, value, primal, []
+    left = deadline - time.perf_counter() if math.isfinite(deadline) else 3600.0
+    jc = jump_certify(p, [x], tol=tol, time_limit=max(0.0, left))
+    if jc.x is not None and jc.value > value:
+        x, value, primal = repair(p, jc.x), math.fsum(p.reception(repair(p, jc.x))), \
+            "jump-class polish"
+    return x, value, primal, [Bound(jc.bound, "jump-class", math.nan, jc.detail)]
 
 
 def _lattice_primal(p: DistanceProblem) -> tuple[FloatArray | None, float]:

@@ -1,0 +1,56 @@
+"""``solve(method="continuous", exhaustive=True)``: the jump-class and mode-class bounds in the
+policy. Each must stay rigorous (never below an independently found admissible plan) and may
+only improve on the standard route."""
+
+from __future__ import annotations
+
+import pytest
+
+import optnav
+from benchmarks.continuous_longt import longt_problem
+from tests.typed_errors import assert_typed_error
+
+
+def test_exhaustive_is_validated() -> None:
+    assert_typed_error(
+        lambda: optnav.solve(optnav.paper_problem(), method="continuous", exhaustive="yes"),
+        optnav.InvalidParameterError, "exhaustive")
+
+
+def test_exhaustive_changes_nothing_when_the_standard_route_already_proves_tol() -> None:
+    p = optnav.paper_problem()
+    a = optnav.solve(p, method="continuous")
+    b = optnav.solve(p, method="continuous", exhaustive=True)
+    assert a.status == b.status == optnav.Status.OPTIMAL
+    assert b.value == a.value and b.upper_bound == a.upper_bound
+
+
+@pytest.mark.slow
+def test_exhaustive_certifies_the_d2_window() -> None:
+    """The window starting beyond D2 (d0 = 115 m, eps = 0.2): the standard bounds leave about
+    1e-3 (the risk jumps at D2); the jump-class bound proves 1e-6, and its bound is above the
+    exact discrete optimum and the standard plan."""
+    p = optnav.paper_problem(d0=115.0, eps=0.2)
+    std = optnav.solve(p, method="continuous")
+    ex = optnav.solve(p, method="continuous", exhaustive=True)
+    assert std.gap > 1e-4
+    assert ex.status == optnav.Status.OPTIMAL and ex.gap <= 1e-6
+    assert ex.value >= std.value
+    disc = optnav.solve(p, method="exact", n_e=8, N_e=5)
+    assert ex.upper_bound >= disc.value >= 0.9 * ex.value
+    assert ex.upper_bound >= std.value
+    assert optnav.evaluate_path(p, ex.knot_times, ex.knot_values).feasible
+    assert any(b["method"] == "jump-class" for b in ex.info["bounds"])
+
+
+@pytest.mark.slow
+def test_exhaustive_narrows_a_long_horizon_duality_gap() -> None:
+    """Long T with D2 in reach (N = 300): the Lagrangian bound's duality gap (about 8e-3) falls
+    below 1e-3 with the mode-class bound; the plan is never worse than the standard one."""
+    p = longt_problem("paper", 300)
+    std = optnav.solve(p, method="continuous")
+    ex = optnav.solve(p, method="continuous", exhaustive=True)
+    assert std.gap > 2e-3
+    assert ex.gap < 1e-3 and ex.value >= std.value
+    assert ex.upper_bound >= std.value
+    assert any(b["method"] == "switch" for b in ex.info["bounds"])
