@@ -6,6 +6,16 @@
   and budget), small N, any non-increasing models;
 - :mod:`~optnav.solvers.continuous.certificate.lattice`: the budget-lattice bound and primal
   lattice path (numba);
+- :mod:`~optnav.solvers.continuous.certificate.band` and
+  :mod:`~optnav.solvers.continuous.certificate.tube`: band DP bounds linear in the grid size
+  (any N, second-order cell corrections from the models' derivative bounds);
+- :mod:`~optnav.solvers.continuous.certificate.lagrange`: the long-horizon Lagrangian
+  certificate (multiplier search, splices, Newton polish);
+- :mod:`~optnav.solvers.continuous.certificate.jump`: the jump-class bound (windows crossing
+  ``D2``, small N);
+- :mod:`~optnav.solvers.continuous.certificate.switch` and
+  :mod:`~optnav.solvers.continuous.certificate.phases`: the mode-class bound and the phase
+  profiles (long horizons reaching ``D2``);
 - :mod:`~optnav.solvers.continuous.certificate.policy`: :func:`certify`, which bounds are
   tried in which order.
 """
