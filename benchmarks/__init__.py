@@ -33,8 +33,8 @@ __all__ = [
 
 #: Sub-benchmarks the harness runs, in order (module names inside this package).
 BENCHMARKS: tuple[str, ...] = (
-    "discrete", "continuous", "continuous_longt", "simulation", "closed_loop", "mission", "estimation",
-    "convergence", "fuzz", "sweep", "deadlines", "import_time",
+    "discrete", "continuous", "continuous_longt", "continuous_models", "simulation", "closed_loop",
+    "mission", "estimation", "convergence", "fuzz", "sweep", "deadlines", "import_time",
 )
 
 #: Default results folder (inside the repository's benchmarks/ folder).

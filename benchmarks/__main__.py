@@ -1,8 +1,8 @@
 """``python -m benchmarks`` (or ``optnav bench``): run every benchmark into one results folder.
 
 Runs the sub-benchmarks of :data:`benchmarks.BENCHMARKS` (discrete, continuous, continuous_longt,
-simulation, closed_loop, mission, estimation, convergence, fuzz, sweep, deadlines, import_time)
-at one size, ``--quick`` (seconds; what CI runs) or ``--full`` (the published
+continuous_models, simulation, closed_loop, mission, estimation, convergence, fuzz, sweep,
+deadlines, import_time) at one size, ``--quick`` (seconds; what CI runs) or ``--full`` (the published
 tables), with a progress bar, writing everything into ``--out DIR``:
 
 * each benchmark's own tidy CSV/JSON and PNG files;
