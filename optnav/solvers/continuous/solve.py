@@ -19,7 +19,7 @@ from numpy.typing import ArrayLike
 from optnav._types import FloatArray
 from optnav._validate import integer, real, time_limit_seconds
 from optnav.errors import InfeasibleError, InvalidParameterError, OptnavError, SolverError
-from optnav.evaluate import evaluate_path
+from optnav.evaluate import FEASIBILITY_RTOL, evaluate_path
 from optnav.plan import Plan, Status
 from optnav.problem import DistanceProblem
 from optnav.solvers import registry
@@ -34,6 +34,7 @@ from optnav.solvers.continuous.backends.warm import (
 from optnav.solvers.continuous.certificate import certify
 from optnav.solvers.continuous.certificate.band import HAVE_NUMBA as HAVE_BAND
 from optnav.solvers.continuous.certificate.band import dp_start
+from optnav.solvers.continuous.certificate.least_risk import least_risk_bound, least_risk_profile
 from optnav.solvers.continuous.reduction import (
     path_knots,
     rate_limit,
@@ -305,28 +306,62 @@ def _check_arguments(problem: Any, tol: Any, backend: Any, max_iterations: Any,
     return tol, limit
 
 
-def _closed_form(p: DistanceProblem, t0: float, info: dict[str, Any]) -> Plan | None:
-    """The plan when the budget does not bind; ``None`` when it does.
+#: Budgets at most this relative amount above the least risk get the least-risk candidate and
+#: its bound (:mod:`~optnav.solvers.continuous.certificate.least_risk`): the local backends
+#: have no interior to work in there, and the standard bounds stay loose (2.8e-6 on the paper
+#: window at 1e-9 above the least risk).
+_NEAR_LEAST = 1e-8
+
+
+def _least_feasible(p: DistanceProblem, min_risk: float) -> float:
+    """The least budget the feasibility tolerance accepts: ``min_risk / (1 + FEASIBILITY_RTOL)``."""
+    return min_risk / (1.0 + FEASIBILITY_RTOL)
+
+
+def _closed_form(p: DistanceProblem, t0: float, info: dict[str, Any],
+                 tol: float = 1e-6) -> Plan | None:
+    """The plan when the budget does not bind or sits at the least risk; ``None`` otherwise.
+
+    A budget within the evaluator's ``FEASIBILITY_RTOL`` below the least risk (the full-rate
+    retreat's) is feasible, as it is for the discrete methods. Near the least risk (within
+    ``_NEAR_LEAST`` above it) the best least-risk profile (retreat to ``D2``, hold) is returned
+    ``OPTIMAL`` when its bound proves ``tol``; otherwise it and its bound are left in
+    ``info["least_risk"]`` for :func:`_solve_continuous`.
 
     Raises
     ------
     InfeasibleError
-        When retreating at the full rate (the least-risk profile) exceeds ``eps``.
+        When the least risk exceeds ``eps * (1 + FEASIBILITY_RTOL)``; its text names the least
+        feasible budget.
     """
     retreat = retreat_profile(p)
     min_risk = total_risk(p, retreat)
-    if min_risk > p.eps:
+    if min_risk > p.eps * (1.0 + FEASIBILITY_RTOL):
+        least = _least_feasible(p, min_risk)
         raise InfeasibleError(
             p.eps, min_risk,
             "admissible profiles of the continuous problem (retreating at the full rate h "
-            "minimises the risk)",
+            f"minimises the risk; with the feasibility tolerance {FEASIBILITY_RTOL:g} the least "
+            f"feasible budget is {least:.17g})",
         )
+    info["min_risk"] = min_risk
     k = np.arange(p.N + 1, dtype=float)
     nearest = np.maximum(p.D1, p.d0 - k * rate_limit(p))
     if total_risk(p, nearest) <= p.eps:
         # P is non-increasing and this profile is pointwise the lowest admissible one.
         return _plan(p, nearest, t0, Status.OPTIMAL, math.fsum(p.reception(nearest)), 0,
                      "budget not binding: closing at the full rate is optimal", info)
+    if p.eps <= min_risk * (1.0 + _NEAR_LEAST):
+        x = least_risk_profile(p)
+        value = _value(p, x)
+        bound = least_risk_bound(p, min_risk, value)
+        info["least_risk"] = (x, value, bound)
+        if math.isfinite(bound) and (bound - value) / max(abs(value), 1e-300) <= tol:
+            info["bounds"] = [{"method": "least-risk", "value": bound, "lam": math.nan,
+                               "detail": "budget within 1e-8 of the least risk"}]
+            return _plan(p, x, t0, Status.OPTIMAL, bound, 0,
+                         "budget at the least risk: retreating to D2 and holding is optimal "
+                         "(least-risk bound)", info, tol)
     return None
 
 
@@ -532,9 +567,13 @@ def _solve_continuous(
     deadline = t0 + limit
     p = problem
     info: dict[str, Any] = {"backends": [], "bounds": []}
-    closed = _closed_form(p, t0, info)
+    closed = _closed_form(p, t0, info, tol)
     if closed is not None:
         return closed
+    original = p
+    if p.eps < info["min_risk"]:  # within the feasibility tolerance below the least risk
+        info["budget"] = f"eps raised to the least risk {info['min_risk']:.17g} for the solve"
+        p = p.replace(eps=info["min_risk"])
     x_given, lam_given = _as_samples(p, start)
     name = _auto_backend(p) if backend == "auto" else backend
     inner_tol = min(1e-6, max(1e-12, 1e-2 * tol))
@@ -562,14 +601,24 @@ def _solve_continuous(
         info["primal"] = cert.primal
     info["bounds"] = [{"method": b.method, "value": b.value, "lam": b.lam, "detail": b.detail}
                       for b in cert.bounds]
-    upper = cert.upper_bound
+    upper, x_out, value_out = cert.upper_bound, cert.x, cert.value
+    near = info.pop("least_risk", None)
+    if near is not None:  # the least-risk candidate and its bound (budget near the least risk)
+        x_near, v_near, b_near = near
+        if v_near > value_out:
+            x_out, value_out = x_near, v_near
+            info["primal"] = "the best least-risk profile (retreat to D2, hold)"
+        if math.isfinite(b_near):
+            info["bounds"].append({"method": "least-risk", "value": b_near, "lam": math.nan,
+                                   "detail": "budget within 1e-8 of the least risk"})
+            upper = b_near if math.isnan(upper) else min(upper, max(b_near, value_out))
     expired = time.perf_counter() > deadline
     if expired:
         info["stopped"] = "time limit"
     if math.isnan(upper):
         # past the deadline a plan without any bound is still a bracket: [value, inf]
         status, upper = (Status.BRACKETED, math.inf) if expired else (Status.LOCAL, upper)
-    elif (upper - cert.value) / max(abs(cert.value), 1e-300) <= tol:
+    elif (upper - value_out) / max(abs(value_out), 1e-300) <= tol:
         status = Status.OPTIMAL
     else:
         status = Status.BRACKETED
@@ -579,7 +628,7 @@ def _solve_continuous(
         msg += " | fallback after: " + "; ".join(errors)
     if expired:
         msg += f" | time limit {limit:.4g} s reached"
-    return _plan(p, cert.x, t0, status, upper, iterations, msg, info, tol)
+    return _plan(original, x_out, t0, status, upper, iterations, msg, info, tol)
 
 
 def _plan(p: DistanceProblem, x: FloatArray, t0: float, status: Status, upper: float,
