@@ -130,3 +130,23 @@ def test_least_risk_bound_is_above_the_solved_value(name: str, log_slack: float)
     plan = optnav.solve(p, method="continuous", tol=1e-4)
     value = math.fsum(p.reception(least_risk_profile(p)))
     assert least_risk_bound(p, r, value) >= plan.value
+
+
+def test_a_duality_gap_skips_the_bounds_that_cannot_close_it() -> None:
+    """The step risk on a long horizon has a true Lagrangian duality gap: the Lagrangian step
+    reports it and neither its tube pass nor the grid bound runs (the band bound stands)."""
+    from benchmarks.continuous_models import case_problem
+
+    p = case_problem("step", 400)
+    plan = optnav.solve(p, method="continuous", tol=1e-6)
+    plan.verify()
+    methods = [b["method"] for b in plan.info["bounds"]]
+    assert "grid" not in methods
+    lagrange = [b for b in plan.info["bounds"] if b["method"] == "lagrange"]
+    assert len(lagrange) == 1 and math.isinf(lagrange[0]["value"])
+    assert "duality gap >=" in lagrange[0]["detail"]
+    gap = float(lagrange[0]["detail"].split("duality gap >= ")[1].split(";")[0])
+    assert gap > 100 * 1e-6
+    finite = [b["value"] for b in plan.info["bounds"] if math.isfinite(b["value"])]
+    assert plan.upper_bound == max(min(finite), plan.value)
+    assert plan.status is optnav.Status.BRACKETED

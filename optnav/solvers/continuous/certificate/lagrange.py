@@ -96,6 +96,10 @@ class LagrangeResult:
         How ``x`` was obtained (``""``: the given profile).
     dps : int
         Grid Lagrangian DPs run by the multiplier search.
+    duality_gap : float
+        When the grid dual at the bracketed multiplier lies more than ``100 * tol`` above the
+        best primal: that lower estimate of the relative gap every Lagrangian bound leaves
+        (no refinement closes it); ``nan`` otherwise.
     """
 
     bound: Bound
@@ -103,6 +107,7 @@ class LagrangeResult:
     value: float
     primal: str
     dps: int
+    duality_gap: float = math.nan
 
 
 def _point(p: DistanceProblem, lam: float, K: int) -> DualPoint:
@@ -282,7 +287,8 @@ def _primal(p: DistanceProblem, x: FloatArray, value: float, over: DualPoint | N
 
 def lagrange_certify(p: DistanceProblem, x: FloatArray, value: float, *, tol: float,
                      lam: float = math.nan, deadline: float = math.inf,
-                     K_search: int = 1, phases: bool = False) -> LagrangeResult:
+                     K_search: int = 1, phases: bool = False,
+                     known_bound: float = math.inf) -> LagrangeResult:
     """Lagrangian dual bound at the dual-optimal multiplier, and the best primal met on the way.
 
     Parameters
@@ -307,6 +313,11 @@ def lagrange_certify(p: DistanceProblem, x: FloatArray, value: float, *, tol: fl
         Also try the best phase profile (:func:`.phases.phase_primal`) as a primal when
         ``N >= PHASE_MIN_N`` and more than ``PHASE_MIN_SECONDS`` are left (exp-reception,
         N = 1e4: 5098.0488 instead of the splice's 5097.9348; about 2-5 s more).
+    known_bound : float
+        A rigorous bound the caller already holds (``inf``: none). When a duality gap above
+        ``100 * tol`` is detected and this is finite, the single coarse tube pass is skipped
+        (on the step risk at N = 1e3 it took 1.75 s and was above the band bound): the bound
+        is then ``inf`` and ``duality_gap`` says why.
 
     Returns
     -------
@@ -325,6 +336,13 @@ def lagrange_certify(p: DistanceProblem, x: FloatArray, value: float, *, tol: fl
     if over is not None:
         grid_dual -= (within.lam - over.lam) * abs(p.eps - over.risk)
     hopeless = (grid_dual - vb) / max(abs(vb), 1e-300) > 100.0 * tol
+    gap_note = (grid_dual - vb) / max(abs(vb), 1e-300) if hopeless else math.nan
+    if hopeless and math.isfinite(known_bound):
+        detail = (f"duality gap >= {gap_note:.2e}; tube pass skipped (a bound "
+                  f"{known_bound:.10g} is known); lam bracket [{over.lam if over else 0.0:.9g}, "
+                  f"{within.lam:.9g}] by {dps} grid DPs (r/{K_search})")
+        return LagrangeResult(Bound(math.inf, "lagrange", within.lam, detail), xb, vb, note,
+                              dps, gap_note)
     if not math.isfinite(lam_pol) and not hopeless and time.perf_counter() < deadline:
         # no polish: the grid's turnpike levels limit the splice (second order in the
         # spacing, all stages at once); bracket again on a grid four times finer
@@ -360,4 +378,5 @@ def lagrange_certify(p: DistanceProblem, x: FloatArray, value: float, *, tol: fl
     detail = (f"{'duality gap >= ' + format((grid_dual - vb) / vb, '.2e') + '; ' if hopeless else ''}"
               f"lam bracket [{over.lam if over else 0.0:.9g}, {within.lam:.9g}] by {dps} grid "
               f"DPs (r/{K_search}); tube bound {best_K}")
-    return LagrangeResult(Bound(best, "lagrange", best_lam, detail), xb, vb, note, dps)
+    return LagrangeResult(Bound(best, "lagrange", best_lam, detail), xb, vb, note, dps,
+                          gap_note)

@@ -6,7 +6,11 @@ policy only decides which are worth their cost. In order, each only while the re
 
 1. the split-tent tangent bound at the local solver's multiplier (any N, cheap), then the
    band DP bound (:mod:`.band`, split times from the profile, grid refined until ``tol``);
-2. the Lagrangian grid bound, minimised over the multiplier (N <= 2000);
+2. N > 200: the Lagrangian bound of :mod:`.lagrange` at the dual-optimal multiplier (long
+   horizons); then the Lagrangian grid bound, minimised over the multiplier (N <= 2000),
+   unless the Lagrangian step found a duality gap above ``100 * tol`` (then no Lagrangian
+   bound can close it: both its tube pass and the grid bound are skipped, the best bound
+   found so far stands; the step risk at N = 1e3 spent 3 s in them for nothing);
 3. with numba and N <= 200: the best admissible lattice path (it replaces the local answer
    when better), then the budget-lattice bound minimised over the multiplier;
 4. without the lattice (N <= 200): the coarser budget grid.
@@ -116,14 +120,20 @@ def certify(problem: DistanceProblem, x: FloatArray, lam: float, *, tol: float,
             band, K = band_search(p, x, lam, value, tol, deadline)
             bounds.append(Bound(band, "band-dp", lam, f"K={K}"))
             best = min(best, band)
-        if _gap(best, value) > tol and N <= 2000 and live():
-            bounds.append(_grid_search(p, lam, deadline))
     best = min((b.value for b in bounds), default=math.inf)
+    duality_gap = False
     if _gap(best, value) > tol and N > 200 and HAVE_BAND and time.perf_counter() <= deadline:
-        lg = lagrange_certify(p, x, value, tol=tol, lam=lam, deadline=deadline)  # long horizons
+        lg = lagrange_certify(p, x, value, tol=tol, lam=lam, deadline=deadline,  # long horizons
+                              known_bound=best)
         bounds.append(lg.bound)
         x, value, primal = (lg.x, lg.value, lg.primal) if lg.value > value else (x, value, primal)
         best = min(best, lg.bound.value)
+        # a duality gap above 100 tol: the grid bound, a Lagrangian bound too, cannot close it
+        duality_gap = math.isfinite(lg.duality_gap)
+    if (math.isfinite(lam) and _gap(best, value) > tol and N <= 2000 and not duality_gap
+            and live()):
+        bounds.append(_grid_search(p, lam, deadline))
+        best = min(best, bounds[-1].value)
     if _gap(best, value) > tol and N <= 200 and HAVE_NUMBA and live():
         xl, vl = _lattice_primal(p)
         if xl is not None and vl > value:
