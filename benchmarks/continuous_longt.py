@@ -42,10 +42,16 @@ from optnav._types import FloatArray
 LONGT_GEOMETRIES = ("paper", "beyond-D2", "exp-reception", "D2=1000")
 LONGT_SIZES = [100, 1000, 10_000, 100_000, 1_000_000]
 LONGT_QUICK_SIZES = [100]
-LONGT_METHODS = ("optnav-lagrange", "optnav-switch", "optnav-solve", "casadi-ipopt")
+LONGT_METHODS = ("optnav-lagrange", "optnav-switch", "optnav-switch-b5", "optnav-solve",
+                 "casadi-ipopt")
+#: ``switch_certify`` options per mode-class method: the default (``K = 8``, three move
+#: buckets) and the earlier configuration (``K = 4``, five buckets) for comparison.
+SWITCH_OPTIONS: dict[str, dict[str, int]] = {"optnav-switch": {},
+                                             "optnav-switch-b5": {"K": 4, "buckets": 5}}
 #: Largest N per method (full mode): optnav.solve's own route (band DP start, Newton, every
 #: bound of the policy) is far slower than the Lagrangian certificate alone.
-LONGT_LIMITS = {"optnav-lagrange": 100_000, "optnav-switch": 1_000_000, "optnav-solve": 1000,
+LONGT_LIMITS = {"optnav-lagrange": 100_000, "optnav-switch": 1_000_000,
+                "optnav-switch-b5": 1_000_000, "optnav-solve": 1000,
                 "casadi-ipopt": 100_000}
 #: Geometries where D2 is in reach (a Lagrangian duality gap): the mode-class certificate
 #: ``optnav-switch`` runs there (and only there above N = 1e4).
@@ -131,10 +137,11 @@ def _longt_worker(geometry: str, N: int, method: str, queue: Any) -> None:
             lagrange_certify(small, x_s, math.fsum(small.reception(x_s)), tol=1e-6)
         elif method == "optnav-solve":
             optnav.solve(longt_problem(geometry, 50), method="continuous")
-        elif method == "optnav-switch":
+        elif method in SWITCH_OPTIONS:
             small = longt_problem(geometry, 50)
             x_s = retreat_profile(small)
-            switch_certify(small, x_s, math.fsum(small.reception(x_s)), max_dps=2)
+            switch_certify(small, x_s, math.fsum(small.reception(x_s)), max_dps=2,
+                           **SWITCH_OPTIONS[method])
         t0, c0 = time.perf_counter(), time.process_time()
         if method == "optnav-lagrange":
             x0 = retreat_profile(p)
@@ -146,10 +153,11 @@ def _longt_worker(geometry: str, N: int, method: str, queue: Any) -> None:
             row.update(status="optimal" if (ub - value) / value <= 1e-6 else "bracketed",
                        value_repaired=value,
                        detail=f"{res.primal}; {res.bound.detail}"[:300])
-        elif method == "optnav-switch":
+        elif method in SWITCH_OPTIONS:
             x0 = retreat_profile(p)
             sw = switch_certify(p, x0, math.fsum(p.reception(x0)), tol=1e-6,
-                                deadline=time.perf_counter() + TIME_LIMIT)
+                                deadline=time.perf_counter() + TIME_LIMIT,
+                                **SWITCH_OPTIONS[method])
             seconds = time.perf_counter() - t0
             value, feasible, _ = _evaluate(p, sw.x)
             ub = sw.bound.value
@@ -215,7 +223,7 @@ def _selected(geometry: str, N: int, method: str, quick: bool) -> bool:
     """Whether the full run measures ``method`` at ``(geometry, N)`` (a 2-core budget)."""
     if N > LONGT_LIMITS[method] or (quick and method == "optnav-solve"):
         return False
-    if method == "optnav-switch":
+    if method in SWITCH_OPTIONS:
         return geometry in SWITCH_GEOMETRIES
     # above 1e4: one geometry for the others (the Lagrangian certificate and IPOPT took
     # 150-411 s at 1e4 where D2 is in reach)
@@ -278,7 +286,7 @@ def _longt_ratios(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     out = []
     for (g, N, m), r in key.items():
         ip = key.get((g, N, "casadi-ipopt"))
-        if m not in ("optnav-lagrange", "optnav-switch") or ip is None:
+        if m not in ("optnav-lagrange", *SWITCH_OPTIONS) or ip is None:
             continue
         out.append({"geometry": g, "N": N, "method": m, "optnav_s": r["seconds"],
                     "ipopt_s": ip["seconds"],
@@ -307,8 +315,8 @@ def write_longt(out: Path, rows: list[dict[str, Any]], quick: bool, load: float)
     write_rows(out, "continuous_longT", rows, meta=meta)
     ratios = _longt_ratios(rows)
     write_rows(out, "continuous_longT_ratios", ratios, meta=meta)
-    cols = ["geometry", "N", "method", "seconds", "value", "value_repaired", "upper_bound",
-            "gap", "feasible", "peak_rss_mib", "status"]
+    cols = ["geometry", "N", "method", "seconds", "cpu_seconds", "value", "value_repaired",
+            "upper_bound", "gap", "feasible", "peak_rss_mib", "load_average", "status"]
     table = pd.DataFrame(rows)[[c for c in cols if c in pd.DataFrame(rows).columns]]
     text = ("### Long-T family (T = N, 1-second sampling, eps halfway)\n\n"
             "`python -m benchmarks.continuous --longt-only` (`results/continuous/"
@@ -334,9 +342,13 @@ def write_longt(out: Path, rows: list[dict[str, Any]], quick: bool, load: float)
             "full-rate move to or from D2, hold) as the primal, and the bound max over mode "
             "classes (which of the regions x <= D1 + 0.05 (D2 - D1) and x >= D1 + 0.999 "
             "(D2 - D1) the path met last, and how often it switched) of min over lam of each "
-            "class's Lagrangian bound (band DP over (move bucket, class, cell), split times "
-            "from each tent's own move, stationary stages jumped over by a max-plus "
-            "super-solution).\n\n"
+            "class's Lagrangian bound (band DP over (move bucket, class, cell) on the r/8 "
+            "grid, split times from each tent's own move with three buckets: full-rate down, "
+            "between (split at delta/2, a hold's exact apex), full-rate up; stationary stages "
+            "jumped over by a max-plus super-solution). `optnav-switch-b5`: the same with the "
+            "earlier r/4 grid and five buckets, whose zig-zags near D1 kept a gap of about "
+            "5e-4 at every N (`--rates`, `continuous_longT_switch_rates.csv`). Rows merged "
+            "from several runs: `load_average` is each row's own.\n\n"
             f"Load average during the run: {load:.1f} (2 cores, shared with other jobs: "
             "wall times are inflated several times, for every method alike).\n\n"
             + markdown_table(table, digits=10) + "\n"
@@ -345,8 +357,8 @@ def write_longt(out: Path, rows: list[dict[str, Any]], quick: bool, load: float)
     with atomic_write(out / "continuous_longT.md") as fh:
         fh.write(text)
     fig, ax = plt.subplots(figsize=(6.8, 4.6))
-    styles = {"optnav-lagrange": "o-", "optnav-switch": "D-", "optnav-solve": "s--",
-              "casadi-ipopt": "^:"}
+    styles = {"optnav-lagrange": "o-", "optnav-switch": "D-", "optnav-switch-b5": "d-.",
+              "optnav-solve": "s--", "casadi-ipopt": "^:"}
     for g in dict.fromkeys(r["geometry"] for r in rows):
         for m in LONGT_METHODS:
             pts = sorted((r["N"], r["seconds"]) for r in rows if r["geometry"] == g
@@ -365,13 +377,16 @@ def write_longt(out: Path, rows: list[dict[str, Any]], quick: bool, load: float)
     plt.close(fig)
 
 
-def switch_rates(out: Path = DEFAULT_OUT, grids: tuple[tuple[int, int], ...] = ((4, 9), (8, 17)),
+def switch_rates(out: Path = DEFAULT_OUT,
+                 grids: tuple[tuple[int, int], ...] = ((4, 9), (8, 17), (4, 5), (8, 5), (16, 5),
+                                                       (4, 3), (8, 3)),
                  lam: float = 0.809, sizes: tuple[int, int] = (1000, 2000)) -> list[dict[str, Any]]:
     """The per-stage rate of the mode-class relaxation against the exact best hold (paper
     geometry): ``(bound(N2) - bound(N1))/(N2 - N1)`` per layer at ``lam``, no jump, for each
     ``(K, buckets)``; writes ``continuous_longT_switch_rates.csv/.json``. The excess of the
-    low-hold layers over the exact hold is what keeps the bound about 5e-4 above the optimum
-    at every N."""
+    low-hold layers over the exact hold is what kept the five-bucket bound about 5e-4 above
+    the optimum at every N; three buckets split holds at their exact apex (excess 5.8e-7 at
+    ``K = 4``, 3.3e-8 at ``K = 8``)."""
     import os
 
     from optnav.solvers.continuous.certificate.switch import dir_bounds

@@ -184,3 +184,57 @@ def test_switch_closes_most_of_the_duality_gap_on_beyond_d2():
     res = switch_bound(p, x, value, K=4, max_dps=30)
     gap = (res.bound.value - value) / value
     assert 0.0 <= gap < 1e-3
+
+
+def _low_rate(p: DistanceProblem, lam: float, K: int, buckets: int, n: int) -> float:
+    """Per-stage rate of the low layer (last met the low region, no switch) between ``N``
+    and ``N + n`` stages, no jump, minus the exact best hold's ``P(a) - lam c(a, a)``."""
+    from optnav.solvers.continuous.reduction import tent_risk
+
+    q = long_t(p.N + n)
+    a = dir_bounds(p, lam, K=K, buckets=buckets, switches=1, jump=False) - lam * p.eps
+    b = dir_bounds(q, lam, K=K, buckets=buckets, switches=1, jump=False) - lam * q.eps
+    lv = np.linspace(p.D1, p.D1 + 2.0, 4001)
+    hold = np.asarray(p.reception(lv), float) - lam * tent_risk(p, lv, lv)
+    return float((b[1] - a[1]) / n - hold.max())
+
+
+def test_three_buckets_relax_the_hold_at_d1_to_second_order():
+    """The optimum holds at D1. Five buckets let a relaxed path zig-zag there with tents
+    split off their apex (per-stage excess over the exact best hold about 4.5e-5 at K = 4);
+    three buckets split every non-full-rate tent at delta/2, a hold's exact apex, leaving
+    only the cell bounds' second-order term (about 5.8e-7 at K = 4, 3.3e-8 at K = 8)."""
+    p = long_t(1000)
+    lam = 0.809
+    five = _low_rate(p, lam, 4, 5, 500)
+    three4 = _low_rate(p, lam, 4, 3, 500)
+    three8 = _low_rate(p, lam, 8, 3, 500)
+    assert five > 1e-5
+    assert -1e-9 < three4 < 2e-6
+    assert -1e-9 < three8 < 0.2 * three4
+
+
+def test_three_bucket_class_bound_dominates_the_phase_profiles():
+    """Near the tight regime (long-T paper, N = 2000, the default three buckets), each phase
+    profile's exact Lagrangian stays below its own class's bound at multipliers around the
+    dual optimum."""
+    p = long_t(2000)
+    out = phase_primal(p, iters=25)
+    for lam in (0.80, 0.809, 0.82):
+        b = dir_bounds(p, lam, K=4, switches=1)
+        for _v, _family, x, _a in out:
+            c = classify(p, x, 4, 0.05, 0.999, 1, False)
+            assert b[c] >= lagrangian(p, x, lam) - 1e-9 * abs(b[c])
+
+
+def test_switch_certify_default_gap_on_long_t_paper():
+    """The defaults (r/8 grid, three buckets) at N = 1e4 on the paper geometry: the gap was
+    5.9e-4 with r/4 and five buckets; now below 1e-4 (not 1e-6: a transition constant of
+    about 0.03 in value stays). The bound stays above the primal."""
+    from optnav.solvers.continuous.certificate.switch import switch_certify
+
+    p = long_t(10_000)
+    x0 = retreat_profile(p)
+    sw = switch_certify(p, x0, math.fsum(p.reception(x0)))
+    gap = (sw.bound.value - sw.value) / sw.value
+    assert 0.0 <= gap < 1e-4

@@ -37,18 +37,24 @@ are jumped over with a max-plus super-solution (``T(W) <= W + rho`` per layer, `
 non-decreasing along the layer graph, hence ``T^m(W) <= W + m rho``): N = 1e6 costs about what
 N = 1e4 does.
 
-What it achieves (long-T family, paper and beyond-D2, ``K = 4``): the mode classes remove the
-time-share gap (the Lagrangian certificate's 3.5e-2 and 6.9e-2 at N = 1e3 become 7.1e-4 and
-5.4e-4, with the phase primal of :mod:`.phases`), but a relative gap of about 5e-4 stays at
-*every* N up to 1e6, so these rows stay ``bracketed``. Its cause is measured
-(``python -m benchmarks.continuous_longt --rates``): within a cell a sample may sit anywhere,
-so a path holding near ``D1`` can be rounded to a zig-zag of +-1 cells whose split times are
-off the hold's by up to ``delta/(2K)``; by the concavity of ``A(x, t)`` in ``t`` the relaxed
-risk then falls by about ``lam h |C'(x)| (delta/2K)^2`` per stage (paper, ``lam = 0.809``:
-3.7e-5 at ``K = 4``, 9.1e-6 at ``K = 8``, against an exact best hold of 8.9865e-3 per stage).
-Closing it to 1e-6 needs about ``K = 170`` near ``D1`` (an adaptive grid, or cell-pair bounds
-whose split follows the samples), not done. The jump loses a constant (not growing with N)
-when a layer inherits a predecessor's higher rate.
+What it achieves (long-T family, paper and beyond-D2): the mode classes remove the
+time-share gap of the Lagrangian certificate (3.5e-2 and 6.9e-2 at N = 1e3). With five move
+buckets a relative gap of about 5e-4 stayed at *every* N up to 1e6. Its cause, measured with
+``python -m benchmarks.continuous_longt --rates``: the optimum holds at ``D1``, and with the
+buckets ``-K | -K+1..-2 | -1..1 | 2..K-1 | K`` a relaxed path near ``D1`` zig-zags by two
+cells or more, its tents split at the bucket centre's apex time while its samples (anywhere
+in their cells) move by nearly nothing; by the concavity of ``A(x, t)`` in ``t`` its relaxed
+risk falls below any exact hold's (per-stage excess over the exact best hold 4.5e-5 at
+``K = 4`` and at ``K = 8``, 1.1e-5 at ``K = 16``). With *three* buckets (full-rate down,
+everything strictly between, full-rate up; the default) every tent that is not a full-rate
+move is split at ``delta/2``, the exact apex of a hold, so holds are relaxed only by the cell
+bounds' second-order term: excess 5.8e-7 at ``K = 4``, 3.3e-8 at ``K = 8`` (full-rate moves,
+the transitions of the optimum, keep their exact apex times 0 and ``delta``). Long-T gaps with
+``K = 8`` and three buckets (load about 1.5): 4.8e-4 at N = 1e3 (a constant of about 0.02 in
+value, from the transitions, stays), 6.4e-5 at N = 1e4, 1.8e-6 (paper) and 1.6e-6
+(beyond-D2) at N = 1e6 in about 17 s; still ``bracketed`` at the 1e-6 target below N = 1e6.
+The jump loses a constant (not growing with N) when a layer inherits a predecessor's higher
+rate.
 """
 
 from __future__ import annotations
@@ -359,7 +365,7 @@ def _lam_guess(p: DistanceProblem, x: FloatArray) -> float:
 
 def switch_bound(p: DistanceProblem, x: FloatArray, value: float, *, tol: float = 1e-6,
                  lam0: float = math.nan, K: int = 8, low: float = 0.05, high: float = 0.999,
-                 switches: int = 2, buckets: int = 5, max_dps: int = 40,
+                 switches: int = 2, buckets: int = 3, max_dps: int = 40,
                  deadline: float = math.inf, down: bool = False) -> SwitchResult:
     """``max_c min_lam g_c(lam)``: a rigorous upper bound on the optimum, one multiplier per
     mode class.
@@ -639,7 +645,7 @@ def _dir_run(U: FloatArray, lo: IntArray, hi: IntArray, olo: IntArray, ohi: IntA
     return True, jumped
 
 
-def dir_bounds(p: DistanceProblem, lam: float, *, K: int = 8, buckets: int = 5,
+def dir_bounds(p: DistanceProblem, lam: float, *, K: int = 8, buckets: int = 3,
                low: float = 0.05, high: float = 0.999, switches: int = 2, down: bool = False,
                jump: bool = True, block: int = 256, rtol: float = 1e-10,
                deadline: float = math.inf) -> FloatArray:
@@ -661,7 +667,9 @@ def dir_bounds(p: DistanceProblem, lam: float, *, K: int = 8, buckets: int = 5,
     K, low, high, switches, down, jump, block, rtol, deadline
         As in :func:`class_bounds`.
     buckets : int
-        Move buckets (odd, ``>= 3``; ``2K + 1`` makes every offset its own bucket).
+        Move buckets (odd, ``>= 3``; ``2K + 1`` makes every offset its own bucket). The
+        default 3 splits every tent that is not a full-rate move at ``delta/2``, a hold's
+        exact apex: near ``D1`` it is far tighter than finer buckets (module docstring).
 
     Returns
     -------
@@ -719,7 +727,7 @@ class SwitchCertificate:
 
 
 def switch_certify(p: DistanceProblem, x: FloatArray, value: float, *, tol: float = 1e-6,
-                   K: int = 4, switches: int = 1, buckets: int = 5, max_dps: int = 24,
+                   K: int = 8, switches: int = 1, buckets: int = 3, max_dps: int = 24,
                    deadline: float = math.inf) -> SwitchCertificate:
     """Phase primal plus mode-class bound: the long-T certificate when ``D2`` is in reach.
 
