@@ -150,3 +150,45 @@ def test_a_duality_gap_skips_the_bounds_that_cannot_close_it() -> None:
     finite = [b["value"] for b in plan.info["bounds"] if math.isfinite(b["value"])]
     assert plan.upper_bound == max(min(finite), plan.value)
     assert plan.status is optnav.Status.BRACKETED
+
+
+def test_the_final_budget_pull_uses_the_budget_left() -> None:
+    """The acoustic long-range-lf plan left 1.1e-7 of the budget unused; the final pull moves
+    the samples toward the approach side until the exact risk meets eps."""
+    from benchmarks.continuous_models import case_problem
+
+    p = case_problem("acoustic:long-range-lf", 1000)
+    plan = optnav.solve(p, method="continuous", tol=1e-6)
+    plan.verify()
+    assert plan.risk <= p.eps * (1 + FEASIBILITY_RTOL)
+    assert plan.risk >= p.eps * (1 - 1e-9)
+    assert "budget_pull" in plan.info
+
+
+@settings(max_examples=10, deadline=None, derandomize=True)
+@given(name=st.sampled_from(["paper", "long-T", "table6"]),
+       blend=st.floats(min_value=0.05, max_value=0.95))
+def test_budget_pull_keeps_the_plan_admissible_and_never_lowers_the_value(
+        name: str, blend: float) -> None:
+    """From an admissible profile with budget to spare the pull returns an admissible profile
+    (the evaluator's verdict) no worse in value, with risk at most eps."""
+    from optnav.evaluate import evaluate_path
+    from optnav.solvers.continuous.reduction import path_knots, repair
+    from optnav.solvers.continuous.solve import _budget_pull
+
+    p = INSTANCES[name]()
+    k = np.arange(p.N + 1, dtype=float)
+    nearest = np.maximum(p.D1, p.d0 - k * p.h * p.delta)
+    p = p.replace(eps=0.5 * (least_risk(p) + total_risk(p, nearest)))  # the budget binds
+    x = repair(p, (1 - blend) * nearest + blend * retreat_profile(p))
+    x = 0.5 * x + 0.5 * retreat_profile(p)  # strictly inside the budget
+    before = evaluate_path(p, *path_knots(p, x))
+    assert before.feasible
+    info: dict[str, Any] = {}
+    y = _budget_pull(p, x, info)
+    after = evaluate_path(p, *path_knots(p, y))
+    assert after.feasible
+    assert after.value >= before.value
+    assert total_risk(p, y) <= p.eps
+    if "budget_pull" in info:
+        assert after.value > before.value and total_risk(p, y) > total_risk(p, x)

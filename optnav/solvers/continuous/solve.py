@@ -40,6 +40,7 @@ from optnav.solvers.continuous.reduction import (
     rate_limit,
     repair,
     retreat_profile,
+    tent_risk_gradient,
     total_risk,
 )
 
@@ -415,6 +416,82 @@ def _local_solve(
     return x, None, 0, errors
 
 
+#: Relative budget left unused below which the final budget pull is not tried.
+_PULL_MIN_SLACK = 1e-13
+
+
+def _pull_directions(p: DistanceProblem, x: FloatArray) -> tuple[FloatArray, list[FloatArray]]:
+    """The risk gradient ``g`` (N+1,) of the samples (``<= 0``) and two directions on the
+    samples free to move (not ``x_0``, not at ``D1``, no adjacent step at the rate limit; 0
+    elsewhere): ``g`` itself (the budget's gradient) and the reception's gradient ``P'``. Both
+    lower free samples (toward the approach side); ``alpha * d`` raises the risk at the rate
+    ``alpha * sum(g * d)`` to first order."""
+    ga, gb = tent_risk_gradient(p, x[:-1], x[1:])
+    g = np.zeros_like(x)
+    g[:-1] += ga
+    g[1:] += gb
+    r = rate_limit(p)
+    slack = np.abs(np.diff(x)) < r * (1.0 - 1e-9)
+    free = np.zeros(x.shape, dtype=bool)
+    free[1:] = slack
+    free[1:-1] &= slack[1:]
+    free &= x > p.D1 * (1.0 + 1e-9)
+    dp = np.minimum(np.asarray(p.reception.derivative(x), dtype=float), 0.0)
+    return g, [np.where(free, g, 0.0), np.where(free & np.isfinite(dp), dp, 0.0)]
+
+
+def _pull_along(p: DistanceProblem, x: FloatArray, g: FloatArray, d: FloatArray,
+                v0: float) -> tuple[FloatArray, float] | None:
+    """One secant pull of ``x`` along ``d`` (capped so no rate step passes ``h delta`` and no
+    sample ``D1``), shortened until the exact risk meets ``eps``; the samples and the
+    evaluator's value when it accepts them and the value exceeds ``v0``, else ``None``."""
+    risk0 = total_risk(p, x)
+    slope = float(np.dot(g, d))
+    if not (slope > 0.0 and risk0 < p.eps):
+        return None
+    r = rate_limit(p)
+    step, dstep = np.diff(x), np.diff(d)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        room = np.where(dstep > 0, (r - step) / dstep,
+                        np.where(dstep < 0, (-r - step) / dstep, np.inf))
+        below = np.where(d < 0, (p.D1 - x) / np.where(d < 0, d, 1.0), np.inf)
+    alpha = min((p.eps - risk0) / slope, float(np.min(room)), float(np.min(below)))
+    for _ in range(8):  # shortened by the secant ratio until the exact risk meets eps
+        if not alpha > 0.0:
+            return None
+        y = x + alpha * d
+        risk = total_risk(p, y)
+        if risk <= p.eps:
+            ev = evaluate_path(p, *path_knots(p, y))
+            return (y, ev.value) if ev.feasible and ev.value > v0 else None
+        alpha *= max(0.5, min(0.999, (p.eps - risk0) / max(risk - risk0, 1e-300)))
+    return None
+
+
+def _budget_pull(p: DistanceProblem, x: FloatArray, info: dict[str, Any]) -> FloatArray:
+    """``x`` (N+1,) moved toward the approach side until its exact tent risk meets ``eps``
+    (along the budget's gradient or the reception's, whichever gains more; three secant
+    passes); kept only when the evaluator accepts it and the value rises (else ``x``)."""
+    risk0 = total_risk(p, x)
+    if not risk0 < p.eps * (1.0 - _PULL_MIN_SLACK):
+        return x
+    v_start = v_best = evaluate_path(p, *path_knots(p, x)).value
+    best = x
+    for _ in range(3):
+        if not total_risk(p, best) < p.eps * (1.0 - _PULL_MIN_SLACK):
+            break
+        g, dirs = _pull_directions(p, best)
+        tries = [t for t in (_pull_along(p, best, g, d, v_best) for d in dirs) if t is not None]
+        if not tries:
+            break
+        best, v_best = max(tries, key=lambda t: t[1])
+    if best is not x:
+        info["budget_pull"] = (f"value +{v_best - v_start:.3g}, unused budget "
+                               f"{(p.eps - risk0) / p.eps:.3g} -> "
+                               f"{(p.eps - total_risk(p, best)) / p.eps:.3g}")
+    return best
+
+
 def _as_deadline(deadline: float) -> Deadline:
     """The float ``time.perf_counter()`` deadline as a :class:`Deadline`."""
     out = Deadline(math.inf)
@@ -612,6 +689,8 @@ def _solve_continuous(
             info["bounds"].append({"method": "least-risk", "value": b_near, "lam": math.nan,
                                    "detail": "budget within 1e-8 of the least risk"})
             upper = b_near if math.isnan(upper) else min(upper, max(b_near, value_out))
+    x_out = _budget_pull(p, x_out, info)
+    value_out = max(value_out, _value(p, x_out))
     expired = time.perf_counter() > deadline
     if expired:
         info["stopped"] = "time limit"
