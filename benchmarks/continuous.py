@@ -563,6 +563,32 @@ def run(out: Path = DEFAULT_OUT, quick: bool = False, methods: tuple[str, ...] |
     return rows
 
 
+def add_cell(out: Path, method: str, N: int, runs: int = 1) -> dict[str, Any]:
+    """Run one cell (``method`` at ``N``, ``runs`` fresh processes) and merge it into the
+    tables already in ``out`` (a previous row of that cell is replaced); the recorded load is
+    the median over the old runs and this cell's. Returns the cell's median row."""
+    import os
+
+    out = Path(out)
+    old = json.loads((out / "continuous.json").read_text(encoding="utf-8"))
+    runs_path = out / "continuous_runs.json"
+    old_runs = json.loads(runs_path.read_text(encoding="utf-8"))["rows"] if runs_path.exists() \
+        else []
+    loads = [float(old["meta"].get("load_average_median", math.nan)), os.getloadavg()[0]]
+    cell = []
+    for i in range(runs):
+        cell.append({**_run_one(method, N, False), "run": i})
+        loads.append(os.getloadavg()[0])
+    med = _median_row(cell)
+    rows = [r for r in old["rows"] if (r["N"], r["method"]) != (N, method)] + [med]
+    order = list(LIMITS) + [m for m in EXTRA_LIMITS if m not in LIMITS]
+    rows.sort(key=lambda r: (r["N"], order.index(r["method"]) if r["method"] in order else 99))
+    all_runs = [r for r in old_runs if (r["N"], r["method"]) != (N, method)] + cell
+    write_outputs(out, rows, False, runs=all_runs,
+                  load=float(np.nanmedian(np.asarray(loads, dtype=float))))
+    return med
+
+
 def _vs_ipopt(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """Per N: optnav's median time (warm, first call) against CasADi+IPOPT's, and ratios."""
     by = {(r["N"], r["method"]): r for r in rows}
@@ -667,8 +693,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeats", type=int, default=None,
                     help=f"fresh processes per cell (default {REPEATS}; 1 with --quick)")
     ap.add_argument("--out", type=Path, default=DEFAULT_OUT, help="results folder")
+    ap.add_argument("--cell", nargs=2, metavar=("METHOD", "N"), default=None,
+                    help="run only this cell (e.g. casadi-ipopt 1000000) and merge it into "
+                         "the tables in --out (--repeats runs, default 1)")
     args = ap.parse_args(argv)
     from benchmarks.continuous_longt import run_longt
+
+    if args.cell is not None:
+        med = add_cell(args.out, args.cell[0], int(args.cell[1]), runs=args.repeats or 1)
+        _print_rows([med])
+        return 0
 
     if args.longt_only:
         run_longt(args.out)

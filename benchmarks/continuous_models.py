@@ -423,7 +423,7 @@ def main(argv: list[str] | None = None) -> int:
     mode = ap.add_mutually_exclusive_group()
     mode.add_argument("--quick", action="store_true", help=f"N = {N_QUICK}, two cases, in-process")
     mode.add_argument("--full", action="store_true", help="every case at N = 1e3 (default)")
-    ap.add_argument("--out", type=Path, default=DEFAULT_OUT / "continuous", help="results folder")
+    ap.add_argument("--out", type=Path, default=DEFAULT_OUT, help="results folder")
     ap.add_argument("--case", action="append", choices=CASES, help="only these cases (repeatable)")
     ap.add_argument("--append", action="store_true",
                     help="keep the other cases' rows of the .json in --out (re-run only --case)")
