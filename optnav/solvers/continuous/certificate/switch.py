@@ -50,9 +50,16 @@ everything strictly between, full-rate up; the default) every tent that is not a
 move is split at ``delta/2``, the exact apex of a hold, so holds are relaxed only by the cell
 bounds' second-order term: excess 5.8e-7 at ``K = 4``, 3.3e-8 at ``K = 8`` (full-rate moves,
 the transitions of the optimum, keep their exact apex times 0 and ``delta``). Long-T gaps with
-``K = 8`` and three buckets (load about 1.5): 4.8e-4 at N = 1e3 (a constant of about 0.02 in
-value, from the transitions, stays), 6.4e-5 at N = 1e4, 1.8e-6 (paper) and 1.6e-6
-(beyond-D2) at N = 1e6 in about 17 s; still ``bracketed`` at the 1e-6 target below N = 1e6.
+``K = 8`` and three buckets (``benchmarks/results/continuous/continuous_longT.md``, load about
+6 on 2 cores), against ``K = 4`` with five buckets in the same run: paper 4.8e-4 (7.1e-4) at
+N = 1e3, 6.4e-5 (5.9e-4) at 1e4, 7.3e-6 (5.4e-4) at 1e5, 1.75e-6 (5.5e-4) at 1e6 in 16.7 s of
+CPU; beyond-D2 2.9e-4, 2.7e-5, 3.9e-6, 1.6e-6 (5.4e-4 to 6.6e-4). Still ``bracketed`` at the
+1e-6 target. What stays is a constant of about 0.02 in value (N = 1e3 and 1e4 alike),
+which dominates at small N (paper N = 100: 1.4e-3 against 9.7e-4 with five buckets). A likely
+cause, estimated but not isolated: the middle bucket also splits near-full-rate moves at
+``delta/2``, up to ``delta/2`` off their apex, which lowers the relaxed risk of a fast
+transition (summed over a D1-to-D2 transition, about ``lam h (delta/2)^2 (1/D1 - 1/D2)/r``
+= 0.018 here).
 The jump loses a constant (not growing with N) when a layer inherits a predecessor's higher
 rate.
 """
