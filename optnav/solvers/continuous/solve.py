@@ -272,7 +272,11 @@ def solve_continuous(
     InvalidParameterError
         For invalid arguments, or a problem with a ``rate_bound`` (not supported here).
     InfeasibleError
-        When even retreating at the full rate (the least-risk profile) exceeds ``eps``.
+        When even retreating at the full rate (the least-risk profile) exceeds
+        ``eps * (1 + FEASIBILITY_RTOL)``, the evaluator's allowance (the same rule as the
+        discrete methods); the message names the least feasible budget. A budget within that
+        tolerance of the least risk returns the best least-risk profile (retreat to ``D2``,
+        hold), certified by the least-risk bound where the models allow it.
     SolverError
         When the arithmetic overflows (absurd magnitudes such as ``T = 1e308``); a failure of
         every local backend is not an error but a certified fallback (see ``plan.message``).
