@@ -565,8 +565,9 @@ def run(out: Path = DEFAULT_OUT, quick: bool = False, methods: tuple[str, ...] |
 
 def add_cell(out: Path, method: str, N: int, runs: int = 1) -> dict[str, Any]:
     """Run one cell (``method`` at ``N``, ``runs`` fresh processes) and merge it into the
-    tables already in ``out`` (a previous row of that cell is replaced); the recorded load is
-    the median over the old runs and this cell's. Returns the cell's median row."""
+    tables already in ``out`` (a previous row of that cell is replaced); the table keeps its
+    recorded load (its other cells'), each new run records ``load_at_start`` and
+    ``load_at_end``. Returns the cell's median row."""
     import os
 
     out = Path(out)
@@ -574,18 +575,18 @@ def add_cell(out: Path, method: str, N: int, runs: int = 1) -> dict[str, Any]:
     runs_path = out / "continuous_runs.json"
     old_runs = json.loads(runs_path.read_text(encoding="utf-8"))["rows"] if runs_path.exists() \
         else []
-    loads = [float(old["meta"].get("load_average_median", math.nan)), os.getloadavg()[0]]
     cell = []
     for i in range(runs):
-        cell.append({**_run_one(method, N, False), "run": i})
-        loads.append(os.getloadavg()[0])
+        start = os.getloadavg()[0]
+        cell.append({**_run_one(method, N, False), "run": i, "load_at_start": start,
+                     "load_at_end": os.getloadavg()[0]})
     med = _median_row(cell)
     rows = [r for r in old["rows"] if (r["N"], r["method"]) != (N, method)] + [med]
     order = list(LIMITS) + [m for m in EXTRA_LIMITS if m not in LIMITS]
     rows.sort(key=lambda r: (r["N"], order.index(r["method"]) if r["method"] in order else 99))
     all_runs = [r for r in old_runs if (r["N"], r["method"]) != (N, method)] + cell
     write_outputs(out, rows, False, runs=all_runs,
-                  load=float(np.nanmedian(np.asarray(loads, dtype=float))))
+                  load=float(old["meta"].get("load_average_median", math.nan)))
     return med
 
 
