@@ -376,7 +376,9 @@ def _header(first: SimulationResult, seconds: float) -> list[str]:
     return [
         "# optnav: reproduction of Savkin, Verma and Anstee (Drones 2022), section 5",
         "",
-        f"Planner `{first.planner}` (n_e, N_e) as requested, eps policy `{cfg.eps_policy.to_dict()}`, "
+        f"Planner `{first.planner}` (n_e, N_e) as requested; Scenario I's eps policy "
+        f"`{cfg.eps_policy.to_dict()}` (the closed loops of II and III: a mission budget of the "
+        "paper's total risk, docs/simulation.md sections 6 and 11); "
         f"integrator step dt = {cfg.dt:g} s, seed {first.seed}, {cfg.K} windows of T = {cfg.T:g} s after "
         f"t0 = {cfg.t0:g} s. Total wall time {seconds:.1f} s on {platform.machine()} "
         f"(Python {platform.python_version()}). Parameter readings and modelling choices: "
