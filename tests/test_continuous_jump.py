@@ -16,6 +16,7 @@ from optnav.solvers.continuous.certificate.lattice import HAVE_NUMBA
 from optnav.solvers.continuous.reduction import (
     path_knots,
     rate_limit,
+    repair,
     retreat_profile,
     tent_risk,
     total_risk,
@@ -46,17 +47,7 @@ def _admissible(p: optnav.DistanceProblem, rng: np.random.Generator) -> np.ndarr
         x.append(max(p.D1, x[-1] + s))
     y = np.asarray(x)
     assert np.all(np.abs(np.diff(y)) <= r * (1 + 1e-12))
-    if total_risk(p, y) <= p.eps:
-        return y
-    ret = retreat_profile(p)
-    lo, hi = 0.0, 1.0
-    for _ in range(60):
-        mid = 0.5 * (lo + hi)
-        if total_risk(p, (1 - mid) * y + mid * ret) <= p.eps:
-            hi = mid
-        else:
-            lo = mid
-    out = (1 - hi) * y + hi * ret
+    out = repair(p, y)  # blended toward the retreat profile until within eps
     assert total_risk(p, out) <= p.eps
     return out
 

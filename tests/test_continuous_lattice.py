@@ -13,7 +13,13 @@ import optnav
 from optnav.evaluate import evaluate_path
 from optnav.solvers.continuous import solve_continuous
 from optnav.solvers.continuous.certificate.lattice import HAVE_NUMBA, lattice_budget
-from optnav.solvers.continuous.reduction import path_knots, rate_limit, retreat_profile, total_risk
+from optnav.solvers.continuous.reduction import (
+    path_knots,
+    rate_limit,
+    repair,
+    retreat_profile,
+    total_risk,
+)
 
 pytestmark = pytest.mark.skipif(not HAVE_NUMBA, reason="the lattice kernel needs numba")
 
@@ -35,18 +41,7 @@ def _admissible(p: optnav.DistanceProblem, rng: np.random.Generator) -> np.ndarr
     x = [p.d0]
     for s in steps:
         x.append(max(p.D1, x[-1] + s))
-    y = np.asarray(x)
-    if total_risk(p, y) <= p.eps:
-        return y
-    ret = retreat_profile(p)
-    lo, hi = 0.0, 1.0
-    for _ in range(60):
-        mid = 0.5 * (lo + hi)
-        if total_risk(p, (1 - mid) * y + mid * ret) <= p.eps:
-            hi = mid
-        else:
-            lo = mid
-    return (1 - hi) * y + hi * ret
+    return repair(p, np.asarray(x))  # blended toward the retreat profile until within eps
 
 
 def _instance(kind: int, N: int, d0: float, slack: float, centre: float,
