@@ -32,8 +32,9 @@ import math
 
 import numpy as np
 
-from optnav._types import BoolArray, FloatArray
+from optnav._types import BoolArray, FloatArray, IntArray
 from optnav.problem import DistanceProblem
+from optnav.solvers._jit import jit
 from optnav.solvers.continuous.certificate.bound import Bound
 from optnav.solvers.continuous.reduction import rate_limit, reachable_range
 
@@ -158,6 +159,24 @@ def _tau_required(
     return out
 
 
+@jit
+def _upper_hull(y: FloatArray, f: FloatArray, out: IntArray) -> int:  # pragma: no cover - numba
+    """Indices of the upper hull of the points ``(y[j], f[j])`` (``y`` increasing), by the
+    monotone chain, written to ``out[:n]``; returns ``n``."""
+    n = 0
+    for j in range(y.size):
+        while n >= 2:
+            a = out[n - 2]
+            b = out[n - 1]
+            if (f[b] - f[a]) * (y[j] - y[a]) <= (f[j] - f[a]) * (y[b] - y[a]):
+                n -= 1
+            else:
+                break
+        out[n] = j
+        n += 1
+    return n
+
+
 def _envelope_at(
     problem: DistanceProblem, lam: float, lo: float, hi: float, tau1: float, tau2: float,
     x_hat: float, points: int = 4097,
@@ -178,15 +197,8 @@ def _envelope_at(
         return v, 0.0
     y = np.linspace(lo_, hi_, points)
     f = p.reception(y) - lam * (_A(p, y, np.full(points, tau1)) + _A(p, y, np.full(points, tau2)))
-    hull: list[int] = []
-    for j in range(points):  # monotone chain, upper hull
-        while len(hull) >= 2:
-            a, b = hull[-2], hull[-1]
-            if (f[b] - f[a]) * (y[j] - y[a]) <= (f[j] - f[a]) * (y[b] - y[a]):
-                hull.pop()
-            else:
-                break
-        hull.append(j)
+    idx = np.empty(points, dtype=np.int64)
+    hull = idx[:_upper_hull(y, f, idx)]
     hx, hf = y[hull], f[hull]
     w = (hi_ - lo_) / (points - 1)
     c = max(0.0, float(p.reception.second_derivative(np.array([lo_]))[0]))
