@@ -44,13 +44,36 @@ def test_exhaustive_certifies_the_d2_window() -> None:
 
 
 @pytest.mark.slow
-def test_exhaustive_narrows_a_long_horizon_duality_gap() -> None:
-    """Long T with D2 in reach (N = 300): the Lagrangian bound's duality gap (about 8e-3) falls
-    below 1e-3 with the mode-class bound; the plan is never worse than the standard one."""
+def test_the_mode_class_bound_narrows_a_long_horizon_duality_gap_by_default() -> None:
+    """Long T with D2 in reach (N = 300): the Lagrangian bounds keep a duality gap above 2e-3;
+    the standard route detects it and runs the mode-class bound, which proves below 1e-3;
+    ``exhaustive=True`` does not run it twice."""
     p = longt_problem("paper", 300)
     std = optnav.solve(p, method="continuous")
+    lagrangian = [b["value"] for b in std.info["bounds"]
+                  if b["method"] in ("split-tangent", "band-dp", "lagrange")]
+    assert min(lagrangian) > std.value * (1.0 + 2e-3)
+    assert any(b["method"] == "switch" for b in std.info["bounds"])
+    assert std.gap < 1e-3 and std.upper_bound >= std.value
     ex = optnav.solve(p, method="continuous", exhaustive=True)
-    assert std.gap > 2e-3
-    assert ex.gap < 1e-3 and ex.value >= std.value
-    assert ex.upper_bound >= std.value
-    assert any(b["method"] == "switch" for b in ex.info["bounds"])
+    assert ex.value == std.value and ex.upper_bound == std.upper_bound
+    assert sum(b["method"] == "switch" for b in ex.info["bounds"]) == 1
+
+
+@pytest.mark.slow
+def test_a_two_level_long_horizon_starts_from_the_phase_profiles() -> None:
+    """N = 1000, long T, paper geometry: the best phase profile (approach, hold, full-rate move
+    to D2, hold) is the primal, the Lagrangian steps are skipped for the mode-class bound, and
+    the plan is at least the phase profile's value (44.7493 against 44.7385 before)."""
+    from optnav.solvers.continuous.certificate.phases import phase_primal
+
+    p = longt_problem("paper", 1000)
+    value, family, _, _ = phase_primal(p)[0]
+    assert family != "hold"
+    plan = optnav.solve(p, method="continuous")
+    assert plan.info["start"].startswith("phase profile")
+    assert plan.value >= value * (1.0 - 1e-12)
+    methods = [b["method"] for b in plan.info["bounds"]]
+    assert "switch" in methods and "lagrange" not in methods
+    assert plan.upper_bound >= plan.value and plan.gap < 1e-3
+    assert plan.verify().feasible

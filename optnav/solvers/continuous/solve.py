@@ -583,6 +583,52 @@ def _newton_first(p: DistanceProblem, inner_tol: float, max_iterations: int, dea
     return x, float(res.lam), res.nit, proved
 
 
+#: Horizons (samples) above which a window that can reach ``D2`` tries the phase route.
+PHASE_ROUTE_MIN_N = 200
+
+
+def _phase_route(p: DistanceProblem, deadline: float,
+                 info: dict[str, Any]) -> tuple[FloatArray, float | None] | None:
+    """The primal of a long horizon that can reach ``D2``: the best phase profile.
+
+    There the Lagrangian has two maximisers far apart (a hold near ``D1`` and one at
+    ``D2``): Newton cannot bracket the budget and the band DP's splice of the two is
+    poorer than the best two-level phase profile (:mod:`.certificate.phases`: approach,
+    hold, full-rate move to or from ``D2``, hold; long-T paper geometry, N = 1e3: 44.7493
+    against the band DP's 44.7345 and 21 s of failing local solves before). The band DP start
+    still runs up to N = 2000 (0.2 s at N = 1e3), kept when better.
+
+    Returns
+    -------
+    tuple or None
+        The samples (N+1,) and the multiplier (``None`` when unknown); ``None`` when ``D2``
+        is out of reach or the best phase profile does not use ``D2`` (then the usual route
+        runs).
+    """
+    from optnav.solvers.continuous.certificate.phases import phase_primal
+
+    if p.N <= PHASE_ROUTE_MIN_N or p.d0 + p.h * p.T < p.D2:
+        return None
+    cands = phase_primal(p)
+    if not cands or cands[0][1] == "hold":
+        return None
+    value, family, x, a = cands[0]
+    x = repair(p, x)
+    info["start"] = f"phase profile ({family}, hold level {a:.9g} m)"
+    info["backends"].append({"backend": "phases",
+                             "status": f"phase profile ({family}) {value:.12g}"})
+    lam: float | None = None
+    if HAVE_BAND and p.N <= 2000 and time.perf_counter() < deadline:
+        x_dp, lam_dp = dp_start(p, deadline=_as_deadline(deadline))
+        x_dp = repair(p, x_dp)
+        info["dp_multiplier"] = lam_dp
+        lam = lam_dp
+        if _value(p, x_dp) > _value(p, x):
+            x = x_dp
+            info["primal"] = "band DP start (better than the phase profiles)"
+    return x, lam
+
+
 def _primal(
     p: DistanceProblem, name: str, backend: str, x_given: FloatArray | None, lam_given: float,
     inner_tol: float, max_iterations: int, deadline: float, info: dict[str, Any], tol: float,
@@ -607,6 +653,10 @@ def _primal(
             return warm[0], warm[1], warm[2], errors
     elif x_given is not None:
         x_start = _admissible_start(p, x_given, info)
+    if x_start is None and backend == "auto":
+        two = _phase_route(p, deadline, info)
+        if two is not None:
+            return two[0], two[1], 0, errors
     first: tuple[FloatArray, float, int, bool] | None = None
     if x_start is None and backend == "auto" and HAVE_BAND and p.N <= 20_000:
         first = _newton_first(p, inner_tol, max_iterations, deadline, tol, info)

@@ -31,6 +31,9 @@ __all__ = ["phase_primal", "phase_profile"]
 
 Shape = Callable[[FloatArray], FloatArray]
 
+#: The last few results of :func:`phase_primal`, by (problem, iters): problems are immutable.
+_CACHE: dict[tuple[DistanceProblem, int], list[tuple[float, str, FloatArray, float]]] = {}
+
 
 def _shape(p: DistanceProblem, family: str, a: float, s: float) -> Shape:
     """``x_k`` as a function of the stage index array ``k`` (float), metres."""
@@ -153,6 +156,9 @@ def phase_primal(p: DistanceProblem, iters: int = 40) -> list[tuple[float, str, 
         Admissible profiles (within the budget by construction, rate-feasible, ``>= D1``),
         best first; a family without an admissible member is left out.
     """
+    key = (p, iters)
+    if key in _CACHE:  # the solve's route and the mode-class certificate ask alike
+        return [(v, f, x.copy(), a) for v, f, x, a in _CACHE[key]]
     out: list[tuple[float, str, FloatArray, float]] = []
     a_h = _hold_level(p)
     if a_h is not None:
@@ -168,4 +174,7 @@ def phase_primal(p: DistanceProblem, iters: int = 40) -> list[tuple[float, str, 
         if best is not None:
             out.append((best[1], family, phase_profile(p, family, a, best[0]), a))
     out.sort(key=lambda c: -c[0])
+    if len(_CACHE) >= 4:
+        _CACHE.pop(next(iter(_CACHE)))
+    _CACHE[key] = [(v, f, x.copy(), a) for v, f, x, a in out]
     return out

@@ -30,6 +30,8 @@ import dataclasses
 import math
 import time
 
+import numpy as np
+
 from optnav._types import FloatArray
 from optnav.problem import DistanceProblem
 from optnav.solvers.continuous.certificate.band import HAVE_NUMBA as HAVE_BAND
@@ -113,23 +115,34 @@ def certify(problem: DistanceProblem, x: FloatArray, lam: float, *, tol: float,
     def live() -> bool:  # past the deadline only the cheap tangent bound is computed
         return time.perf_counter() <= deadline
 
+    # a long horizon whose profile holds at D2: the Lagrangian dual time-shares D1 and D2
+    two_level = N > 200 and HAVE_BAND and float(np.max(x)) >= p.D2 * (1.0 - 1e-9)
     if math.isfinite(lam):
         bounds.append(split_tangent_bound(p, x, lam))
         best = min(b.value for b in bounds)
-        if _gap(best, value) > tol and HAVE_BAND and lam >= 0.0 and live():
+        if _gap(best, value) > tol and HAVE_BAND and lam >= 0.0 and not two_level and live():
             band, K = band_search(p, x, lam, value, tol, deadline)
             bounds.append(Bound(band, "band-dp", lam, f"K={K}"))
             best = min(best, band)
     best = min((b.value for b in bounds), default=math.inf)
     duality_gap = False
-    if _gap(best, value) > tol and N > 200 and HAVE_BAND and time.perf_counter() <= deadline:
-        lg = lagrange_certify(p, x, value, tol=tol, lam=lam, deadline=deadline,  # long horizons
-                              known_bound=best)
-        bounds.append(lg.bound)
-        x, value, primal = (lg.x, lg.value, lg.primal) if lg.value > value else (x, value, primal)
-        best = min(best, lg.bound.value)
-        # a duality gap above 100 tol: the grid bound, a Lagrangian bound too, cannot close it
-        duality_gap = math.isfinite(lg.duality_gap)
+    if _gap(best, value) > tol and N > 200 and HAVE_BAND and live():
+        if not two_level:
+            lg = lagrange_certify(p, x, value, tol=tol, lam=lam, deadline=deadline,
+                                  known_bound=best)
+            bounds.append(lg.bound)
+            if lg.value > value:
+                x, value, primal = lg.x, lg.value, lg.primal
+            best = min(best, lg.bound.value)
+            # a duality gap above 100 tol: the grid bound (a Lagrangian bound too) cannot
+            # close it
+            duality_gap = math.isfinite(lg.duality_gap)
+        if (two_level or duality_gap) and p.d0 + p.h * p.T >= p.D2 \
+                and _gap(best, value) > tol and live():
+            x, value, primal, extra = _switch(p, x, value, primal, tol, deadline)
+            bounds.extend(extra)
+            best = min(b.value for b in bounds)
+            duality_gap = True
     if (math.isfinite(lam) and _gap(best, value) > tol and N <= 2000 and not duality_gap
             and live()):
         bounds.append(_grid_search(p, lam, deadline))
@@ -148,25 +161,24 @@ def certify(problem: DistanceProblem, x: FloatArray, lam: float, *, tol: float,
         bounds.append(budget_grid_bound(p, cells=max(50, side), buckets=max(250, 5 * side)))
     if exhaustive:
         best = min((b.value for b in bounds), default=math.inf)
-        x, value, primal, extra = _exhaustive(p, x, value, primal, best, tol, deadline)
+        ran = any(b.method == "switch" for b in bounds)
+        x, value, primal, extra = _exhaustive(p, x, value, primal, best, tol, deadline, ran)
         bounds.extend(extra)
     return Certificate(bounds=tuple(bounds), x=x, value=value, primal=primal)
 
 
 def _exhaustive(p: DistanceProblem, x: FloatArray, value: float, primal: str, best: float,
-                tol: float, deadline: float) -> tuple[FloatArray, float, str, list[Bound]]:
+                tol: float, deadline: float,
+                ran_switch: bool = False) -> tuple[FloatArray, float, str, list[Bound]]:
     """Steps 5 and 6 of the policy: the mode-class bound (N > 200, with its phase primal) or
     the jump-class bound (N <= 200, with its polished primal), while the gap exceeds ``tol``
     and the deadline has not passed; returns the (possibly better) profile and the bounds."""
     if _gap(best, value) <= tol or time.perf_counter() > deadline:
         return x, value, primal, []
     if p.N > 200:
-        if not HAVE_BAND:
+        if not HAVE_BAND or ran_switch:
             return x, value, primal, []
-        sw = switch_certify(p, x, value, tol=tol, deadline=deadline)
-        if sw.value > value:
-            x, value, primal = sw.x, sw.value, sw.primal or "phase profile"
-        return x, value, primal, [sw.bound]
+        return _switch(p, x, value, primal, tol, deadline)
     if decline_reason(p) or not HAVE_NUMBA:
         return x, value, primal, []
     left = deadline - time.perf_counter() if math.isfinite(deadline) else 3600.0
@@ -175,6 +187,16 @@ def _exhaustive(p: DistanceProblem, x: FloatArray, value: float, primal: str, be
         x, value, primal = repair(p, jc.x), math.fsum(p.reception(repair(p, jc.x))), \
             "jump-class polish"
     return x, value, primal, [Bound(jc.bound, "jump-class", math.nan, jc.detail)]
+
+
+def _switch(p: DistanceProblem, x: FloatArray, value: float, primal: str, tol: float,
+            deadline: float) -> tuple[FloatArray, float, str, list[Bound]]:
+    """The mode-class bound of :mod:`.switch` with its phase primal; returns the (possibly
+    better) profile, its value, how it was found and the bound."""
+    sw = switch_certify(p, x, value, tol=tol, deadline=deadline)
+    if sw.value > value:
+        x, value, primal = sw.x, sw.value, sw.primal or "phase profile"
+    return x, value, primal, [sw.bound]
 
 
 def _lattice_primal(p: DistanceProblem) -> tuple[FloatArray | None, float]:
