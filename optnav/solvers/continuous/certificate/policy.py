@@ -11,15 +11,18 @@ policy only decides which are worth their cost. In order, each only while the re
    unless the Lagrangian step found a duality gap above ``100 * tol`` (then no Lagrangian
    bound can close it: both its tube pass and the grid bound are skipped, the best bound
    found so far stands; the step risk at N = 1e3 spent 3 s in them for nothing);
+   N > 200 with ``D2`` in reach: when the profile holds at ``D2`` (a two-level profile, the
+   phase route of the solver) the band DP and Lagrangian steps are skipped, and then, or
+   after the Lagrangian step found a duality gap, the mode-class bound of :mod:`.switch`
+   with the phase primal of :mod:`.phases` runs (the Lagrangian dual time-shares a hold near
+   ``D1`` and one at ``D2``; 10-20 s of CPU from N = 1e3 to 1e6);
 3. with numba and N <= 200: the best admissible lattice path (it replaces the local answer
    when better), then the budget-lattice bound minimised over the multiplier;
 4. without the lattice (N <= 200): the coarser budget grid.
 
-With ``exhaustive=True`` two costlier bounds follow when the gap still exceeds ``tol``:
+With ``exhaustive=True`` costlier bounds follow when the gap still exceeds ``tol``:
 
-5. N > 200: the mode-class bound of :mod:`.switch` with the phase primal of :mod:`.phases`
-   (long horizons with ``D2`` in reach, where the Lagrangian bound has a duality gap; 10-20 s
-   of CPU from N = 1e3 to 1e6);
+5. N > 200: the mode-class bound, where step 2 did not run it;
 6. N <= 200: the jump-class bound of :mod:`.jump` (windows crossing ``D2``, where the risk
    jumps; up to about a minute on a 50-sample window).
 """
