@@ -585,6 +585,8 @@ def _newton_first(p: DistanceProblem, inner_tol: float, max_iterations: int, dea
 
 #: Horizons (samples) above which a window that can reach ``D2`` tries the phase route.
 PHASE_ROUTE_MIN_N = 200
+#: Largest horizon whose phase profile is polished in a corridor (0.5 s at N = 1e3, linear).
+CORRIDOR_MAX_N = 20_000
 
 
 def _phase_route(p: DistanceProblem, deadline: float,
@@ -595,8 +597,10 @@ def _phase_route(p: DistanceProblem, deadline: float,
     ``D2``): Newton cannot bracket the budget and the band DP's splice of the two is
     poorer than the best two-level phase profile (:mod:`.certificate.phases`: approach,
     hold, full-rate move to or from ``D2``, hold; long-T paper geometry, N = 1e3: 44.7493
-    against the band DP's 44.7345 and 21 s of failing local solves before). The band DP start
-    still runs up to N = 2000 (0.2 s at N = 1e3), kept when better.
+    against the band DP's 44.7345 and 21 s of failing local solves before), then polished by
+    the corridor search of :mod:`.certificate.corridor` up to ``CORRIDOR_MAX_N`` (its move
+    between the levels keeps its timing; N = 1e3: 44.7511). The band DP start still runs up
+    to N = 2000 (0.2 s at N = 1e3), kept when better.
 
     Returns
     -------
@@ -617,6 +621,15 @@ def _phase_route(p: DistanceProblem, deadline: float,
     info["start"] = f"phase profile ({family}, hold level {a:.9g} m)"
     info["backends"].append({"backend": "phases",
                              "status": f"phase profile ({family}) {value:.12g}"})
+    if p.N <= CORRIDOR_MAX_N and HAVE_BAND and time.perf_counter() < deadline:
+        from optnav.solvers.continuous.certificate.corridor import corridor_polish
+
+        xc, _ = corridor_polish(p, x, deadline=deadline)
+        xc = repair(p, xc)
+        if _value(p, xc) > _value(p, x):
+            info["primal"] = (f"phase profile ({family}) polished in a corridor: "
+                              f"{value:.12g} -> {_value(p, xc):.12g}")
+            x = xc
     lam: float | None = None
     if HAVE_BAND and p.N <= 2000 and time.perf_counter() < deadline:
         x_dp, lam_dp = dp_start(p, deadline=_as_deadline(deadline))

@@ -90,8 +90,8 @@ from optnav.solvers.continuous.certificate.tube import (
 )
 from optnav.solvers.continuous.reduction import rate_limit
 
-__all__ = ["SwitchCertificate", "SwitchResult", "class_bounds", "dir_bounds", "switch_bound",
-           "switch_certify"]
+__all__ = ["SwitchCertificate", "SwitchResult", "class_bounds", "dir_bounds", "multiplier_guess",
+           "switch_bound", "switch_certify"]
 
 
 @jit
@@ -359,7 +359,7 @@ class SwitchResult:
     dps: int
 
 
-def _lam_guess(p: DistanceProblem, x: FloatArray) -> float:
+def multiplier_guess(p: DistanceProblem, x: FloatArray) -> float:
     """A multiplier guess from a profile's hold: ``(P(a) - P(D2)) / c(a, a)`` at its lowest
     sample ``a`` (the rate at which time held low trades value for risk), else 1."""
     from optnav.solvers.continuous.reduction import tent_risk
@@ -387,7 +387,7 @@ def switch_bound(p: DistanceProblem, x: FloatArray, value: float, *, tol: float 
     tol : float
         Target relative gap.
     lam0 : float
-        First multiplier (``nan``: :func:`_lam_guess` of ``x``).
+        First multiplier (``nan``: :func:`multiplier_guess` of ``x``).
     K, low, high, switches, down, buckets
         As in :func:`dir_bounds` (the bound of every multiplier tried).
     max_dps : int
@@ -400,7 +400,7 @@ def switch_bound(p: DistanceProblem, x: FloatArray, value: float, *, tol: float 
     SwitchResult
         ``bound.value`` is ``inf`` when not one DP finished.
     """
-    lam = lam0 if math.isfinite(lam0) and lam0 > 0.0 else _lam_guess(p, x)
+    lam = lam0 if math.isfinite(lam0) and lam0 > 0.0 else multiplier_guess(p, x)
     L = 2 * max(int(switches), 0) + 3
     best = np.full(L, math.inf)
     best_lam = np.full(L, math.nan)
