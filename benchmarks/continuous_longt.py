@@ -32,7 +32,6 @@ from benchmarks.continuous import (
     _Box,
     _evaluate,
     _peak_rss_mib,
-    _tent_risk_symbolic,
 )
 from optnav._types import FloatArray
 
@@ -51,8 +50,8 @@ SWITCH_OPTIONS: dict[str, dict[str, int]] = {"optnav-switch": {},
 #: Largest N per method (full mode): optnav.solve's own route (band DP start, Newton, every
 #: bound of the policy) is far slower than the Lagrangian certificate alone.
 LONGT_LIMITS = {"optnav-lagrange": 100_000, "optnav-switch": 1_000_000,
-                "optnav-switch-b5": 1_000_000, "optnav-solve": 1000,
-                "casadi-ipopt": 100_000}
+                "optnav-switch-b5": 1_000_000, "optnav-solve": 1_000_000,
+                "casadi-ipopt": 1_000_000}
 #: Geometries where D2 is in reach (a Lagrangian duality gap): the mode-class certificate
 #: ``optnav-switch`` runs there (and only there above N = 1e4).
 SWITCH_GEOMETRIES = ("paper", "beyond-D2")
@@ -76,47 +75,70 @@ def longt_problem(geometry: str, N: int) -> Any:
     return p.replace(eps=0.5 * (total_risk(p, retreat_profile(p)) + total_risk(p, near)))
 
 
-def _casadi_longt(problem: Any, starts: list[FloatArray]) -> dict[str, Any]:
-    """CasADi + IPOPT on the exact N+1 reduction (closed-form tent risk, valid below D2 only:
-    a local method with no knowledge of the jump of C at D2), from each start; the best
-    feasible answer by optnav's evaluator."""
-    import casadi as ca
+#: Wall-time limit of one CasADi+IPOPT run (build and every start), seconds, by largest N;
+#: each start gets an equal share as IPOPT's ``max_wall_time``.
+IPOPT_TIME_LIMITS = {1000: 120.0, 10_000: 300.0, 100_000: 600.0, 1_000_000: 1200.0}
+#: ``optnav.solve``'s ``time_limit`` per run (its cooperative deadline: a verified
+#: ``bracketed`` best-so-far at expiry), seconds.
+OPTNAV_SOLVE_TIME_LIMIT = 300.0
+
+
+def _ipopt_limit(N: int) -> float:
+    return next(v for n, v in sorted(IPOPT_TIME_LIMITS.items()) if N <= n)
+
+
+def _ipopt_starts(p: Any) -> tuple[dict[str, FloatArray], float]:
+    """The starts, in order: optnav's own (the retreat profile), the best phase profile
+    (``certificate.phases.phase_primal``: the warm start optnav's certificate uses) and, for
+    N <= 1e3, a half-rate ramp and the approach; with the phase search's wall seconds."""
+    from optnav.solvers.continuous.certificate.phases import phase_primal
+    from optnav.solvers.continuous.reduction import rate_limit, retreat_profile
+
+    t = time.perf_counter()
+    phases = phase_primal(p)
+    phase_seconds = time.perf_counter() - t
+    starts = {"retreat": retreat_profile(p)}
+    if phases:
+        starts["phase"] = phases[0][2]
+    if p.N <= 1000:
+        r, k = rate_limit(p), np.arange(p.N + 1.0)
+        starts["ramp"] = p.d0 + 0.5 * r * k
+        starts["approach"] = np.maximum(p.d0 - r * k, p.D1)
+    return starts, phase_seconds
+
+
+def _casadi_longt(problem: Any) -> dict[str, Any]:
+    """CasADi + IPOPT on the exact N+1 reduction with the cut-off at D2
+    (``benchmarks.longt_ipopt``: dense budget row, mapped MX graph, :data:`IPOPT_OPTIONS`),
+    from each start of :func:`_ipopt_starts`; the best answer that optnav's evaluator finds
+    feasible is the result. Returns its samples, status, value, the build's and the first
+    start's seconds and one record per start."""
+    from benchmarks.longt_ipopt import build, solve_from
 
     p = problem
-    N, r, h = p.N, p.h * p.delta, p.h
-    opti = ca.Opti()
-    x = opti.variable(N + 1)
-    a, b = x[:-1], x[1:]
-    P = p.reception
-    if hasattr(P, "offset"):
-        obj = ca.sum1(getattr(P, "scale", 1.0) / (P.offset + x))
-    else:
-        obj = ca.sum1(P.p0 * ca.exp(-x / P.length))
-    opti.minimize(-obj)
-    opti.subject_to(x[0] == p.d0)
-    opti.subject_to(x >= p.D1)
-    opti.subject_to(opti.bounded(-r, b - a, r))
-    opti.subject_to(ca.sum1(_tent_risk_symbolic(ca, a, b, h, r)) <= p.eps)
-    opti.solver("ipopt", {"print_time": False}, {"print_level": 0, "sb": "yes", "tol": 1e-10,
-                                                  "max_iter": 3000})
-    best: dict[str, Any] = {"x": starts[0], "status": "failed", "value": -math.inf,
-                            "first_seconds": math.nan}
-    for i, x0 in enumerate(starts if N <= 1000 else starts[:1]):
-        t = time.perf_counter()
-        opti.set_initial(x, x0)
-        try:
-            xv = np.asarray(opti.solve().value(x), float).ravel()
-            status = "local"
-        except RuntimeError:
-            xv = np.asarray(opti.debug.value(x), float).ravel()
-            status = "failed"
-        if i == 0:
-            best["first_seconds"] = time.perf_counter() - t
-        value, feasible, _ = _evaluate(p, xv)
-        if status == "local" and feasible and value > best["value"]:
-            best.update(x=xv, status=status, value=value)
-        elif best["value"] == -math.inf and i == len(starts) - 1:
-            best.update(x=xv, status=status)
+    starts, phase_seconds = _ipopt_starts(p)
+    limit = _ipopt_limit(p.N)
+    nlp = build(p, "dense", {"max_wall_time": max(1.0, limit / len(starts))})
+    best: dict[str, Any] = {"x": None, "status": "failed", "value": -math.inf,
+                            "build_seconds": nlp["build_seconds"],
+                            "phase_seconds": phase_seconds, "starts": []}
+    for name, x0 in starts.items():
+        out = solve_from(nlp, x0)
+        value, feasible, _ = _evaluate(p, out["x"])
+        start_value, _, _ = _evaluate(p, x0)
+        best["starts"].append({"start": name, "seconds": round(out["seconds"], 4),
+                               "iterations": out["iterations"],
+                               "ipopt_status": out["ipopt_status"], "value": value,
+                               "feasible": feasible, "start_value": start_value})
+        if out["success"] and feasible and value > best["value"]:
+            best.update(x=out["x"], status="local", value=value, best_start=name)
+        elif best["x"] is None:
+            best.update(x=out["x"], best_start=name)
+        if name == "retreat":
+            best["first_seconds"] = nlp["build_seconds"] + out["seconds"]
+    if best["status"] != "local":
+        st = [s["ipopt_status"] for s in best["starts"]]
+        best["status"] = "time limit" if any("Time" in s for s in st) else "failed"
     return best
 
 
@@ -126,7 +148,7 @@ def _longt_worker(geometry: str, N: int, method: str, queue: Any) -> None:
     import optnav
     from optnav.solvers.continuous.certificate.lagrange import lagrange_certify
     from optnav.solvers.continuous.certificate.switch import switch_certify
-    from optnav.solvers.continuous.reduction import rate_limit, retreat_profile
+    from optnav.solvers.continuous.reduction import retreat_profile
 
     p = longt_problem(geometry, N)
     row: dict[str, Any] = {"geometry": geometry, "N": N, "method": method, "eps": p.eps}
@@ -137,6 +159,11 @@ def _longt_worker(geometry: str, N: int, method: str, queue: Any) -> None:
             lagrange_certify(small, x_s, math.fsum(small.reception(x_s)), tol=1e-6)
         elif method == "optnav-solve":
             optnav.solve(longt_problem(geometry, 50), method="continuous")
+        elif method == "casadi-ipopt":
+            from benchmarks.longt_ipopt import build, solve_from
+
+            small = longt_problem(geometry, 50)
+            solve_from(build(small), _ipopt_starts(small)[0]["retreat"])
         elif method in SWITCH_OPTIONS:
             small = longt_problem(geometry, 50)
             x_s = retreat_profile(small)
@@ -164,25 +191,33 @@ def _longt_worker(geometry: str, N: int, method: str, queue: Any) -> None:
             row.update(status="optimal" if (ub - value) / value <= 1e-6 else "bracketed",
                        value_repaired=value, detail=f"{sw.primal}; {sw.bound.detail}"[:300])
         elif method == "optnav-solve":
-            plan = optnav.solve(p, method="continuous", tol=1e-6)
+            plan = optnav.solve(p, method="continuous", tol=1e-6,
+                                time_limit=OPTNAV_SOLVE_TIME_LIMIT)
             seconds = time.perf_counter() - t0
             value, feasible, ub = plan.value, True, plan.upper_bound
             row.update(status=str(plan.status), detail="", value_repaired=value)
         else:
-            r = rate_limit(p)
-            k = np.arange(N + 1.0)
-            starts = [retreat_profile(p), p.d0 + 0.5 * r * k, np.maximum(p.d0 - r * k, p.D1)]
-            out = _casadi_longt(p, starts)
-            seconds = time.perf_counter() - t0
+            out = _casadi_longt(p)
+            # IPOPT's time: the build and every start, without optnav's phase search (the
+            # warm start is given, as the issue asks; the total is kept beside it)
+            total = time.perf_counter() - t0
+            seconds = total - out["phase_seconds"]
             value, feasible, _ = _evaluate(p, out["x"])
             from optnav.solvers.continuous.reduction import repair
 
             rep, ok, _ = _evaluate(p, repair(p, np.asarray(out["x"], float)))
             ub = math.nan
             row.update(status=out["status"], first_start_seconds=out["first_seconds"],
+                       build_seconds=out["build_seconds"],
+                       phase_start_seconds=out["phase_seconds"],
+                       seconds_with_phase_start=total,
+                       best_start=out.get("best_start", ""),
                        value_repaired=rep if ok else math.nan,
-                       detail=("3 starts: retreat (optnav's start), half-rate ramp, approach"
-                    if N <= 1000 else "1 start: retreat (optnav's start)"))
+                       detail="; ".join(f"{s['start']}: {s['seconds']:.3g} s {s['iterations']} it "
+                                        f"{s['ipopt_status']} {s['value']:.10g}"
+                                        f"{'' if s['feasible'] else ' (infeasible)'}"
+                                        f" from {s['start_value']:.10g}"
+                                        for s in out["starts"]))
         row.update(seconds=seconds, cpu_seconds=time.process_time() - c0, value=value,
                    feasible=feasible, upper_bound=ub,
                    gap=(ub - value) / value if math.isfinite(ub) else math.nan)
@@ -196,6 +231,16 @@ def _longt_worker(geometry: str, N: int, method: str, queue: Any) -> None:
     queue.put(row)
 
 
+def _process_limit(method: str, N: int) -> float:
+    """Seconds the parent waits for one run's row: the method's own limit and a margin for
+    the import, the warm-up and the evaluation."""
+    if method == "casadi-ipopt":
+        return _ipopt_limit(N) + 600.0
+    if method == "optnav-solve":
+        return OPTNAV_SOLVE_TIME_LIMIT + 300.0
+    return TIME_LIMIT + 120.0
+
+
 def _longt_one(geometry: str, N: int, method: str, quick: bool) -> dict[str, Any]:
     if quick:
         box = _Box()
@@ -207,11 +252,12 @@ def _longt_one(geometry: str, N: int, method: str, quick: bool) -> dict[str, Any
     proc = ctx.Process(target=_longt_worker, args=(geometry, N, method, queue))
     proc.start()
     try:
-        row = queue.get(timeout=TIME_LIMIT + 120.0)
+        row = queue.get(timeout=_process_limit(method, N))
     except Exception:
         row = {"geometry": geometry, "N": N, "method": method, "seconds": math.nan,
                "value": math.nan, "upper_bound": math.nan, "gap": math.nan, "feasible": False,
-               "status": f"timeout ({TIME_LIMIT:.0f} s)", "peak_rss_mib": math.nan}
+               "status": f"timeout ({_process_limit(method, N):.0f} s)",
+               "peak_rss_mib": math.nan}
     proc.join(5)
     if proc.is_alive():
         proc.kill()
@@ -225,8 +271,9 @@ def _selected(geometry: str, N: int, method: str, quick: bool) -> bool:
         return False
     if method in SWITCH_OPTIONS:
         return geometry in SWITCH_GEOMETRIES
-    # above 1e4: one geometry for the others (the Lagrangian certificate and IPOPT took
-    # 150-411 s at 1e4 where D2 is in reach)
+    if method in ("casadi-ipopt", "optnav-solve"):
+        return True
+    # above 1e4: one geometry for the Lagrangian certificate (150-645 s at 1e4)
     return N < 100_000 or geometry == "exp-reception"
 
 
@@ -280,24 +327,101 @@ def run_longt(out: Path = DEFAULT_OUT, quick: bool = False,
     return rows
 
 
+def _num(v: Any) -> float:
+    """A row's number (``None`` after a JSON round trip, or a string) as a float (nan)."""
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        return math.nan
+
+
 def _longt_ratios(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Per geometry, N and optnav certificate: its time / IPOPT's, and value differences."""
-    key = {(r["geometry"], r["N"], r["method"]): r for r in rows}
+    """Per geometry, N and optnav method (``optnav-solve`` first, then the certificates): its
+    time over CasADi+IPOPT's best-of-starts time (build and every start, without optnav's
+    phase search), over IPOPT's first start (retreat), and the value differences."""
+    key = {(r["geometry"], int(r["N"]), r["method"]): r for r in rows}
     out = []
     for (g, N, m), r in key.items():
         ip = key.get((g, N, "casadi-ipopt"))
-        if m not in ("optnav-lagrange", *SWITCH_OPTIONS) or ip is None:
+        if m not in ("optnav-solve", "optnav-lagrange", *SWITCH_OPTIONS) or ip is None:
             continue
-        out.append({"geometry": g, "N": N, "method": m, "optnav_s": r["seconds"],
-                    "ipopt_s": ip["seconds"],
-                    "ipopt_first_start_s": ip.get("first_start_seconds", math.nan),
-                    "time_ratio_optnav_over_ipopt": r["seconds"] / ip["seconds"],
-                    "value": r["value"], "ipopt_value": ip["value"],
+        t, ti, v, vi = (_num(r["seconds"]), _num(ip["seconds"]), _num(r["value"]),
+                        _num(ip["value"]))
+        t1 = _num(ip.get("first_start_seconds"))
+        out.append({"geometry": g, "N": N, "method": m, "optnav_s": t, "ipopt_s": ti,
+                    "ipopt_first_start_s": t1,
+                    "time_ratio_optnav_over_ipopt": t / ti,
+                    "time_ratio_optnav_over_ipopt_first_start": t / t1,
+                    "value": v, "ipopt_value": vi, "ipopt_status": ip["status"],
+                    "ipopt_best_start": ip.get("best_start", ""),
                     "ipopt_feasible": ip["feasible"],
-                    "ipopt_value_repaired": ip.get("value_repaired", math.nan),
-                    "value_rel_diff_ipopt_minus_optnav": (ip["value"] - r["value"]) / r["value"],
-                    "gap": r["gap"], "status": r["status"]})
-    return out
+                    "value_rel_diff_ipopt_minus_optnav": (vi - v) / v,
+                    "gap": _num(r["gap"]), "status": r["status"],
+                    "load_optnav": _num(r.get("load_average")),
+                    "load_ipopt": _num(ip.get("load_average"))})
+    m_order = {m: i for i, m in enumerate(("optnav-solve", "optnav-lagrange", *SWITCH_OPTIONS))}
+    g_order = {g: i for i, g in enumerate(LONGT_GEOMETRIES)}
+    return sorted(out, key=lambda q: (m_order[q["method"]], g_order.get(q["geometry"], 99),
+                                      q["N"]))
+
+
+def _plot_longt(out: Path, rows: list[dict[str, Any]]) -> None:
+    """``continuous_longT_time.png``: log-log wall time against N, one panel per geometry, one
+    line per method (the same colour and marker in every panel); runs that gave no time are
+    left out, runs that ended without a local optimum or certificate (IPOPT failed or hit its
+    limit) are drawn as open markers."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from optnav.io import atomic_write
+
+    styles = {"optnav-solve": ("tab:blue", "s", "-"), "optnav-lagrange": ("tab:green", "o", "-"),
+              "optnav-switch": ("tab:purple", "D", "-"),
+              "optnav-switch-b5": ("tab:gray", "d", "-."),
+              "casadi-ipopt": ("tab:red", "^", "--")}
+    geoms = [g for g in LONGT_GEOMETRIES if any(r["geometry"] == g for r in rows)]
+    ncol = 2 if len(geoms) > 1 else 1
+    nrow = math.ceil(len(geoms) / ncol)
+    fig, axes = plt.subplots(nrow, ncol, figsize=(5.2 * ncol, 3.9 * nrow), squeeze=False,
+                             sharex=True, sharey=True)
+    for ax, g in zip(axes.ravel(), geoms, strict=False):
+        for m in LONGT_METHODS:
+            pts = sorted((int(r["N"]), _num(r["seconds"]), str(r["status"])) for r in rows
+                         if r["geometry"] == g and r["method"] == m
+                         and math.isfinite(_num(r["seconds"])))
+            if not pts:
+                continue
+            c, mk, ls = styles[m]
+            ax.loglog([n for n, _, _ in pts], [t for _, t, _ in pts], ls, color=c, marker=mk,
+                      label=m, markersize=5)
+            bad = [(n, t) for n, t, s in pts if s in ("failed", "time limit")]
+            if bad:
+                ax.loglog(*zip(*bad, strict=True), mk, color="white", markeredgecolor=c,
+                          markersize=8)
+        ax.set_title(g, fontsize=10)
+        ax.grid(True, which="both", alpha=0.3)
+    for ax in axes[-1]:
+        ax.set_xlabel("samples N (= T, seconds)")
+    for ax in axes[:, 0]:
+        ax.set_ylabel("wall seconds (fresh process)")
+    for ax in axes.ravel()[len(geoms):]:
+        ax.set_visible(False)
+    handles, labels = axes.ravel()[0].get_legend_handles_labels()
+    for ax in axes.ravel()[1:len(geoms)]:
+        for hd, lb in zip(*ax.get_legend_handles_labels(), strict=True):
+            if lb not in labels:
+                handles.append(hd)
+                labels.append(lb)
+    fig.legend(handles, labels, loc="lower center", ncol=min(5, len(labels)), fontsize=8,
+               frameon=False)
+    fig.suptitle("Long-T family (T = N): wall time against N (open marker: IPOPT failed or "
+                 "hit its limit)", fontsize=10)
+    fig.tight_layout(rect=(0, 0.06, 1, 0.96))
+    with atomic_write(out / "continuous_longT_time.png", "wb") as fh:
+        fig.savefig(fh, format="png", dpi=110)
+    plt.close(fig)
 
 
 def write_longt(out: Path, rows: list[dict[str, Any]], quick: bool, load: float) -> None:
@@ -305,7 +429,6 @@ def write_longt(out: Path, rows: list[dict[str, Any]], quick: bool, load: float)
     import matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     import pandas as pd
 
     from optnav.io import atomic_write
@@ -356,25 +479,7 @@ def write_longt(out: Path, rows: list[dict[str, Any]], quick: bool, load: float)
             + "\n![long-T time against N](continuous_longT_time.png)\n")
     with atomic_write(out / "continuous_longT.md") as fh:
         fh.write(text)
-    fig, ax = plt.subplots(figsize=(6.8, 4.6))
-    styles = {"optnav-lagrange": "o-", "optnav-switch": "D-", "optnav-switch-b5": "d-.",
-              "optnav-solve": "s--", "casadi-ipopt": "^:"}
-    for g in dict.fromkeys(r["geometry"] for r in rows):
-        for m in LONGT_METHODS:
-            pts = sorted((r["N"], r["seconds"]) for r in rows if r["geometry"] == g
-                         and r["method"] == m and math.isfinite(r.get("seconds", math.nan)))
-            if pts:
-                ax.loglog([n for n, _ in pts], [t for _, t in pts], styles[m],
-                          label=f"{m} / {g}")
-    ax.set_xlabel("samples N (= T, seconds)")
-    ax.set_ylabel("wall seconds (fresh process each)")
-    ax.set_title("Long-T family: time against N")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=6)
-    fig.tight_layout()
-    with atomic_write(out / "continuous_longT_time.png", "wb") as fh:
-        fig.savefig(fh, format="png", dpi=110)
-    plt.close(fig)
+    _plot_longt(out, rows)
 
 
 def switch_rates(out: Path = DEFAULT_OUT,

@@ -1,0 +1,217 @@
+"""CasADi + IPOPT on the exact N+1 tent reduction, the long-T family's local peer.
+
+The reduction is optnav's own (``optnav.solvers.continuous.reduction``): samples ``x``
+(N+1,) metres, ``x[0] = d0``, ``x >= D1``, ``|x[k+1] - x[k]| <= h delta`` and the exact
+tent risk with the cut-off at ``D2`` (``C(d) = s/d`` below ``D2``, ``0`` above), maximise
+``sum_k P(x[k])``. For a tent from ``a`` to ``b`` with apex ``m = (a + b + h delta)/2``
+
+    c(a, b) = (s/h) [log1p(da / min(a, D2)) + log1p(db / min(b, D2))],
+    da = max(0, min((b - a + h delta)/2, D2 - a)),  db likewise,
+
+which is ``(2 G(min(m, D2)) - G(min(a, D2)) - G(min(b, D2)))/h`` with
+``G(x) = s log x`` written from the samples' difference (no cancellation, the same digits as
+``reduction.tent_risk``). It is exact, and it is not smooth at ``D2`` (the risk rate jumps
+there); no smooth exact reformulation exists, because the apex term enters the budget as a
+concave ``min`` (``2 min(G(m), G(D2))``) that an epigraph cannot lift. IPOPT is run on it as
+it is (``fmin``/``fmax``: a generalised gradient at the kink).
+
+Two formulations: ``dense`` (one budget row over every piece, a dense row in the KKT
+matrix) and ``banded`` (a running risk ``s[k+1] = s[k] + c(x[k], x[k+1])``, ``s[N] <= eps``:
+every row of the KKT matrix is local). The graph is one SX function of a piece mapped over
+the N pieces (``Function.map``) inside an MX problem, expanded to SX for IPOPT, so that the
+build is linear in N.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any
+
+import numpy as np
+
+from optnav._types import FloatArray
+
+#: IPOPT options chosen by measurement on N = 1e3 and 1e4 (``--tune`` in
+#: ``benchmarks.continuous_longt``; ``continuous_longT_ipopt_tuning.csv``).
+IPOPT_OPTIONS: dict[str, Any] = {
+    "linear_solver": "mumps",
+    "hessian_approximation": "exact",
+    "mu_strategy": "adaptive",
+    "tol": 1e-8,
+    "bound_relax_factor": 0.0,
+    "acceptable_tol": 1e-6,
+    "acceptable_iter": 10,
+    "max_iter": 3000,
+    "print_level": 0,
+    "sb": "yes",
+}
+
+
+def _piece_risk(ca: Any, problem: Any) -> Any:
+    """SX function ``(a, b) -> c(a, b)`` of one tent (exact, cut off at ``D2``)."""
+    p = problem
+    s = p.risk.reciprocal_scale
+    if s is None:
+        raise ValueError("the IPOPT peer needs a reciprocal risk (C = s/d)")
+    r, h, D2 = p.h * p.delta, p.h, p.D2
+    a, b = ca.SX.sym("a"), ca.SX.sym("b")
+    da = ca.fmax(0.0, ca.fmin(0.5 * (b - a + r), D2 - a))
+    db = ca.fmax(0.0, ca.fmin(0.5 * (a - b + r), D2 - b))
+    c = (s / h) * (ca.log1p(da / ca.fmin(a, D2)) + ca.log1p(db / ca.fmin(b, D2)))
+    return ca.Function("c", [a, b], [c])
+
+
+def _reception(ca: Any, problem: Any) -> Any:
+    """SX function ``x -> P(x)`` for the reciprocal and exponential receptions."""
+    P = problem.reception
+    x = ca.SX.sym("x")
+    if hasattr(P, "offset"):
+        expr = getattr(P, "scale", 1.0) / (P.offset + x)
+    elif hasattr(P, "length"):
+        expr = P.p0 * ca.exp(-x / P.length)
+    else:
+        raise ValueError(f"the IPOPT peer has no closed form for {type(P).__name__}")
+    return ca.Function("P", [x], [expr])
+
+
+def symbolic_total_risk(problem: Any, x: FloatArray) -> float:
+    """The CasADi graph's risk of samples ``x`` (N+1,), summed with ``math.fsum``: checked
+    against ``reduction.total_risk`` in the tests."""
+    import casadi as ca
+
+    xx = np.asarray(x, float)
+    c = _piece_risk(ca, problem).map(xx.size - 1)
+    return math.fsum(np.asarray(c(xx[:-1][None, :], xx[1:][None, :])).ravel())
+
+
+def build(problem: Any, formulation: str = "dense", options: dict[str, Any] | None = None,
+          graph: str = "mx") -> dict[str, Any]:
+    """The IPOPT solver of the reduction and its bounds.
+
+    Parameters
+    ----------
+    problem : DistanceProblem
+    formulation : {"banded", "dense"}
+        Running-risk variables (banded KKT) or one budget row.
+    options : dict, optional
+        IPOPT options replacing :data:`IPOPT_OPTIONS` entries.
+    graph : {"mx", "sx"}
+        ``mx``: the mapped piece functions stay an MX graph (derivatives of the map are maps);
+        ``sx``: expanded to one SX graph.
+
+    Returns
+    -------
+    dict
+        ``solver`` (casadi.Function), ``lbx, ubx, lbg, ubg`` (arrays), ``n`` (N+1), the
+        ``formulation`` and ``build_seconds`` (wall).
+    """
+    import casadi as ca
+
+    t0 = time.perf_counter()
+    p = problem
+    N, r = p.N, p.h * p.delta
+    cmap = _piece_risk(ca, p).map(N)
+    pmap = _reception(ca, p).map(N + 1)
+    x = ca.MX.sym("x", N + 1)
+    a, b = x[:-1].T, x[1:].T
+    pieces = cmap(a, b)
+    f = -ca.sum2(pmap(x.T))
+    lbx = np.full(N + 1, p.D1)
+    ubx = np.full(N + 1, np.inf)
+    lbx[0] = ubx[0] = p.d0
+    if formulation == "dense":
+        g = ca.vertcat((b - a).T, ca.sum2(pieces))
+        lbg = np.concatenate([np.full(N, -r), [-np.inf]])
+        ubg = np.concatenate([np.full(N, r), [p.eps]])
+        z = x
+    elif formulation == "banded":
+        # z interleaves (x[k], s[k]) so the KKT matrix stays banded in the given order.
+        z = ca.MX.sym("z", 2 * (N + 1))
+        xs = ca.reshape(z, 2, N + 1)
+        x_, s_ = xs[0, :], xs[1, :]
+        pieces = cmap(x_[:-1], x_[1:])
+        f = -ca.sum2(pmap(x_))
+        g = ca.reshape(ca.vertcat(x_[1:] - x_[:-1], s_[1:] - s_[:-1] - pieces), 2 * N, 1)
+        lbg = np.ravel(np.vstack([np.full(N, -r), np.zeros(N)]), order="F")
+        ubg = np.ravel(np.vstack([np.full(N, r), np.zeros(N)]), order="F")
+        lbx = np.ravel(np.vstack([lbx, np.zeros(N + 1)]), order="F")
+        ubx = np.ravel(np.vstack([ubx, np.full(N + 1, p.eps)]), order="F")
+        ubx[1] = 0.0  # s[0] = 0
+    else:
+        raise ValueError(f"formulation must be 'banded' or 'dense', got {formulation!r}")
+    opts = {**IPOPT_OPTIONS, **(options or {})}
+    solver = ca.nlpsol("ipopt_longt", "ipopt", {"x": z, "f": f, "g": g},
+                       {"expand": graph == "sx", "print_time": False, "ipopt": opts})
+    return {"solver": solver, "lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg, "n": N + 1,
+            "formulation": formulation, "build_seconds": time.perf_counter() - t0,
+            "problem": p}
+
+
+def _initial(nlp: dict[str, Any], x0: FloatArray) -> FloatArray:
+    """The solver's start from samples ``x0`` (the running risk of ``x0`` for ``banded``)."""
+    if nlp["formulation"] == "dense":
+        return np.asarray(x0, float)
+    from optnav.solvers.continuous.reduction import tent_risk
+
+    p = nlp["problem"]
+    s = np.concatenate([[0.0], np.cumsum(tent_risk(p, x0[:-1], x0[1:]))])
+    return np.ravel(np.vstack([x0, s]), order="F")
+
+
+def solve_from(nlp: dict[str, Any], x0: FloatArray) -> dict[str, Any]:
+    """One IPOPT run from samples ``x0`` (N+1,) metres: its samples, IPOPT's return status,
+    iteration count and wall seconds (the time limit is the build's ``max_wall_time``)."""
+    solver = nlp["solver"]
+    t = time.perf_counter()
+    kw = dict(x0=_initial(nlp, x0), lbx=nlp["lbx"], ubx=nlp["ubx"], lbg=nlp["lbg"],
+              ubg=nlp["ubg"])
+    sol = solver(**kw)
+    seconds = time.perf_counter() - t
+    stats = solver.stats()
+    z = np.asarray(sol["x"], float).ravel()
+    x = z if nlp["formulation"] == "dense" else z[0::2]
+    return {"x": x, "ipopt_status": str(stats.get("return_status")),
+            "success": bool(stats.get("success")), "iterations": int(stats.get("iter_count", -1)),
+            "seconds": seconds}
+
+
+def tune(sizes: tuple[int, ...] = (1000, 10_000),
+         geometries: tuple[str, ...] = ("paper", "exp-reception"),
+         max_wall: float = 60.0) -> list[dict[str, Any]]:
+    """The measurements behind :data:`IPOPT_OPTIONS`: each formulation and ``mu_strategy``
+    (and ``tol``) from the phase start (and the retreat start at N = 1e3), wall seconds,
+    iterations, IPOPT status and the evaluator's value and feasibility, one row per run."""
+    import os
+
+    from benchmarks.continuous import _evaluate
+    from benchmarks.continuous_longt import longt_problem
+    from optnav.solvers.continuous.certificate.phases import phase_primal
+    from optnav.solvers.continuous.reduction import retreat_profile
+
+    variants: list[tuple[str, dict[str, Any]]] = [
+        ("dense", {"mu_strategy": "adaptive"}), ("dense", {"mu_strategy": "monotone"}),
+                ("banded", {"mu_strategy": "adaptive"}), ("banded", {"mu_strategy": "monotone"}),
+                ("dense", {"mu_strategy": "adaptive", "tol": 1e-10}),
+                ("dense", {"mu_strategy": "adaptive", "bound_relax_factor": 1e-8})]
+    rows = []
+    for g in geometries:
+        for N in sizes:
+            p = longt_problem(g, N)
+            starts = {"phase": phase_primal(p)[0][2]}
+            if N <= 1000:
+                starts["retreat"] = retreat_profile(p)
+            for form, opts in variants:
+                nlp = build(p, form, {**opts, "max_wall_time": max_wall})
+                for name, x0 in starts.items():
+                    out = solve_from(nlp, x0)
+                    value, feasible, risk = _evaluate(p, out["x"])
+                    rows.append({"geometry": g, "N": N, "formulation": form,
+                                 "options": ", ".join(f"{k}={v}" for k, v in opts.items()),
+                                 "start": name, "build_seconds": nlp["build_seconds"],
+                                 "seconds": out["seconds"], "iterations": out["iterations"],
+                                 "ipopt_status": out["ipopt_status"], "value": value,
+                                 "feasible": feasible, "risk_over_eps_minus_1": risk / p.eps - 1,
+                                 "load_average": os.getloadavg()[0]})
+                    print(rows[-1], flush=True)
+    return rows
