@@ -451,12 +451,28 @@ def write_longt(out: Path, rows: list[dict[str, Any]], quick: bool, load: float)
             "profile (multiplier bisection with the grid Lagrangian DP, splice of the two "
             "bracketing maximisers, Newton polish, two-level tube bound); `optnav-solve`: "
             "`optnav.solve(method=\"continuous\", tol=1e-6)` (its own route; the Lagrangian "
-            "bound is one step of its policy); `casadi-ipopt`: Opti + IPOPT on the N+1 "
-            "reduction with the closed-form tent risk of C = 1/d (no cut-off at D2: "
-            "conservative beyond it), from three starts up to N = 1e3 (optnav's retreat start "
-            "first, `first_start_seconds` in the CSV), from that one above; `feasible = False` marks "
-            "answers beyond 1e-9 of a constraint, `value_repaired` their value after optnav's "
-            "repair. When D2 is in reach (`paper`, `beyond-D2`) the two Lagrangian "
+            "bound is one step of its policy; `time_limit` "
+            f"{OPTNAV_SOLVE_TIME_LIMIT:.0f} s, a verified `bracketed` best-so-far at expiry); "
+            "`casadi-ipopt` (`benchmarks/longt_ipopt.py`): `nlpsol` + IPOPT (MUMPS, exact "
+            "Hessian, adaptive mu, tol 1e-8, no bound relaxation: options chosen on N = 1e3 "
+            "and 1e4, `continuous_longT_ipopt_tuning.csv`) on the exact N+1 reduction with the "
+            "cut-off at D2 (`fmin`/`fmax`, equal to `reduction.total_risk` to 1e-12: "
+            "`tests/test_benchmark_longt_ipopt.py`), one dense budget row, an MX graph of "
+            "mapped SX piece functions; starts: optnav's own (the retreat profile, "
+            "`first_start_seconds` = build + that start), the best phase profile "
+            "(`certificate.phases.phase_primal`, the warm start the issue asks for) and, up to "
+            "N = 1e3, a half-rate ramp and the approach; every start gets an equal share of "
+            "the run's wall limit (" + ", ".join(f"{v:.0f} s up to N = {n:.0e}" for n, v in
+                                                 sorted(IPOPT_TIME_LIMITS.items()))
+            + ") as `max_wall_time`; the row is the best answer the evaluator finds feasible "
+            "(`best_start`; `detail` lists every start's seconds, iterations, IPOPT status, "
+            "value and its start's value); `seconds` = build + every start, without optnav's "
+            "phase search (`phase_start_seconds`; `seconds_with_phase_start` includes it), "
+            "`build_seconds` apart. `feasible = False` marks answers beyond 1e-9 of a "
+            "constraint, `value_repaired` their value after optnav's repair. IPOPT is a local "
+            "method on a problem that is not smooth at D2: from a phase profile that holds at "
+            "D2 it may end below its own start (`detail`). When D2 is in reach (`paper`, "
+            "`beyond-D2`) the two Lagrangian "
             "maximisers at the dual-optimal multiplier sit near D1 and at D2: every path "
             "between them pays a transition of (D2 - D1)/(h delta) stages whatever N, so the "
             "Lagrangian duality gap is a constant, about 1/N relative, and those rows stay "
@@ -517,6 +533,20 @@ def switch_rates(out: Path = DEFAULT_OUT,
     return rows
 
 
+def rewrite_longt(out: Path = DEFAULT_OUT) -> list[dict[str, Any]]:
+    """Re-write ``continuous_longT.*``, the ratios and the plot from the rows of the last
+    ``continuous_longT.json`` in ``out`` (no run); the load quoted is the median of the
+    rows' own. Returns the rows."""
+    import json
+
+    rows = _merge(Path(out), [])
+    loads = [_num(r.get("load_average")) for r in rows]
+    loads = [v for v in loads if math.isfinite(v)]
+    mode = json.loads((Path(out) / "continuous_longT.json").read_text())["meta"].get("mode")
+    write_longt(Path(out), rows, mode == "quick", float(np.median(loads)) if loads else math.nan)
+    return rows
+
+
 def readme_block(out: Path = DEFAULT_OUT) -> str:
     """The Markdown block of the last run (``continuous_longT.md`` in ``out``) for the
     benchmarks README, its image path made relative to ``benchmarks/``."""
@@ -543,7 +573,12 @@ def main(argv: list[str] | None = None) -> int:
                     help="only the relaxation's per-stage rates (continuous_longT_switch_rates)")
     ap.add_argument("--merge", action="store_true",
                     help="keep the other rows of the last run (replace the ones re-measured)")
+    ap.add_argument("--rewrite", action="store_true",
+                    help="only re-write the tables, ratios and plot from the last JSON")
     args = ap.parse_args(argv)
+    if args.rewrite:
+        rewrite_longt(args.out)
+        return 0
     if args.rates:
         for row in switch_rates(args.out):
             print(row)
