@@ -77,10 +77,17 @@ def longt_problem(geometry: str, N: int) -> Any:
 
 #: Wall-time limit of one CasADi+IPOPT run (build and every start), seconds, by largest N;
 #: each start gets an equal share as IPOPT's ``max_wall_time``.
-IPOPT_TIME_LIMITS = {1000: 120.0, 10_000: 300.0, 100_000: 600.0, 1_000_000: 1200.0}
+IPOPT_TIME_LIMITS = {1000: 120.0, 10_000: 300.0, 100_000: 600.0, 1_000_000: 800.0}
 #: ``optnav.solve``'s ``time_limit`` per run (its cooperative deadline: a verified
 #: ``bracketed`` best-so-far at expiry), seconds.
 OPTNAV_SOLVE_TIME_LIMIT = 300.0
+
+
+def _ipopt_formulation(N: int) -> str:
+    """``dense`` (one budget row: fewer IPOPT iterations, measured at N = 1e3 - 1e5) up to
+    N = 1e5, ``banded`` (running risk) above: the dense row's build grows about as N^2 (CPU
+    23.6 s at N = 2e5 against 6.0 s banded, ``continuous_longT_ipopt_build.csv``)."""
+    return "dense" if N <= 100_000 else "banded"
 
 
 def _ipopt_limit(N: int) -> float:
@@ -118,9 +125,10 @@ def _casadi_longt(problem: Any) -> dict[str, Any]:
     p = problem
     starts, phase_seconds = _ipopt_starts(p)
     limit = _ipopt_limit(p.N)
-    nlp = build(p, "dense", {"max_wall_time": max(1.0, limit / len(starts))})
+    nlp = build(p, _ipopt_formulation(p.N), {"max_wall_time": max(1.0, limit / len(starts))})
     best: dict[str, Any] = {"x": None, "status": "failed", "value": -math.inf,
-                            "build_seconds": nlp["build_seconds"],
+                            "build_seconds": nlp["build_seconds"], "time_limit": limit,
+                            "formulation": nlp["formulation"],
                             "phase_seconds": phase_seconds, "starts": []}
     for name, x0 in starts.items():
         out = solve_from(nlp, x0)
@@ -208,7 +216,8 @@ def _longt_worker(geometry: str, N: int, method: str, queue: Any) -> None:
             rep, ok, _ = _evaluate(p, repair(p, np.asarray(out["x"], float)))
             ub = math.nan
             row.update(status=out["status"], first_start_seconds=out["first_seconds"],
-                       build_seconds=out["build_seconds"],
+                       build_seconds=out["build_seconds"], ipopt_time_limit=out["time_limit"],
+                       ipopt_formulation=out["formulation"],
                        phase_start_seconds=out["phase_seconds"],
                        seconds_with_phase_start=total,
                        best_start=out.get("best_start", ""),
@@ -320,6 +329,8 @@ def run_longt(out: Path = DEFAULT_OUT, quick: bool = False,
                 rows[-1]["load_average"] = os.getloadavg()[0]
                 print(f"longT {geometry:<13} N={N:>7} {method:<15} {r['seconds']:8.2f} s "
                       f"value={r['value']:.10g} gap={r['gap']:.2e} {r['status']}", flush=True)
+                if merge:  # every row on disk as soon as it is measured
+                    write_longt(out, _merge(out, rows), quick, os.getloadavg()[0])
     load = 0.5 * (load0 + os.getloadavg()[0])
     if merge:
         rows = _merge(out, rows)
