@@ -215,3 +215,63 @@ def tune(sizes: tuple[int, ...] = (1000, 10_000),
                                  "load_average": os.getloadavg()[0]})
                     print(rows[-1], flush=True)
     return rows
+
+
+def build_scaling(sizes: tuple[int, ...] = (20_000, 50_000, 100_000, 200_000),
+                  geometry: str = "exp-reception") -> list[dict[str, Any]]:
+    """Build cost of each formulation against N: wall and CPU seconds of ``build`` and of a
+    first call with ``max_iter = 0`` (IPOPT's set-up, the first evaluations and MUMPS'
+    analysis), peak RSS after both. The dense budget row makes both grow about as N^2."""
+    import os
+    import resource
+
+    from benchmarks.continuous_longt import longt_problem
+
+    rows = []
+    for N in sizes:
+        p = longt_problem(geometry, N)
+        for form in ("dense", "banded"):
+            c0 = time.process_time()
+            nlp = build(p, form, {"max_iter": 0})
+            c1 = time.process_time()
+            t1 = time.perf_counter()
+            nlp["solver"](x0=_initial(nlp, p.d0 + p.h * p.delta * np.arange(N + 1.0)),
+                          lbx=nlp["lbx"], ubx=nlp["ubx"], lbg=nlp["lbg"], ubg=nlp["ubg"])
+            rows.append({"geometry": geometry, "N": N, "formulation": form,
+                         "build_seconds": nlp["build_seconds"], "build_cpu_seconds": c1 - c0,
+                         "first_call_seconds": time.perf_counter() - t1,
+                         "first_call_cpu_seconds": time.process_time() - c1,
+                         "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+                         / 1024.0, "load_average": os.getloadavg()[0]})
+            print(rows[-1], flush=True)
+    return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m benchmarks.longt_ipopt [--tune] [--build] [--out DIR]``: the option
+    measurements (``continuous_longT_ipopt_tuning.*``) and the build scaling
+    (``continuous_longT_ipopt_build.*``)."""
+    import argparse
+    from pathlib import Path
+
+    from benchmarks import write_rows
+    from benchmarks.continuous import DEFAULT_OUT
+
+    ap = argparse.ArgumentParser(description=main.__doc__)
+    ap.add_argument("--tune", action="store_true")
+    ap.add_argument("--build", action="store_true")
+    ap.add_argument("--out", type=Path, default=DEFAULT_OUT)
+    args = ap.parse_args(argv)
+    meta = {"family": "long-T (benchmarks.continuous_longt.longt_problem)",
+            "ipopt_options": {k: str(v) for k, v in IPOPT_OPTIONS.items()}}
+    if args.tune:
+        write_rows(args.out, "continuous_longT_ipopt_tuning", tune(), meta=meta)
+    if args.build:
+        write_rows(args.out, "continuous_longT_ipopt_build", build_scaling(), meta=meta)
+    return 0
+
+
+if __name__ == "__main__":
+    import sys
+
+    sys.exit(main())
