@@ -24,6 +24,7 @@ import numpy as np
 
 from optnav._types import FloatArray
 from optnav.errors import SolverError
+from optnav.models.exponential import ExponentialReception
 from optnav.models.paper import ReciprocalReception
 from optnav.problem import DistanceProblem
 from optnav.solvers.continuous.backends import newton_kernels as _nk
@@ -35,22 +36,46 @@ __all__ = ["solve_budget"]
 
 
 class _Lagrangian:
-    """Value, gradient and tridiagonal Hessian of ``L_lam + mu * barrier`` in ``x_1..x_N``."""
+    """Value, gradient and tridiagonal Hessian of ``L_lam + mu * barrier`` in ``x_1..x_N``.
 
-    def __init__(self, problem: DistanceProblem) -> None:
+    Parameters
+    ----------
+    problem : DistanceProblem
+    surrogate : bool, default False
+        With a risk ``s/d`` whose ``D2`` the profiles can reach, use the closed form
+        ``s/d`` everywhere anyway (``fast``): it over-estimates the risk of tents above
+        ``D2`` (where ``C = 0``), so a maximiser of this Lagrangian is a valid primal
+        candidate whose exact risk the caller measures; exact wherever the profile stays
+        below ``D2 - r/2``. Used by :func:`solve_budget` for long horizons whose optimum
+        keeps away from ``D2``.
+    """
+
+    def __init__(self, problem: DistanceProblem, surrogate: bool = False) -> None:
         self.p = problem
         self.r = rate_limit(problem)
         self.d0 = problem.d0
         # Fast path: a risk s/d (reciprocal_scale) with D2 out of reach (apexes stay below
         # d_max + r/2): closed-form logarithms and derivatives of the tent risk.
         s = problem.risk.reciprocal_scale
-        self.fast = s is not None and problem.d_max + self.r < problem.D2
+        self.exact = s is not None and problem.d_max + self.r < problem.D2
+        self.surrogate = bool(surrogate and s is not None and not self.exact)
+        self.fast = self.exact or self.surrogate
         self.s_h = s / problem.h if s is not None and self.fast else 0.0
-        # Compiled centring (newton_kernels): the fast path with the paper's reception.
+        # Compiled centring (newton_kernels): the fast path with the paper's reception or an
+        # exponential one. ``compiled`` keeps its meaning (exact closed form, compiled);
+        # ``kernel`` also covers the surrogate.
         P = problem.reception
-        self.compiled = bool(self.fast and HAVE_KERNELS and type(P) is ReciprocalReception)
-        self.P_offset = float(P.offset) if isinstance(P, ReciprocalReception) else 0.0
-        self.P_scale = float(P.scale) if isinstance(P, ReciprocalReception) else 0.0
+        kinds = {ReciprocalReception: _nk.RECEPTION_RECIPROCAL,
+                 ExponentialReception: _nk.RECEPTION_EXPONENTIAL}
+        self.kind = kinds.get(type(P), -1)
+        self.kernel = bool(self.fast and HAVE_KERNELS and self.kind >= 0)
+        self.compiled = bool(self.kernel and self.exact)
+        if isinstance(P, ReciprocalReception):
+            self.P_offset, self.P_scale = float(P.offset), float(P.scale)
+        elif isinstance(P, ExponentialReception):
+            self.P_offset, self.P_scale = float(P.length), float(P.p0)
+        else:
+            self.P_offset, self.P_scale = 0.0, 0.0
 
     def _risk_terms(self, x: FloatArray) -> FloatArray:
         """Tent risk of each piece of the samples ``x`` (N+1,), shape (N,)."""
@@ -169,7 +194,7 @@ def _center(
     max_steps: int = 200,
 ) -> tuple[FloatArray, int]:
     """Newton steps at fixed ``(lam, mu)`` until the decrement is below ``floor``."""
-    if obj.compiled:
+    if obj.kernel:
         return _center_compiled(obj, y, lam, mu, floor, deadline, max_steps)
     F = obj.value(y, lam, mu)
     its = 0
@@ -199,11 +224,11 @@ def _center_compiled(
     args = (float(p.d0), float(obj.r), float(obj.s_h), float(p.D1), obj.P_offset, obj.P_scale,
             float(lam), float(mu))
     y = np.ascontiguousarray(y, dtype=float)
-    F = _nk.objective(y, *args)
+    F = _nk.objective(y, *args, obj.kind)
     its = 0
     while its < max_steps:
         y, F, steps, centred, failed = _nk.center_steps(
-            y, F, *args, float(floor), min(_CHUNK, max_steps - its))
+            y, F, *args, float(floor), min(_CHUNK, max_steps - its), obj.kind)
         its += steps
         if failed:
             raise SolverError("newton", "hessian-regularisation-failed",
@@ -286,9 +311,10 @@ class _Search:
     """
 
     def __init__(self, problem: DistanceProblem, floor: float, deadline: float,
-                 max_lam_steps: int, iterations: int, max_newton_steps: int | None = None) -> None:
+                 max_lam_steps: int, iterations: int, max_newton_steps: int | None = None,
+                 surrogate: bool = False) -> None:
         self.p = problem
-        self.obj = _Lagrangian(problem)
+        self.obj = _Lagrangian(problem, surrogate=surrogate)
         self.floor = floor
         self.deadline = deadline
         self.max_lam_steps = max_lam_steps
@@ -327,24 +353,36 @@ class _Stage:
 
 
 def _coarse_solution(p: DistanceProblem, tol: float, deadline: float, coarse: int,
-                     max_newton_steps: int | None = None) -> tuple[FloatArray, float, int]:
+                     max_newton_steps: int | None = None,
+                     surrogate: bool = False) -> tuple[FloatArray, float, int]:
     """Solve the window with ``N/10`` samples: interpolated start (N+1,), scaled multiplier
     (the risk per sample scales with the sample spacing) and its Newton steps."""
     sub = solve_budget(p.replace(N=max(coarse // 2, p.N // 10)), tol=max(tol, 1e-9),
-                       deadline=deadline, coarse=coarse, max_newton_steps=max_newton_steps)
+                       deadline=deadline, coarse=coarse, max_newton_steps=max_newton_steps,
+                       surrogate=surrogate)
     start = np.interp(p.times, np.linspace(0.0, p.T, sub.x.size), sub.x)
     return start, sub.lam * p.N / (sub.x.size - 1), sub.nit
 
 
 def _schedule(p: DistanceProblem, start: FloatArray | None, lam0: float | None,
-              warm_levels: int | None) -> tuple[FloatArray, list[float], float, float]:
+              warm_levels: int | None, approach: bool = False
+              ) -> tuple[FloatArray, list[float], float, float]:
     """Set-up: strictly interior start ``x_1..x_N`` (N,), the barrier weights (divided by 100
     per stage, the last ``warm_levels`` only after a coarse solve), the first multiplier and
-    the centring floor (units of ``P``)."""
+    the centring floor (units of ``P``).
+
+    The interior point opens at half the rate, or with ``approach`` closes at half the rate
+    to ``D1 + max(d0 - D1, r)/2`` and holds there (the surrogate's start: an opening start
+    runs ``N r/2`` beyond ``D2`` at long horizons, where ``P'`` is too flat to pull it back
+    and the surrogate over-states the risk).
+    """
     N = p.N
     r = rate_limit(p)
     k = np.arange(1, N + 1, dtype=float)
-    interior = p.d0 + 0.5 * r * k
+    if approach:
+        interior = np.maximum(p.d0 - 0.5 * r * k, p.D1 + 0.5 * max(p.d0 - p.D1, r))
+    else:
+        interior = p.d0 + 0.5 * r * k
     y = interior if start is None else 0.9 * np.asarray(start, float)[1:] + 0.1 * interior
     slope = float(abs(p.reception.derivative(np.array([p.d0]))[0])) + 1e-300
     value_scale = float(np.sum(p.reception(interior))) + 1e-300
@@ -423,6 +461,14 @@ def _illinois(stage: _Stage, lo: _End, hi: _End, rtol: float) -> tuple[_End, _En
     return lo, hi
 
 
+def _surrogate_default(p: DistanceProblem, start: FloatArray | None) -> bool:
+    """Whether :func:`solve_budget` uses the surrogate by default (see its ``surrogate``)."""
+    obj = _Lagrangian(p, surrogate=True)
+    if not (obj.surrogate and obj.kernel):
+        return False
+    return start is None or float(np.max(start)) + obj.r < p.D2
+
+
 def solve_budget(
     problem: DistanceProblem,
     *,
@@ -433,6 +479,7 @@ def solve_budget(
     max_newton_steps: int | None = None,
     deadline: float = math.inf,
     coarse: int = 2000,
+    surrogate: bool | None = None,
 ) -> LocalResult:
     """Find the multiplier whose Lagrangian maximiser meets ``risk <= eps`` with equality.
 
@@ -464,6 +511,12 @@ def solve_budget(
         Above this many samples, first solve the same window with ``N/10`` samples (and so
         on recursively), interpolate its samples and scale its multiplier by the sample
         ratio: the fine solve then starts a few barrier stages from the end.
+    surrogate : bool, optional
+        Maximise the closed-form ``s/d`` Lagrangian although profiles can reach ``D2``
+        (:class:`_Lagrangian`; every risk measured is still the exact tent risk). By
+        default on when the risk is ``s/d``, ``D2`` is in reach of profiles, the reception
+        has a compiled kernel and ``start`` (if any) stays below ``D2 - h delta``; its
+        interior start then closes toward ``D1`` instead of opening.
 
     Returns
     -------
@@ -478,12 +531,21 @@ def solve_budget(
         If no budget-feasible maximiser was found.
     """
     p = problem
+    if surrogate is None:
+        surrogate = _surrogate_default(p, start)
     warm_levels, coarse_its = None, 0
-    if p.N > coarse and start is None:
-        start, lam0, coarse_its = _coarse_solution(p, tol, deadline, coarse, max_newton_steps)
+    # The surrogate solves cold: its coarse levels (ten times the rate step per level) let
+    # long-horizon tents run so far out that the coarse budget stops binding (the multiplier
+    # search fails there), and a coarse start with the last four barrier levels took 475
+    # Newton steps at N = 1e6 against 167 cold (26 s against 14-19 s).
+    if p.N > coarse and start is None and not surrogate:
+        start, lam0, coarse_its = _coarse_solution(p, tol, deadline, coarse, max_newton_steps,
+                                                   surrogate)
         warm_levels = 4
-    y, mus, lam, floor = _schedule(p, start, lam0, warm_levels)
-    search = _Search(p, floor, deadline, max_lam_steps, coarse_its, max_newton_steps)
+    y, mus, lam, floor = _schedule(p, start, lam0, warm_levels,
+                                   approach=_Lagrangian(p, surrogate).surrogate)
+    search = _Search(p, floor, deadline, max_lam_steps, coarse_its, max_newton_steps,
+                     surrogate)
     for i, mu in enumerate(mus):
         if i > 0 and time.perf_counter() > deadline:
             break  # the deadline: the last stage's feasible maximiser stands (not converged)

@@ -1,7 +1,9 @@
 """Compiled Newton centring for the paper-type reduced problem (numba via :mod:`optnav.solvers._jit`).
 
 The fast path of :class:`~optnav.solvers.continuous.backends.newton._Lagrangian`: reception
-``P(d) = sp / (op + d)`` (:class:`~optnav.models.paper.ReciprocalReception`) and risk
+``P(d) = sp / (op + d)`` (:class:`~optnav.models.paper.ReciprocalReception`, ``kind = 0``) or
+``P(d) = sp * exp(-d / op)`` (:class:`~optnav.models.exponential.ExponentialReception`,
+``kind = 1``: ``sp = p0``, ``op = length``) and risk
 ``C(d) = s/d`` with ``D2`` out of reach, so the tent risk of a piece ``(a, b)`` is
 ``(s/h) * (log1p((r + b - a)/(2a)) + log1p((r - b + a)/(2b)))``. One call runs up to
 ``max_steps`` damped Newton steps of ``L_lam + mu * barrier`` exactly as
@@ -23,12 +25,28 @@ import numpy as np
 from optnav._types import FloatArray
 from optnav.solvers._jit import HAVE_NUMBA, jit
 
-__all__ = ["HAVE_NUMBA", "center_steps", "compensated_sum", "direction", "objective"]
+__all__ = ["HAVE_NUMBA", "RECEPTION_EXPONENTIAL", "RECEPTION_RECIPROCAL", "center_steps",
+           "compensated_sum", "direction", "objective"]
+
+#: Reception kinds of the kernels: ``sp/(op + d)`` and ``sp*exp(-d/op)``.
+RECEPTION_RECIPROCAL = 0
+RECEPTION_EXPONENTIAL = 1
+
+
+@jit
+def _reception(d: float, op: float, sp: float, kind: int) -> tuple[float, float, float]:
+    """``P(d)``, ``P'(d)`` and ``P''(d)`` of the reception ``kind`` (metres, per metre, per
+    square metre)."""
+    if kind == 1:
+        v = sp * math.exp(-d / op)
+        return v, -v / op, v / (op * op)
+    q = op + d
+    return sp / q, -sp / (q * q), 2.0 * sp / (q * q * q)
 
 
 @jit
 def _value(y: FloatArray, d0: float, r: float, s_h: float, D1: float, op: float, sp: float,
-           lam: float, mu: float) -> float:
+           lam: float, mu: float, kind: int = 0) -> float:
     """``L_lam + mu * barrier`` at the free samples ``y`` (n,); ``-inf`` outside the polytope."""
     n = y.size
     obj = 0.0
@@ -47,7 +65,7 @@ def _value(y: FloatArray, d0: float, r: float, s_h: float, D1: float, op: float,
         # log1p(u) + log1p(v) = log1p(u + v + u*v) and one log of the slacks' product: two
         # logarithms per sample instead of five (the product of three slacks of at most
         # ~1e3 r stays far from overflow; an underflow gives -inf, a rejected step)
-        obj += sp / (op + yi) - lam * s_h * math.log1p(u + v + u * v)
+        obj += _reception(yi, op, sp, kind)[0] - lam * s_h * math.log1p(u + v + u * v)
         bar += math.log(up * dn * lo)
         prev = yi
     return obj + mu * bar
@@ -56,14 +74,14 @@ def _value(y: FloatArray, d0: float, r: float, s_h: float, D1: float, op: float,
 @jit
 def _derivatives(y: FloatArray, d0: float, r: float, s_h: float, D1: float, op: float,
                  sp: float, lam: float, mu: float, g: FloatArray, diag: FloatArray,
-                 off: FloatArray) -> None:
+                 off: FloatArray, kind: int = 0) -> None:
     """Gradient ``g`` (n,), Hessian diagonal ``diag`` (n,) and super-diagonal ``off`` (n-1,)
     of ``L_lam + mu * barrier``, written in place (the numpy formulas of ``_Lagrangian``)."""
     n = y.size
     for i in range(n):
-        q = op + y[i]
-        g[i] = -sp / (q * q) + mu / (y[i] - D1)
-        diag[i] = 2.0 * sp / (q * q * q) - mu / ((y[i] - D1) * (y[i] - D1))
+        _v, d1P, d2P = _reception(y[i], op, sp, kind)
+        g[i] = d1P + mu / (y[i] - D1)
+        diag[i] = d2P - mu / ((y[i] - D1) * (y[i] - D1))
     prev = d0
     for k in range(n):  # piece k joins x_k = prev and x_{k+1} = y[k]
         a = prev
@@ -149,7 +167,7 @@ def _max_step(y: FloatArray, dy: FloatArray, d0: float, r: float, D1: float) -> 
 @jit
 def center_steps(y: FloatArray, F: float, d0: float, r: float, s_h: float, D1: float,
                  op: float, sp: float, lam: float, mu: float, floor: float,
-                 max_steps: int) -> tuple[FloatArray, float, int, bool, bool]:
+                 max_steps: int, kind: int = 0) -> tuple[FloatArray, float, int, bool, bool]:
     """Up to ``max_steps`` Newton ascent steps of ``L_lam + mu * barrier`` from ``y`` (n,).
 
     Parameters
@@ -161,10 +179,13 @@ def center_steps(y: FloatArray, F: float, d0: float, r: float, s_h: float, D1: f
     d0, r, s_h, D1 : float
         ``x_0`` (m), the rate step ``h*delta`` (m), ``s/h`` of the risk ``s/d`` (s), ``D1`` (m).
     op, sp : float
-        Offset and scale of the reception ``sp/(op + d)`` (m).
+        Offset (m) and scale of the reception ``sp/(op + d)``, or length (m) and ``p0`` of
+        ``sp*exp(-d/op)``.
     lam, mu, floor : float
         Multiplier, barrier weight and the centring floor (units of ``P``).
     max_steps : int
+    kind : int, default 0
+        :data:`RECEPTION_RECIPROCAL` or :data:`RECEPTION_EXPONENTIAL`.
 
     Returns
     -------
@@ -193,7 +214,7 @@ def center_steps(y: FloatArray, F: float, d0: float, r: float, s_h: float, D1: f
     steps = 0
     for _ in range(max_steps):
         steps += 1
-        _derivatives(y, d0, r, s_h, D1, op, sp, lam, mu, g, diag, off)
+        _derivatives(y, d0, r, s_h, D1, op, sp, lam, mu, g, diag, off, kind)
         if not direction(g, diag, off, dy, dd, ell, shift):
             return y, F, steps, True, True
         dec = 0.0
@@ -207,7 +228,7 @@ def center_steps(y: FloatArray, F: float, d0: float, r: float, s_h: float, D1: f
         while alpha > 1e-12:
             for i in range(n):
                 y_new[i] = y[i] + alpha * dy[i]
-            F_new = _value(y_new, d0, r, s_h, D1, op, sp, lam, mu)
+            F_new = _value(y_new, d0, r, s_h, D1, op, sp, lam, mu, kind)
             if F_new >= F + 1e-4 * alpha * dec:
                 accepted = True
                 break
@@ -224,9 +245,9 @@ def center_steps(y: FloatArray, F: float, d0: float, r: float, s_h: float, D1: f
 
 @jit
 def objective(y: FloatArray, d0: float, r: float, s_h: float, D1: float, op: float,
-              sp: float, lam: float, mu: float) -> float:
+              sp: float, lam: float, mu: float, kind: int = 0) -> float:
     """``L_lam + mu * barrier`` at ``y`` (n,) (the compiled :func:`_value`)."""
-    return _value(y, d0, r, s_h, D1, op, sp, lam, mu)
+    return _value(y, d0, r, s_h, D1, op, sp, lam, mu, kind)
 
 
 @jit

@@ -40,10 +40,16 @@ from optnav.solvers._deadline import Deadline, ambient, stage_chunk
 from optnav.solvers._jit import HAVE_NUMBA, jit
 from optnav.solvers.continuous.reduction import antiderivative, rate_limit
 
-__all__ = ["HAVE_NUMBA", "Grid", "band_bound", "band_search", "dp_start", "grid_path"]
+__all__ = ["HAVE_NUMBA", "Grid", "band_bound", "band_search", "dp_start", "grid_path",
+           "long_horizon_bound"]
 
 class Grid:
     """The rate-aligned grid ``g_j = base + j*s`` covering ``[D1, D2]``, ``s = r/K``.
+
+    Samples are rounded up to the grid (cell ``j`` is ``(g_{j-1}, g_j]``) or, with ``down``,
+    down (cell ``j`` is ``[g_j, g_{j+1})``); either keeps the band ``|j_k - j_{k-1}| <= K``.
+    Rounding down is exact for a full-rate descent whose stage Lagrangian falls with the
+    distance (the long horizons' approach), where rounding up loses ``|phi'| s`` a stage.
 
     Attributes
     ----------
@@ -52,20 +58,30 @@ class Grid:
     K : int
         Cells per rate step.
     base : float
-        ``g_0``: the smallest ``d0 + i*s >= D1`` (metres).
+        ``g_0``: the smallest ``d0 + i*s >= D1`` (metres); with ``down`` the largest
+        ``<= D1``.
     M : int
-        Number of points; ``g_{M-1} >= D2`` (the cell of ``D2`` is the last).
+        Number of points; ``g_{M-1} >= D2`` (the cell of ``D2`` is the last); with ``down``
+        ``g_{M-1} <= D2``.
     j0 : int
         Index of ``d0``.
+    down : bool
+        The rounding direction.
     """
 
-    def __init__(self, p: DistanceProblem, K: int) -> None:
+    def __init__(self, p: DistanceProblem, K: int, down: bool = False) -> None:
         r = rate_limit(p)
         self.K = int(K)
         self.s = r / self.K
-        lo = math.ceil((p.D1 - p.d0) / self.s - 1e-12)
-        hi = math.ceil((p.D2 - p.d0) / self.s - 1e-12)
+        self.down = bool(down)
+        if self.down:
+            lo = math.floor((p.D1 - p.d0) / self.s + 1e-12)
+            hi = math.floor((p.D2 - p.d0) / self.s + 1e-12)
+        else:
+            lo = math.ceil((p.D1 - p.d0) / self.s - 1e-12)
+            hi = math.ceil((p.D2 - p.d0) / self.s - 1e-12)
         hi = max(hi, 0)
+        lo = min(lo, 0)
         # Only d0 +- N*K steps are reachable: without this clip a tiny h*delta against
         # D2 - D1 made the grid (and the DP) as large as (D2 - D1)/(h*delta/K) (2e8 points at
         # h = 1e-6 on the paper's window, a hang).
@@ -223,6 +239,121 @@ def _bound_dp(U: FloatArray, pair: IntArray, j0: int, K: int, V: FloatArray, k_l
             V[j] = out[j] + row[j] if lo <= j <= hi else -np.inf
 
 
+@jit
+def _window_max(e: FloatArray, K: int, out: FloatArray, pre: FloatArray,
+                suf: FloatArray) -> None:  # pragma: no cover - numba kernel
+    """``out[j] = max(e[j-K .. j+K])`` over the whole array (:func:`_band_max`)."""
+    _band_max(e, K, 0, e.size - 1, out, pre, suf)
+
+
+@jit
+def _set_potential(rp: FloatArray, in_s: NDArray[np.bool_], on_s: FloatArray, K: int,
+                   passes: int, out: FloatArray) -> float:  # pragma: no cover - numba kernel
+    """A super-solution ``out`` (M,) of ``out[j] >= rp[j] + max_{|i-j| <= K} out[i]`` off the
+    set ``in_s``, ``out = on_s`` on it: best monotone paths out of the set, then Bellman
+    passes (at most ``passes``) until nothing changes. Returns ``eta >= 0``: the largest
+    remaining violation plus an allowance for the rounding of its own check, so that the
+    inequality holds exactly with ``out[j] + eta`` on the left."""
+    M = rp.size
+    for j in range(M):
+        out[j] = on_s[j] if in_s[j] else -np.inf
+    for j in range(M):  # rightward: from the set's cells on the left
+        if not in_s[j]:
+            best = -np.inf
+            for i in range(max(0, j - K), j):
+                if out[i] > best:
+                    best = out[i]
+            out[j] = rp[j] + best
+    for j in range(M - 1, -1, -1):  # leftward
+        if not in_s[j]:
+            best = -np.inf
+            for i in range(j + 1, min(M, j + K + 1)):
+                if out[i] > best:
+                    best = out[i]
+            v = rp[j] + best
+            if v > out[j]:
+                out[j] = v
+    w = np.empty(M)
+    pre = np.empty(M + 2 * K)
+    suf = np.empty(M + 2 * K)
+    for _ in range(passes):
+        _band_max(out, K, 0, M - 1, w, pre, suf)
+        changed = False
+        for j in range(M):
+            if not in_s[j]:
+                v = rp[j] + w[j]
+                if v > out[j]:
+                    out[j] = v
+                    changed = True
+        if not changed:
+            break
+    _band_max(out, K, 0, M - 1, w, pre, suf)
+    eta = 0.0
+    scale = 0.0
+    for j in range(M):
+        if not in_s[j]:
+            v = (rp[j] + w[j]) - out[j]
+            if v > eta:
+                eta = v
+            a = abs(rp[j]) + abs(w[j]) + abs(out[j])
+            if a > scale:
+                scale = a
+    return eta + 4.5e-16 * scale
+
+
+def _skip_bound(V: FloatArray, row: FloatArray, K: int, m: int, c: float
+                ) -> tuple[FloatArray, float] | None:
+    """An upper bound of ``T^m V`` for the stationary band operator ``(T V)(j) = row[j] +
+    max_{|i-j| <= K} V(i)``, and its rounding allowance; ``None`` when it does not apply.
+
+    With ``lam = max(row)``, ``r' = row - lam <= 0`` and the set ``S = {j: r'(j) >= -eps}``,
+    ``eps = (max V - A0 + c)/m`` (``A0 = max(V + F)`` below, at ``eps = c/m`` first): a path
+    of ``m`` stages either never enters ``S`` (value ``<= max V + m (lam - eps)``), or
+    enters it first after a stretch worth at most ``F(i)`` (relative to ``lam`` a stage) and
+    leaves it last for a stretch worth at most ``E(j)``, holding at most ``lam`` a stage
+    between (every row is ``<= lam``):
+
+        T^m V (j) <= max(max_i [V(i) + F(i)] + m lam + E(j), max V + m (lam - eps)),
+
+    ``E = 0`` on ``S`` and ``F = window max of H``, ``H = r'`` on ``S`` (super-solutions of
+    :func:`_set_potential`, each step's remaining violation ``eta`` paid ``m`` times). ``c``
+    prices a path's freedom to leave ``S`` anywhere: larger ``c``, a wider ``S``.
+    """
+    M = row.size
+    if not np.all(np.isfinite(row)):
+        return None
+    lam = float(np.max(row))
+    rp = row - lam
+    fin = np.isfinite(V)
+    if not fin.any():
+        return None
+    Bv = float(np.max(V[fin]))
+    eps = c / m
+    Vf = np.where(fin, V, -np.inf)
+    pre = np.empty(M + 2 * K)
+    suf = np.empty(M + 2 * K)
+    for attempt in range(2):  # eps from c alone, then widened once by the entry deficit
+        in_s = rp >= -eps
+        E = np.empty(M)
+        eta_e = float(_set_potential(rp, in_s, np.zeros(M), K, _POTENTIAL_PASSES, E))
+        H = np.empty(M)
+        eta_h = float(_set_potential(rp, in_s, rp, K, _POTENTIAL_PASSES, H))
+        F = np.empty(M)
+        _window_max(H, K, F, pre, suf)
+        A0 = float(np.max(Vf + F))
+        wider = (Bv - A0 + c) / m
+        if attempt == 1 or wider <= eps:
+            break  # S, E, F and A0 are those of this eps
+        eps = wider
+    first = A0 + m * (lam + eta_e + eta_h) + E
+    second = Bv + m * (lam - eps)
+    out = np.maximum(first, second)
+    amax = float(np.max(np.abs(out)))
+    err = 4.5e-16 * (amax + float(np.max(np.abs(E))) + float(np.max(np.abs(F)))
+                     + m * abs(lam) + abs(Bv))
+    return out, err
+
+
 def _A(p: DistanceProblem, x: FloatArray, t: float) -> FloatArray:
     """``A(x, t) = (G(x + h t) - G(x))/h``: risk of rising from ``x`` at rate ``h`` for ``t`` s."""
     if t <= 0.0:
@@ -343,9 +474,13 @@ class _GridTerms:
 
     def __init__(self, p: DistanceProblem, grid: Grid) -> None:
         g = grid.points()
-        self.up = np.minimum(g, p.D2)
-        lo = np.maximum(np.concatenate([[g[0] - grid.s], g[:-1]]), p.D1)
-        self.lo = np.minimum(lo, self.up)
+        if grid.down:  # cell j is [g_j, g_{j+1}) within [D1, D2]
+            self.lo = np.minimum(np.maximum(g, p.D1), p.D2)
+            self.up = np.maximum(np.minimum(g + grid.s, p.D2), self.lo)
+        else:
+            self.up = np.minimum(g, p.D2)
+            lo = np.maximum(np.concatenate([[g[0] - grid.s], g[:-1]]), p.D1)
+            self.lo = np.minimum(lo, self.up)
         self.P_lo = np.asarray(p.reception(self.lo), float)
         self.P_up = np.asarray(p.reception(self.up), float)
         self.G_lo = np.asarray(antiderivative(p, self.lo), float)
@@ -384,15 +519,97 @@ def _cell_bounds(p: DistanceProblem, grid: Grid, lam: float, t_in: float,
     return np.minimum(first, second)
 
 
-def _split_codes(p: DistanceProblem, x: FloatArray, Q: int) -> IntArray:
-    """Split times of the tents of ``x`` (N+1,), quantised to ``delta/Q`` (N,) integers."""
+def _split_codes(p: DistanceProblem, x: FloatArray, Q: int, snap: float = 0.0) -> IntArray:
+    """Split times of the tents of ``x`` (N+1,), quantised to ``delta/Q`` (N,) integers.
+
+    With ``snap > 0`` a piece whose step is at most ``snap * h * delta`` gets the hold's split
+    ``delta/2`` exactly (any split is valid; this one costs a second-order term in the step),
+    so that the stages of a long hold share one cell table and can be skipped
+    (:func:`band_bound`)."""
     r = rate_limit(p)
-    s = np.clip((np.diff(x) + r) / (2.0 * p.h), 0.0, p.delta)
-    return np.rint(s / p.delta * Q).astype(np.int64)
+    d = np.diff(x)
+    if snap > 0.0:
+        d = np.where(np.abs(d) <= snap * r, 0.0, d)
+    s = np.clip((d + r) / (2.0 * p.h), 0.0, p.delta)
+    q = np.rint(s / p.delta * Q).astype(np.int64)
+    if snap > 0.0:
+        q[d == 0.0] = Q // 2
+    return q
+
+
+#: Stationary runs shorter than this many stages (plus ``K``) are not skipped.
+_MIN_RUN = 64
+#: Bellman passes allowed to the potentials of a skipped run (:func:`_set_potential`).
+_POTENTIAL_PASSES = 32
+
+
+def _runs(pairs: IntArray, min_run: int) -> list[tuple[int, int]]:
+    """Stage ranges ``[a, b)`` (stages numbered from 1) of at least ``min_run`` consecutive
+    stages sharing one cell table (``pairs`` (N,), stage ``k`` uses ``pairs[k-1]``)."""
+    if pairs.size == 0:
+        return []
+    change = np.flatnonzero(np.diff(pairs) != 0) + 1
+    starts = np.concatenate([[0], change])
+    ends = np.concatenate([change, [pairs.size]])
+    keep = ends - starts >= min_run
+    return [(int(a) + 1, int(b) + 1) for a, b in zip(starts[keep], ends[keep], strict=True)]
+
+
+def _dp_stages(U: FloatArray, pairs: IntArray, grid: Grid, V: FloatArray, k_lo: int,
+               k_hi: int, deadline: Deadline | None) -> float:
+    """Stages ``k_lo .. k_hi - 1`` of the bound DP in chunks (deadline checked between);
+    returns the rounding allowance of those stages: each addition errs by at most ``u`` of
+    its result, and ``|V|`` grows by at most ``max|U|`` per stage."""
+    step = stage_chunk(grid.M * 8, max(k_hi - k_lo, 1))
+    umax = float(np.max(np.abs(U[np.isfinite(U)]))) if U.size else 0.0
+    err = 0.0
+    for a in range(k_lo, k_hi, step):
+        _check(deadline, "band bound")
+        b = min(k_hi, a + step)
+        fin = V[np.isfinite(V)]
+        vmax = float(np.max(np.abs(fin))) if fin.size else 0.0
+        _bound_dp(U, pairs, grid.j0, grid.K, V, a, b)
+        n = b - a
+        err += 1.2e-16 * n * (vmax + n * umax)
+    return err
+
+
+def _dp_with_skips(U: FloatArray, pairs: IntArray, grid: Grid, V: FloatArray, N: int,
+                   deadline: Deadline | None, hold: int) -> tuple[float, int]:
+    """The bound DP over stages ``1..N`` with the longest run of hold stages (cell table
+    ``hold``: both splits at ``delta/2``) skipped in one step (:func:`_skip_bound`, rigorous
+    for any run length), ``V`` (M,) updated in place to the last stage's scores.
+
+    The skip's price ``c`` is chosen by finishing the DP for each of a few values and keeping
+    the smallest maximum (each is a bound). Returns the rounding allowance and the number of
+    stages skipped (0 when no hold run is long enough: the plain DP)."""
+    runs = [(a, b) for a, b in _runs(pairs, _MIN_RUN + grid.K) if int(pairs[a - 1]) == hold]
+    if not runs:
+        return _dp_stages(U, pairs, grid, V, 1, N + 1, deadline), 0
+    a, b = max(runs, key=lambda ab: ab[1] - ab[0])
+    err = _dp_stages(U, pairs, grid, V, 1, a, deadline)
+    row = U[hold]
+    lam = float(np.max(row))
+    best: tuple[float, FloatArray, float] | None = None
+    for c in (1.0, 16.0, 256.0, 4096.0, 65536.0):
+        _check(deadline, "band bound")
+        sk = _skip_bound(V, row, grid.K, b - a, c * max(abs(lam), 1e-300))
+        if sk is None:
+            break
+        W, e_skip = sk
+        e_rest = _dp_stages(U, pairs, grid, W, b, N + 1, deadline)
+        top = float(np.max(W)) + e_skip + e_rest
+        if best is None or top < best[0]:
+            best = (top, W, e_skip + e_rest)
+    if best is None:  # no skip applies: the plain DP from the run on
+        return err + _dp_stages(U, pairs, grid, V, a, N + 1, deadline), 0
+    V[:] = best[1]
+    return err + best[2], b - a
 
 
 def band_bound(p: DistanceProblem, lam: float, x_split: FloatArray, K: int,
-               Q: int = 4096, deadline: Deadline | None = None) -> float:
+               Q: int = 4096, deadline: Deadline | None = None, snap: float = 0.0,
+               skip: bool = False, down: bool = False) -> float:
     """Rigorous upper bound ``lam*eps + max sum_k phi_k(x_k)`` on the continuous optimum.
 
     Parameters
@@ -411,6 +628,15 @@ def band_bound(p: DistanceProblem, lam: float, x_split: FloatArray, K: int,
     deadline : Deadline, optional
         Checked between cell tables and between chunks of stages of the DP; raises
         ``DeadlineReached`` (no partial DP is a bound).
+    snap : float, default 0
+        Pieces of ``x_split`` whose step is at most ``snap * h * delta`` are split at
+        ``delta/2`` (:func:`_split_codes`).
+    skip : bool, default False
+        Skip every run of at least ``64 + K`` stages sharing one cell table in one step
+        (:func:`_dp_with_skips`): long horizons, O(M) per run instead of O(M) per stage.
+        The rounding allowance is then accumulated chunk by chunk from ``max |V|``.
+    down : bool, default False
+        Round samples down to the grid instead of up (:class:`Grid`).
 
     Returns
     -------
@@ -419,9 +645,9 @@ def band_bound(p: DistanceProblem, lam: float, x_split: FloatArray, K: int,
     """
     if not (math.isfinite(lam) and lam >= 0.0):
         return math.inf
-    grid = Grid(p, K)
+    grid = Grid(p, K, down)
     N = p.N
-    q = _split_codes(p, x_split, Q)
+    q = _split_codes(p, x_split, Q, snap)
     q_in = q  # stage k = 1..N: incoming piece k-1 (opening time delta - s_{k-1})
     q_out = np.concatenate([q[1:], [-1]])  # outgoing piece k (none at stage N)
     code = q_in * (Q + 2) + (q_out + 1)
@@ -444,14 +670,77 @@ def band_bound(p: DistanceProblem, lam: float, x_split: FloatArray, K: int,
     V = np.full(grid.M, -np.inf)
     V[grid.j0] = v0
     pairs = pair.astype(np.int64)
+    absmax = float(np.max(np.abs(U))) + abs(v0)
+    if skip:
+        hold_code = (Q // 2) * (Q + 2) + Q // 2 + 1
+        at = np.flatnonzero(uniq == hold_code)
+        hold = int(at[0]) if at.size else -1
+        err, _skipped = _dp_with_skips(U, pairs, grid, V, N, deadline, hold)
+        best = float(np.max(V))
+        margin = N * (rel * lam * 4.0 * Gmax / p.h + 2.3e-16 * absmax) + err \
+            + 2.3e-16 * abs(best)
+        return best + lam * p.eps + margin
     step = stage_chunk(grid.M * 8, N)
     for k_lo in range(1, N + 1, step):
         _check(deadline, "band bound")
         _bound_dp(U, pairs, grid.j0, grid.K, V, k_lo, min(N + 1, k_lo + step))
     best = float(np.max(V))
-    absmax = float(np.max(np.abs(U))) + abs(v0)
     margin = N * (rel * lam * 4.0 * Gmax / p.h + 2.3e-16 * absmax) + N * N * 1.2e-16 * absmax
     return best + lam * p.eps + margin
+
+
+#: Pieces with a step at most this fraction of ``h delta`` count as holds for the split
+#: times of :func:`long_horizon_bound` (:func:`_split_codes`).
+_SNAP = 1e-4
+
+
+def long_horizon_bound(p: DistanceProblem, x: FloatArray, lam: float, value: float,
+                       tol: float, deadline: Deadline | None = None, K0: int = 8,
+                       K_max: int = 64) -> tuple[float, int]:
+    """The band bound for long horizons: samples rounded down (:class:`Grid`), hold pieces
+    split at ``delta/2`` (``snap`` :data:`_SNAP`) and the longest hold run skipped
+    (:func:`_dp_with_skips`), refined once or twice (``K`` up to ``4 K`` a step, at most
+    ``K_max``) while the gap is within ``100 tol`` of its target.
+
+    Rounding down is exact on the approach at the full rate, where rounding up loses a cell
+    a stage (first order); the hold is second order in the spacing and the skip makes a hold
+    of any length cost one potential. Long-T, ``D2`` out of the optimum's reach, ``K = 8``:
+    gap 2.3e-7 to 2.9e-7 (``D2 = 1000``) and 4.4e-7 to 5.3e-7 (exponential reception) from
+    N = 1e3 to 1e6, 0.05-3.4 s.
+
+    Parameters
+    ----------
+    p : DistanceProblem
+    x : (N+1,) ndarray
+        Admissible samples (split times), metres.
+    lam : float
+        Multiplier ``>= 0``.
+    value : float
+        ``sum P`` of ``x`` (to measure the gap).
+    tol : float
+        Target relative gap.
+    deadline : Deadline, optional
+        Raises ``DeadlineReached`` from inside a DP (no partial DP is a bound).
+    K0, K_max : int
+        First and largest cells per rate step.
+
+    Returns
+    -------
+    tuple of (float, int)
+        The smallest bound computed (``inf`` when ``lam`` is invalid) and its ``K``.
+    """
+    K = K0
+    best, best_K = math.inf, K0
+    for _ in range(3):
+        b = band_bound(p, lam, x, K, Q=_q_for(p, x, K, down=True, snap=_SNAP), deadline=deadline,
+                       snap=_SNAP, skip=True, down=True)
+        if b < best:
+            best, best_K = b, K
+        gap = (best - value) / max(abs(value), 1e-300)
+        if not math.isfinite(gap) or gap <= tol or gap > 100.0 * tol or K >= K_max:
+            break
+        K = min(K_max, 4 * K, max(2 * K, math.ceil(K * math.sqrt(gap / (0.3 * tol)))))
+    return best, best_K
 
 
 def band_search(p: DistanceProblem, x: FloatArray, lam: float, value: float, tol: float,
@@ -470,6 +759,10 @@ def band_search(p: DistanceProblem, x: FloatArray, lam: float, value: float, tol
     at the full rate, rounding up lets a descent gain a cell per stage, a first-order error
     that refining the band grid only halves per doubling). Its bound is returned when
     smaller, with ``K = -1``.
+
+    Before all that, for ``N > 200``, :func:`long_horizon_bound` (rounded down, hold runs
+    skipped): when it proves ``tol`` it is returned with its ``K``, else it stands as the
+    bound to beat.
     """
     from optnav.solvers import _deadline
 
@@ -478,6 +771,13 @@ def band_search(p: DistanceProblem, x: FloatArray, lam: float, value: float, tol
     last_gap = math.inf
     stop = Deadline(math.inf)
     stop.at = deadline  # the caller's deadline, a reading of the deadline clock
+    if p.N > 200:
+        try:
+            best, K_long = long_horizon_bound(p, x, lam, value, tol, stop, K0)
+        except _deadline.DeadlineReached:
+            return best, K
+        if (best - value) / max(abs(value), 1e-300) <= tol:
+            return best, K_long
     while True:
         t = _deadline.clock()
         try:
@@ -504,12 +804,14 @@ def band_search(p: DistanceProblem, x: FloatArray, lam: float, value: float, tol
         K = K_new
 
 
-def _q_for(p: DistanceProblem, x: FloatArray, K: int, cap: float = 3e7) -> int:
-    """The finest split-time quantum ``delta/Q`` whose shared cell tables fit ``cap`` floats."""
-    M = Grid(p, K).M
+def _q_for(p: DistanceProblem, x: FloatArray, K: int, cap: float = 3e7,
+           down: bool = False, snap: float = 0.0) -> int:
+    """The finest split-time quantum ``delta/Q`` whose shared cell tables fit ``cap`` floats
+    (grid rounded ``down`` or up; split codes with ``snap`` as :func:`_split_codes`)."""
+    M = Grid(p, K, down).M
     Q = 2 ** 20
     while Q > 64:
-        q = _split_codes(p, x, Q)
+        q = _split_codes(p, x, Q, snap)
         n_pairs = np.unique(q[:-1] * (Q + 2) + q[1:]).size + 1
         if n_pairs * M <= cap:
             return Q
