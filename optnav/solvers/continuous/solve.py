@@ -606,12 +606,13 @@ def _phase_route(p: DistanceProblem, deadline: float,
     -------
     tuple or None
         The samples (N+1,) and the multiplier (``None`` when unknown); ``None`` when ``D2``
-        is out of reach or the best phase profile does not use ``D2`` (then the usual route
-        runs).
+        is out of reach, no two-level profile beats the best hold at ``D1`` or at the hold
+        profile's level (:func:`.certificate.phases.two_level_promising`, a cheap test), or
+        the best phase profile does not use ``D2`` (then the usual route runs).
     """
-    from optnav.solvers.continuous.certificate.phases import phase_primal
+    from optnav.solvers.continuous.certificate.phases import phase_primal, two_level_promising
 
-    if p.N <= PHASE_ROUTE_MIN_N or p.d0 + p.h * p.T < p.D2:
+    if p.N <= PHASE_ROUTE_MIN_N or p.d0 + p.h * p.T < p.D2 or not two_level_promising(p):
         return None
     cands = phase_primal(p)
     if not cands or cands[0][1] == "hold":

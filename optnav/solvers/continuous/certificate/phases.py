@@ -27,7 +27,7 @@ from optnav._types import FloatArray
 from optnav.problem import DistanceProblem
 from optnav.solvers.continuous.reduction import rate_limit, tent_risk
 
-__all__ = ["phase_primal", "phase_profile"]
+__all__ = ["phase_primal", "phase_profile", "two_level_promising"]
 
 Shape = Callable[[FloatArray], FloatArray]
 
@@ -86,8 +86,9 @@ def phase_profile(p: DistanceProblem, family: str, a: float, s: float = 0.0) -> 
 
 
 def _best_s(p: DistanceProblem, family: str, a: float) -> tuple[float, float] | None:
-    """The switch stage keeping the budget with the most time at ``a`` (bisection, 60
-    steps) and its value; ``None`` when no ``s`` in ``[0, N]`` keeps the budget."""
+    """The switch stage keeping the budget with the most time at ``a`` (bisection, 48
+    steps: ``N 2^-48`` stages) and its value; ``None`` when no ``s`` in ``[0, N]`` keeps the
+    budget."""
     low_first = family == "low-high"
     ok = lambda s: _stats(p, family, a, s)[1] <= p.eps  # noqa: E731
     lo, hi = 0.0, float(p.N)
@@ -96,7 +97,7 @@ def _best_s(p: DistanceProblem, family: str, a: float) -> tuple[float, float] | 
             return None
         if ok(hi):
             return hi, _stats(p, family, a, hi)[0]
-        for _ in range(60):
+        for _ in range(48):
             mid = 0.5 * (lo + hi)
             lo, hi = (mid, hi) if ok(mid) else (lo, mid)
         return lo, _stats(p, family, a, lo)[0]
@@ -104,7 +105,7 @@ def _best_s(p: DistanceProblem, family: str, a: float) -> tuple[float, float] | 
         return None
     if ok(lo):
         return lo, _stats(p, family, a, lo)[0]
-    for _ in range(60):
+    for _ in range(48):
         mid = 0.5 * (lo + hi)
         lo, hi = (lo, mid) if ok(mid) else (mid, hi)
     return hi, _stats(p, family, a, hi)[0]
@@ -141,7 +142,22 @@ def _golden(f: Callable[[float], float], lo: float, hi: float, iters: int) -> fl
     return a1 if f1 >= f2 else a2
 
 
-def phase_primal(p: DistanceProblem, iters: int = 40) -> list[tuple[float, str, FloatArray, float]]:
+def two_level_promising(p: DistanceProblem) -> bool:
+    """Whether a two-level phase profile (``low-high``, ``high-low``) beats the best hold at
+    one of two hold levels, ``D1`` and the hold family's level: a cheap test (about 200 profile
+    evaluations, against some 3000 for :func:`phase_primal`) before the full search."""
+    a_h = _hold_level(p)
+    v_h = _stats(p, "hold", a_h, 0.0)[0] if a_h is not None else -math.inf
+    levels = {p.D1} if a_h is None else {p.D1, a_h}
+    for family in ("low-high", "high-low"):
+        for a in levels:
+            best = _best_s(p, family, a)
+            if best is not None and best[1] > v_h:
+                return True
+    return False
+
+
+def phase_primal(p: DistanceProblem, iters: int = 30) -> list[tuple[float, str, FloatArray, float]]:
     """The best profile of each phase family.
 
     Parameters
