@@ -199,3 +199,4 @@ def test_rounded_down_bounds_stay_above_certified_plans(case: str) -> None:
             b = band.band_bound(p, f * lam0, x, 4, Q=1024, down=True, skip=skip,
                                 snap=band._SNAP)
             assert b >= plan.value * (1 - 1e-12)
+

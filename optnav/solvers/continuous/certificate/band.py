@@ -523,13 +523,15 @@ def _split_codes(p: DistanceProblem, x: FloatArray, Q: int, snap: float = 0.0) -
     """Split times of the tents of ``x`` (N+1,), quantised to ``delta/Q`` (N,) integers.
 
     With ``snap > 0`` a piece whose step is at most ``snap * h * delta`` gets the hold's split
-    ``delta/2`` exactly (any split is valid; this one costs a second-order term in the step),
-    so that the stages of a long hold share one cell table and can be skipped
-    (:func:`band_bound`)."""
+    ``delta/2`` exactly, and one within ``snap * h * delta`` of the full rate the split ``0``
+    or ``delta`` (any split is valid; these cost a second-order term in the offset), so that
+    the stages of a long hold share one cell table and can be skipped (:func:`band_bound`)
+    and a full-rate approach shares another."""
     r = rate_limit(p)
     d = np.diff(x)
-    if snap > 0.0:
+    if snap > 0.0:  # holds, and steps within snap of the full rate (splits 0 and delta)
         d = np.where(np.abs(d) <= snap * r, 0.0, d)
+        d = np.where(np.abs(d) >= (1.0 - snap) * r, np.sign(d) * r, d)
     s = np.clip((d + r) / (2.0 * p.h), 0.0, p.delta)
     q = np.rint(s / p.delta * Q).astype(np.int64)
     if snap > 0.0:
@@ -694,6 +696,11 @@ def band_bound(p: DistanceProblem, lam: float, x_split: FloatArray, K: int,
 _SNAP = 1e-4
 
 
+#: The last call of :func:`long_horizon_bound` (arguments, result): the solver's Newton-first
+#: step and its certificate ask for the same bound on the same profile.
+_LONG_CACHE: list[tuple[tuple[Any, ...], tuple[float, int]]] = []
+
+
 def long_horizon_bound(p: DistanceProblem, x: FloatArray, lam: float, value: float,
                        tol: float, deadline: Deadline | None = None, K0: int = 8,
                        K_max: int = 64) -> tuple[float, int]:
@@ -727,8 +734,16 @@ def long_horizon_bound(p: DistanceProblem, x: FloatArray, lam: float, value: flo
     Returns
     -------
     tuple of (float, int)
-        The smallest bound computed (``inf`` when ``lam`` is invalid) and its ``K``.
+        The smallest bound computed (``inf`` when ``lam`` is invalid) and its ``K``; the
+        last call's result is kept and returned again for the same arguments (the same
+        problem, multiplier, samples, value, tol and grid sizes).
     """
+    import hashlib
+
+    key = (p, float(lam), hashlib.sha1(np.ascontiguousarray(x, dtype=float).tobytes()).digest(),
+           float(value), float(tol), int(K0), int(K_max))
+    if _LONG_CACHE and _LONG_CACHE[0][0] == key:
+        return _LONG_CACHE[0][1]
     K = K0
     best, best_K = math.inf, K0
     for _ in range(3):
@@ -740,6 +755,7 @@ def long_horizon_bound(p: DistanceProblem, x: FloatArray, lam: float, value: flo
         if not math.isfinite(gap) or gap <= tol or gap > 100.0 * tol or K >= K_max:
             break
         K = min(K_max, 4 * K, max(2 * K, math.ceil(K * math.sqrt(gap / (0.3 * tol)))))
+    _LONG_CACHE[:] = [(key, (best, best_K))]
     return best, best_K
 
 
@@ -760,9 +776,10 @@ def band_search(p: DistanceProblem, x: FloatArray, lam: float, value: float, tol
     that refining the band grid only halves per doubling). Its bound is returned when
     smaller, with ``K = -1``.
 
-    Before all that, for ``N > 200``, :func:`long_horizon_bound` (rounded down, hold runs
+    Before all that (with numba), :func:`long_horizon_bound` (rounded down, hold runs
     skipped): when it proves ``tol`` it is returned with its ``K``, else it stands as the
-    bound to beat.
+    bound to beat. (Long-T at N = 100: gap 5.0e-8 on ``D2 = 1000``, 1.1e-7 with the
+    exponential reception, where the other bounds of the policy gave 7.7e-7 in 0.28 s.)
     """
     from optnav.solvers import _deadline
 
@@ -771,7 +788,7 @@ def band_search(p: DistanceProblem, x: FloatArray, lam: float, value: float, tol
     last_gap = math.inf
     stop = Deadline(math.inf)
     stop.at = deadline  # the caller's deadline, a reading of the deadline clock
-    if p.N > 200:
+    if HAVE_NUMBA:
         try:
             best, K_long = long_horizon_bound(p, x, lam, value, tol, stop, K0)
         except _deadline.DeadlineReached:
