@@ -11,8 +11,9 @@ policy only decides which are worth their cost. In order, each only while the re
    unless the Lagrangian step found a duality gap above ``100 * tol`` (then no Lagrangian
    bound can close it: both its tube pass and the grid bound are skipped, the best bound
    found so far stands; the step risk at N = 1e3 spent 3 s in them for nothing);
-   N > 200 with ``D2`` in reach: when the profile holds at ``D2`` (a two-level profile, the
-   phase route of the solver) the band DP and Lagrangian steps are skipped, and then, or
+   N > 200 with ``D2`` in reach: when the profile holds at ``D2`` and comes within 5 % of
+   ``D2 - D1`` of ``D1`` (a two-level profile, the phase route of the solver) the band DP and
+   Lagrangian steps are skipped, and then, or
    after the Lagrangian step found a duality gap, the mode-class bound of :mod:`.switch`
    with the phase primal of :mod:`.phases` runs (the Lagrangian dual time-shares a hold near
    ``D1`` and one at ``D2``; 10-20 s of CPU from N = 1e3 to 1e6);
@@ -118,8 +119,10 @@ def certify(problem: DistanceProblem, x: FloatArray, lam: float, *, tol: float,
     def live() -> bool:  # past the deadline only the cheap tangent bound is computed
         return time.perf_counter() <= deadline
 
-    # a long horizon whose profile holds at D2: the Lagrangian dual time-shares D1 and D2
-    two_level = N > 200 and HAVE_BAND and float(np.max(x)) >= p.D2 * (1.0 - 1e-9)
+    # a long horizon whose profile holds near D1 and at D2 (the mode-class bound's regions):
+    # the Lagrangian dual time-shares the two levels at no cost
+    two_level = (N > 200 and HAVE_BAND and float(np.max(x)) >= p.D2 * (1.0 - 1e-9)
+                 and float(np.min(x)) <= p.D1 + 0.05 * (p.D2 - p.D1))
     if math.isfinite(lam):
         bounds.append(split_tangent_bound(p, x, lam))
         best = min(b.value for b in bounds)
