@@ -77,17 +77,20 @@ def longt_problem(geometry: str, N: int) -> Any:
 
 #: Wall-time limit of one CasADi+IPOPT run (build and every start), seconds, by largest N;
 #: each start gets an equal share as IPOPT's ``max_wall_time``.
-IPOPT_TIME_LIMITS = {1000: 120.0, 10_000: 300.0, 100_000: 600.0, 1_000_000: 800.0}
+IPOPT_TIME_LIMITS = {1000: 120.0, 10_000: 300.0, 100_000: 400.0, 1_000_000: 400.0}
 #: ``optnav.solve``'s ``time_limit`` per run (its cooperative deadline: a verified
 #: ``bracketed`` best-so-far at expiry), seconds.
 OPTNAV_SOLVE_TIME_LIMIT = 300.0
 
 
 def _ipopt_formulation(N: int) -> str:
-    """``dense`` (one budget row: fewer IPOPT iterations, measured at N = 1e3 - 1e5) up to
-    N = 1e5, ``banded`` (running risk) above: the dense row's build grows about as N^2 (CPU
-    23.6 s at N = 2e5 against 6.0 s banded, ``continuous_longT_ipopt_build.csv``)."""
-    return "dense" if N <= 100_000 else "banded"
+    """``lifted-banded`` at every N (``benchmarks.longt_ipopt``): the lifted cut-off
+    ``w <= min(x, D2)`` has no kink at holds at D2 (the plain ``fmin`` form ran into IPOPT's
+    3000-iteration limit from every start on beyond-D2 at N = 100, and ended 4 % below the
+    phase start on paper at N = 1e4), and the running risk keeps the build linear in N (a
+    dense budget row's build grows about as N^2: ``continuous_longT_ipopt_build.csv``)."""
+    del N
+    return "lifted-banded"
 
 
 def _ipopt_limit(N: int) -> float:

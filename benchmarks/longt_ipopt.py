@@ -11,15 +11,26 @@ tent risk with the cut-off at ``D2`` (``C(d) = s/d`` below ``D2``, ``0`` above),
 which is ``(2 G(min(m, D2)) - G(min(a, D2)) - G(min(b, D2)))/h`` with
 ``G(x) = s log x`` written from the samples' difference (no cancellation, the same digits as
 ``reduction.tent_risk``). It is exact, and it is not smooth at ``D2`` (the risk rate jumps
-there); no smooth exact reformulation exists, because the apex term enters the budget as a
-concave ``min`` (``2 min(G(m), G(D2))``) that an epigraph cannot lift. IPOPT is run on it as
-it is (``fmin``/``fmax``: a generalised gradient at the kink).
+there). The kink that matters is the convex one of ``-G(min(a, D2))`` at ``a = D2``, exactly
+where optimal paths hold: IPOPT on this ``fmin`` form (formulations ``dense`` and ``banded``)
+ran into its iteration limit from every start on the beyond-D2 geometry at N = 100 and ended
+4 % below its phase-profile start on the paper geometry at N = 1e4.
 
-Two formulations: ``dense`` (one budget row over every piece, a dense row in the KKT
-matrix) and ``banded`` (a running risk ``s[k+1] = s[k] + c(x[k], x[k+1])``, ``s[N] <= eps``:
-every row of the KKT matrix is local). The graph is one SX function of a piece mapped over
-the N pieces (``Function.map``) inside an MX problem, expanded to SX for IPOPT, so that the
-build is linear in N.
+The ``lifted`` formulations replace each ``min(x[k], D2)`` by a variable ``w[k]`` with
+``D1 <= w[k] <= D2`` and ``w[k] <= x[k]``: since ``G`` increases, the lifted risk is at least
+the exact one (a lifted-feasible path is feasible) and equal to it at ``w = min(x, D2)``,
+where an optimum puts ``w`` (raising ``w`` only lowers the risk); the holds at ``D2`` are
+then smooth points. The remaining kink, ``min(m, D2)`` of a tent's apex, is concave and is
+met only by the few tents whose apex crosses ``D2``; no smooth lifting exists for it (the
+apex enters the budget as ``2 min(G(m), G(D2))``, which an epigraph cannot lift).
+
+Budget: ``dense`` / ``lifted`` have one budget row over every piece (a dense row in the KKT
+matrix, and a build that grows about as N^2); ``banded`` / ``lifted-banded`` carry a running
+risk ``s[k+1] = s[k] + c(...)``, ``s[N] <= eps`` (every row local, build linear in N;
+``constr_viol_tol`` 1e-12 so that the N equalities do not add up to a budget overrun). The
+graph is one SX function of a piece mapped over the N pieces (``Function.map``) inside an MX
+problem (not expanded: expanding to SX builds superlinearly). The benchmark uses
+``lifted-banded``.
 """
 
 from __future__ import annotations
@@ -40,6 +51,7 @@ IPOPT_OPTIONS: dict[str, Any] = {
     "mu_strategy": "adaptive",
     "tol": 1e-8,
     "bound_relax_factor": 0.0,
+    "constr_viol_tol": 1e-12,
     "acceptable_tol": 1e-6,
     "acceptable_iter": 10,
     "max_iter": 3000,
@@ -62,6 +74,22 @@ def _piece_risk(ca: Any, problem: Any) -> Any:
     return ca.Function("c", [a, b], [c])
 
 
+def _piece_risk_lifted(ca: Any, problem: Any) -> Any:
+    """SX function ``(a, b, wa, wb) -> (s/h)[log(min(m, D2)/wa) + log(min(m, D2)/wb)]`` with
+    the lifted samples ``w <= min(x, D2)``: at least the exact risk (G increases), equal to it
+    when ``w = min(x, D2)``, where an optimum puts it; smooth at holds at D2."""
+    p = problem
+    s = p.risk.reciprocal_scale
+    if s is None:
+        raise ValueError("the IPOPT peer needs a reciprocal risk (C = s/d)")
+    r, h, D2 = p.h * p.delta, p.h, p.D2
+    a, b, wa, wb = (ca.SX.sym(n) for n in ("a", "b", "wa", "wb"))
+    da = ca.fmin(0.5 * (b - a + r) + (a - wa), D2 - wa)
+    db = ca.fmin(0.5 * (a - b + r) + (b - wb), D2 - wb)
+    c = (s / h) * (ca.log1p(da / wa) + ca.log1p(db / wb))
+    return ca.Function("c_lifted", [a, b, wa, wb], [c])
+
+
 def _reception(ca: Any, problem: Any) -> Any:
     """SX function ``x -> P(x)`` for the reciprocal and exponential receptions."""
     P = problem.reception
@@ -75,25 +103,33 @@ def _reception(ca: Any, problem: Any) -> Any:
     return ca.Function("P", [x], [expr])
 
 
-def symbolic_total_risk(problem: Any, x: FloatArray) -> float:
+def symbolic_total_risk(problem: Any, x: FloatArray, lifted: bool = False) -> float:
     """The CasADi graph's risk of samples ``x`` (N+1,), summed with ``math.fsum``: checked
-    against ``reduction.total_risk`` in the tests."""
+    against ``reduction.total_risk`` in the tests. ``lifted``: the lifted pieces at
+    ``w = min(x, D2)``."""
     import casadi as ca
 
     xx = np.asarray(x, float)
-    c = _piece_risk(ca, problem).map(xx.size - 1)
-    return math.fsum(np.asarray(c(xx[:-1][None, :], xx[1:][None, :])).ravel())
+    n = xx.size - 1
+    if lifted:
+        w = np.minimum(xx, problem.D2)
+        c = _piece_risk_lifted(ca, problem).map(n)
+        out = c(xx[:-1][None, :], xx[1:][None, :], w[:-1][None, :], w[1:][None, :])
+    else:
+        out = _piece_risk(ca, problem).map(n)(xx[:-1][None, :], xx[1:][None, :])
+    return math.fsum(np.asarray(out).ravel())
 
 
-def build(problem: Any, formulation: str = "dense", options: dict[str, Any] | None = None,
+def build(problem: Any, formulation: str = "lifted-banded", options: dict[str, Any] | None = None,
           graph: str = "mx") -> dict[str, Any]:
     """The IPOPT solver of the reduction and its bounds.
 
     Parameters
     ----------
     problem : DistanceProblem
-    formulation : {"banded", "dense"}
-        Running-risk variables (banded KKT) or one budget row.
+    formulation : {"lifted-banded", "lifted", "banded", "dense"}
+        Lifted cut-off (``w <= min(x, D2)``) or ``fmin``; running-risk variables (banded
+        KKT) or one budget row.
     options : dict, optional
         IPOPT options replacing :data:`IPOPT_OPTIONS` entries.
     graph : {"mx", "sx"}
@@ -138,8 +174,40 @@ def build(problem: Any, formulation: str = "dense", options: dict[str, Any] | No
         lbx = np.ravel(np.vstack([lbx, np.zeros(N + 1)]), order="F")
         ubx = np.ravel(np.vstack([ubx, np.full(N + 1, p.eps)]), order="F")
         ubx[1] = 0.0  # s[0] = 0
+    elif formulation == "lifted":
+        # z interleaves (x[k], w[k]), w <= x and w <= D2: the cut-off without a kink at holds
+        z = ca.MX.sym("z", 2 * (N + 1))
+        xw = ca.reshape(z, 2, N + 1)
+        x_, w_ = xw[0, :], xw[1, :]
+        lmap = _piece_risk_lifted(ca, p).map(N)
+        pieces = lmap(x_[:-1], x_[1:], w_[:-1], w_[1:])
+        f = -ca.sum2(pmap(x_))
+        g = ca.vertcat((x_[1:] - x_[:-1]).T, (x_ - w_).T, ca.sum2(pieces))
+        lbg = np.concatenate([np.full(N, -r), np.zeros(N + 1), [-np.inf]])
+        ubg = np.concatenate([np.full(N, r), np.full(N + 1, np.inf), [p.eps]])
+        lbx = np.ravel(np.vstack([lbx, np.full(N + 1, p.D1)]), order="F")
+        ubx = np.ravel(np.vstack([ubx, np.full(N + 1, p.D2)]), order="F")
+    elif formulation == "lifted-banded":
+        # z interleaves (x[k], w[k], s[k]): the lifted cut-off and a running risk
+        z = ca.MX.sym("z", 3 * (N + 1))
+        xws = ca.reshape(z, 3, N + 1)
+        x_, w_, s_ = xws[0, :], xws[1, :], xws[2, :]
+        lmap = _piece_risk_lifted(ca, p).map(N)
+        pieces = lmap(x_[:-1], x_[1:], w_[:-1], w_[1:])
+        f = -ca.sum2(pmap(x_))
+        g = ca.vertcat(ca.reshape(ca.vertcat(x_[1:] - x_[:-1], s_[1:] - s_[:-1] - pieces),
+                                  2 * N, 1), (x_ - w_).T)
+        lbg = np.concatenate([np.ravel(np.vstack([np.full(N, -r), np.zeros(N)]), order="F"),
+                              np.zeros(N + 1)])
+        ubg = np.concatenate([np.ravel(np.vstack([np.full(N, r), np.zeros(N)]), order="F"),
+                              np.full(N + 1, np.inf)])
+        lbx = np.ravel(np.vstack([lbx, np.full(N + 1, p.D1), np.zeros(N + 1)]), order="F")
+        ubx = np.ravel(np.vstack([ubx, np.full(N + 1, p.D2), np.full(N + 1, p.eps)]),
+                       order="F")
+        ubx[2] = 0.0  # s[0] = 0
     else:
-        raise ValueError(f"formulation must be 'banded' or 'dense', got {formulation!r}")
+        raise ValueError("formulation must be 'banded', 'dense', 'lifted' or 'lifted-banded', "
+                         f"got {formulation!r}")
     opts = {**IPOPT_OPTIONS, **(options or {})}
     solver = ca.nlpsol("ipopt_longt", "ipopt", {"x": z, "f": f, "g": g},
                        {"expand": graph == "sx", "print_time": False, "ipopt": opts})
@@ -152,11 +220,16 @@ def _initial(nlp: dict[str, Any], x0: FloatArray) -> FloatArray:
     """The solver's start from samples ``x0`` (the running risk of ``x0`` for ``banded``)."""
     if nlp["formulation"] == "dense":
         return np.asarray(x0, float)
+    xx = np.asarray(x0, float)
+    if nlp["formulation"] == "lifted":
+        return np.ravel(np.vstack([xx, np.minimum(xx, nlp["problem"].D2)]), order="F")
     from optnav.solvers.continuous.reduction import tent_risk
 
     p = nlp["problem"]
-    s = np.concatenate([[0.0], np.cumsum(tent_risk(p, x0[:-1], x0[1:]))])
-    return np.ravel(np.vstack([x0, s]), order="F")
+    s = np.concatenate([[0.0], np.cumsum(tent_risk(p, xx[:-1], xx[1:]))])
+    if nlp["formulation"] == "lifted-banded":
+        return np.ravel(np.vstack([xx, np.minimum(xx, p.D2), s]), order="F")
+    return np.ravel(np.vstack([xx, s]), order="F")
 
 
 def solve_from(nlp: dict[str, Any], x0: FloatArray) -> dict[str, Any]:
@@ -170,7 +243,8 @@ def solve_from(nlp: dict[str, Any], x0: FloatArray) -> dict[str, Any]:
     seconds = time.perf_counter() - t
     stats = solver.stats()
     z = np.asarray(sol["x"], float).ravel()
-    x = z if nlp["formulation"] == "dense" else z[0::2]
+    step = {"dense": 1, "banded": 2, "lifted": 2, "lifted-banded": 3}[nlp["formulation"]]
+    x = z[0::step]
     return {"x": x, "ipopt_status": str(stats.get("return_status")),
             "success": bool(stats.get("success")), "iterations": int(stats.get("iter_count", -1)),
             "seconds": seconds}

@@ -40,6 +40,8 @@ def test_symbolic_risk_is_the_reduction_risk(geometry: str, N: int, near_d2: boo
     assert np.all(np.abs(np.diff(x)) <= r * (1 + 1e-12))
     exact = total_risk(p, x)
     assert math.isclose(symbolic_total_risk(p, x), exact, rel_tol=1e-12, abs_tol=0.0)
+    assert math.isclose(symbolic_total_risk(p, x, lifted=True), exact, rel_tol=1e-12,
+                        abs_tol=0.0)
 
 
 def test_ipopt_from_the_retreat_start_is_feasible_and_not_worse_than_it() -> None:
