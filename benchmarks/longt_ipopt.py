@@ -43,8 +43,11 @@ import numpy as np
 
 from optnav._types import FloatArray
 
-#: IPOPT options chosen by measurement on N = 1e3 and 1e4 (``--tune`` in
-#: ``benchmarks.continuous_longt``; ``continuous_longT_ipopt_tuning.csv``).
+#: IPOPT options chosen by measurement on N = 1e3 and 1e4 with the ``fmin`` formulations
+#: (``python -m benchmarks.longt_ipopt --tune``: ``continuous_longT_ipopt_tuning.csv``;
+#: adaptive mu took 31-133 iterations where monotone took 641-723 on the paper geometry;
+#: ``bound_relax_factor`` 0 because IPOPT's default 1e-8 relaxation left answers 1e-8 over
+#: eps, beyond the evaluator's 1e-9); ``constr_viol_tol`` 1e-12 for the running risk.
 IPOPT_OPTIONS: dict[str, Any] = {
     "linear_solver": "mumps",
     "hessian_approximation": "exact",
