@@ -80,7 +80,7 @@ def longt_problem(geometry: str, N: int) -> Any:
 IPOPT_TIME_LIMITS = {1000: 120.0, 10_000: 300.0, 100_000: 400.0, 1_000_000: 400.0}
 #: ``optnav.solve``'s ``time_limit`` per run (its cooperative deadline: a verified
 #: ``bracketed`` best-so-far at expiry), seconds.
-OPTNAV_SOLVE_TIME_LIMIT = 300.0
+OPTNAV_SOLVE_TIME_LIMIT = 120.0
 
 
 def _ipopt_formulation(N: int) -> str:

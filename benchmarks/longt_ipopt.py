@@ -255,7 +255,7 @@ def solve_from(nlp: dict[str, Any], x0: FloatArray) -> dict[str, Any]:
 
 def tune(sizes: tuple[int, ...] = (1000, 10_000),
          geometries: tuple[str, ...] = ("paper", "exp-reception"),
-         max_wall: float = 60.0) -> list[dict[str, Any]]:
+         max_wall: float = 60.0, lifted: bool = False) -> list[dict[str, Any]]:
     """The measurements behind :data:`IPOPT_OPTIONS`: each formulation and ``mu_strategy``
     (and ``tol``) from the phase start (and the retreat start at N = 1e3), wall seconds,
     iterations, IPOPT status and the evaluator's value and feasibility, one row per run."""
@@ -271,6 +271,9 @@ def tune(sizes: tuple[int, ...] = (1000, 10_000),
                 ("banded", {"mu_strategy": "adaptive"}), ("banded", {"mu_strategy": "monotone"}),
                 ("dense", {"mu_strategy": "adaptive", "tol": 1e-10}),
                 ("dense", {"mu_strategy": "adaptive", "bound_relax_factor": 1e-8})]
+    if lifted:  # the benchmark's formulation, after the fmin forms' failures at D2
+        variants = [("lifted-banded", {"mu_strategy": "adaptive"}),
+                    ("lifted-banded", {"mu_strategy": "monotone"})]
     rows = []
     for g in geometries:
         for N in sizes:
@@ -337,12 +340,18 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=main.__doc__)
     ap.add_argument("--tune", action="store_true")
     ap.add_argument("--build", action="store_true")
+    ap.add_argument("--tune-lifted", action="store_true",
+                    help="mu strategies on lifted-banded, N = 1e3 and 1e4, paper and beyond-D2")
     ap.add_argument("--out", type=Path, default=DEFAULT_OUT)
     args = ap.parse_args(argv)
     meta = {"family": "long-T (benchmarks.continuous_longt.longt_problem)",
             "ipopt_options": {k: str(v) for k, v in IPOPT_OPTIONS.items()}}
     if args.tune:
         write_rows(args.out, "continuous_longT_ipopt_tuning", tune(), meta=meta)
+    if args.tune_lifted:
+        write_rows(args.out, "continuous_longT_ipopt_tuning_lifted",
+                   tune(geometries=("paper", "beyond-D2"), lifted=True, max_wall=120.0),
+                   meta=meta)
     if args.build:
         write_rows(args.out, "continuous_longT_ipopt_build", build_scaling(), meta=meta)
     return 0
