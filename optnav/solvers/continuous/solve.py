@@ -585,8 +585,9 @@ def _newton_first(p: DistanceProblem, inner_tol: float, max_iterations: int, dea
 
 #: Horizons (samples) above which a window that can reach ``D2`` tries the phase route.
 PHASE_ROUTE_MIN_N = 200
-#: Largest horizon whose phase profile is polished in a corridor (0.5 s at N = 1e3, linear).
-CORRIDOR_MAX_N = 20_000
+#: Largest horizon whose phase profile is polished in a corridor (long-T paper geometry:
+#: 0.5 s at N = 1e3 and 2 s at N = 3000 for +1.7e-3, at load 4).
+CORRIDOR_MAX_N = 5000
 
 
 def _phase_route(p: DistanceProblem, deadline: float,

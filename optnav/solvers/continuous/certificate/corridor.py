@@ -228,7 +228,7 @@ def transit_stages(p: DistanceProblem, x: FloatArray) -> BoolArray:
 
 def corridor_polish(p: DistanceProblem, x: FloatArray, lam: float | None = None, *, K: int = 16,
                     width: float | None = None, pinned: BoolArray | None = None,
-                    rounds: int = 3, steps: int = 30,
+                    rounds: int = 2, steps: int = 14,
                     deadline: float = math.inf) -> tuple[FloatArray, float]:
     """Polish an admissible profile by exact Lagrangian search in a corridor around it.
 
