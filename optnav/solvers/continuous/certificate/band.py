@@ -346,7 +346,8 @@ def _skip_bound(V: FloatArray, row: FloatArray, K: int, m: int, c: float
             break  # S, E, F and A0 are those of this eps
         eps = wider
     first = A0 + m * (lam + eta_e + eta_h) + E
-    second = Bv + m * (lam - eps)
+    # a cell outside S has a computed r' < -eps: its exact one is below -eps + u |r'|
+    second = Bv + m * (lam - eps + 1.2e-16 * float(np.max(np.abs(rp))))
     out = np.maximum(first, second)
     amax = float(np.max(np.abs(out)))
     err = 4.5e-16 * (amax + float(np.max(np.abs(E))) + float(np.max(np.abs(F)))
