@@ -25,11 +25,12 @@ def _admissible(p: optnav.DistanceProblem, x: np.ndarray) -> bool:
 
 def test_the_polish_recovers_the_arcs_of_a_long_hold() -> None:
     """Long T, D2 out of reach (N = 1000): the best phase profile (approach at the full rate,
-    hold) is 4.4e-3 below the certified optimum; the polish comes within 2e-4 of it."""
+    hold) is 4.4e-3 below the certified optimum; three rounds of the polish come within 2e-4
+    of it (the final descent is 5 m deep: each round moves the corridor by at most 1.5 m)."""
     p = longt_problem("D2=1000", 1000)
     v0, family, x0, _ = phase_primal(p)[0]
     assert family == "hold"
-    x, v = corridor_polish(p, x0)
+    x, v = corridor_polish(p, x0, rounds=3, steps=30)
     plan = optnav.solve(p, method="continuous")
     assert plan.status == optnav.Status.OPTIMAL
     assert _admissible(p, x)
