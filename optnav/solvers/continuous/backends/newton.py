@@ -278,13 +278,32 @@ def _polish(p: DistanceProblem, x_in: FloatArray, x_out: FloatArray) -> tuple[Fl
     def risk(x: FloatArray) -> float:
         return _sum(tent_risk(p, x[:-1], x[1:]))
 
+    # Illinois (regula falsi with the retained end's residual halved) on the fraction: the
+    # feasible end ``lo`` is kept, and it stops once the bracket is as narrow as 50
+    # bisections would leave it or the budget is met to 1e-15 (5-12 risk evaluations where
+    # bisection took 50: 2.5 s of a 15 s solve at N = 1e6)
     lo, hi = 0.0, 1.0
-    for _ in range(50):
-        mid = 0.5 * (lo + hi)
-        if risk((1 - mid) * x_in + mid * x_out) <= p.eps:
-            lo = mid
+    f_lo, f_hi = risk(x_in) - p.eps, risk(x_out) - p.eps
+    if f_hi <= 0.0:
+        lo = hi = 1.0
+    side = 0
+    for _ in range(60):
+        if hi - lo <= 2.0 ** -50 or -f_lo <= 1e-15 * p.eps:
+            break
+        mid = lo - f_lo * (hi - lo) / (f_hi - f_lo) if f_hi > f_lo else 0.5 * (lo + hi)
+        if not lo < mid < hi:
+            mid = 0.5 * (lo + hi)
+        f_mid = risk((1 - mid) * x_in + mid * x_out) - p.eps
+        if f_mid <= 0.0:
+            lo, f_lo = mid, f_mid
+            if side == -1:
+                f_hi *= 0.5
+            side = -1
         else:
-            hi = mid
+            hi, f_hi = mid, f_mid
+            if side == 1:
+                f_lo *= 0.5
+            side = 1
     x = (1 - lo) * x_in + lo * x_out
     V = _sum(p.reception(x))
     if V < _sum(p.reception(x_in)):
