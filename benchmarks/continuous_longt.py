@@ -141,15 +141,20 @@ def _casadi_longt(problem: Any) -> dict[str, Any]:
                                "iterations": out["iterations"],
                                "ipopt_status": out["ipopt_status"], "value": value,
                                "feasible": feasible, "start_value": start_value})
-        if out["success"] and feasible and value > best["value"]:
-            best.update(x=out["x"], status="local", value=value, best_start=name)
+        # a converged answer beats an iterate left at the time limit; among equals, the value
+        rank = (out["success"], value)
+        if feasible and ("rank" not in best or rank > best["rank"]):
+            best.update(x=out["x"], value=value, best_start=name, rank=rank,
+                        status="local" if out["success"] else
+                        f"time limit, feasible iterate ({out['ipopt_status']})")
         elif best["x"] is None:
             best.update(x=out["x"], best_start=name)
         if name == "retreat":
             best["first_seconds"] = nlp["build_seconds"] + out["seconds"]
-    if best["status"] != "local":
+    if "rank" not in best:
         st = [s["ipopt_status"] for s in best["starts"]]
         best["status"] = "time limit" if any("Time" in s for s in st) else "failed"
+    best.pop("rank", None)
     return best
 
 
@@ -410,7 +415,7 @@ def _plot_longt(out: Path, rows: list[dict[str, Any]]) -> None:
             c, mk, ls = styles[m]
             ax.loglog([n for n, _, _ in pts], [t for _, t, _ in pts], ls, color=c, marker=mk,
                       label=m, markersize=5)
-            bad = [(n, t) for n, t, s in pts if s in ("failed", "time limit")]
+            bad = [(n, t) for n, t, s in pts if s == "failed" or s.startswith("time")]
             if bad:
                 ax.loglog(*zip(*bad, strict=True), mk, color="white", markeredgecolor=c,
                           markersize=8)
