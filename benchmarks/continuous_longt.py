@@ -77,7 +77,7 @@ def longt_problem(geometry: str, N: int) -> Any:
 
 #: Wall-time limit of one CasADi+IPOPT run (build and every start), seconds, by largest N;
 #: each start gets an equal share as IPOPT's ``max_wall_time``.
-IPOPT_TIME_LIMITS = {1000: 120.0, 10_000: 300.0, 100_000: 400.0, 1_000_000: 400.0}
+IPOPT_TIME_LIMITS = {1000: 120.0, 10_000: 300.0, 100_000: 400.0, 1_000_000: 300.0}
 #: ``optnav.solve``'s ``time_limit`` per run (its cooperative deadline: a verified
 #: ``bracketed`` best-so-far at expiry), seconds.
 OPTNAV_SOLVE_TIME_LIMIT = 120.0
