@@ -31,6 +31,14 @@ from benchmarks import markdown_table, write_rows
 from benchmarks.continuous import DEFAULT_OUT
 
 GEOMETRIES = ("D2=1000", "exp-reception")
+#: What the labels of the recorded rows ran (the trees are not kept in the repository).
+LABELS = {
+    "before": "a5e6606 (the code just before engineer A's first commit), `git archive` tree",
+    "after-lead-route": "10b67e3 (engineer A's backends/ and certificate/band.py, the lead's "
+                        "solve.py as committed)",
+    "after+route": "10b67e3 plus /tmp/work/A_route.patch (Newton first at every N with the "
+                   "surrogate and the long-horizon band bound, before the phase route)",
+}
 SIZES = [100, 1000, 10_000, 100_000, 1_000_000]
 
 _WORKER = r"""
@@ -116,10 +124,12 @@ def _merge(out: Path, rows: list[dict[str, Any]]) -> None:
     write_rows(out, "longt_fast", merged,
                meta={"command": "python -m benchmarks.longt_fast " + " ".join(sys.argv[1:])})
     frame = pd.DataFrame(merged)[["geometry", "N", "label", "seconds_median", "seconds_all",
-                                  "status", "gap", "rss_mib", "load_min", "load_max"]]
+                                  "status", "gap", "rss_mib", "load_min", "load_max", "route"]]
+    legend = "".join(f"- `{k}`: {v}\n" for k, v in LABELS.items())
     text = ("# Long-T, D2 out of the optimum's reach: optnav.solve(tol=1e-6)\n\n"
-            "Fresh process per run, numba warmed on N = 50, median of the runs. "
-            "Regenerate: `python -m benchmarks.longt_fast` (see its docstring).\n\n"
+            "Fresh process per run, numba warmed on N = 50, median of the runs; `timeout`: no "
+            "answer within the run's limit (`route`). Regenerate: `python -m "
+            "benchmarks.longt_fast` (see its docstring).\n\n" + legend + "\n"
             + markdown_table(frame) + "\n")
     (out / "longt_fast.md").write_text(text)
 
