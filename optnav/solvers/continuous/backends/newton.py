@@ -481,7 +481,9 @@ def _illinois(stage: _Stage, lo: _End, hi: _End, rtol: float) -> tuple[_End, _En
 
 
 def _surrogate_default(p: DistanceProblem, start: FloatArray | None) -> bool:
-    """Whether :func:`solve_budget` uses the surrogate by default (see its ``surrogate``)."""
+    """Whether :func:`solve_budget` uses the surrogate by default: a risk ``s/d`` whose ``D2``
+    profiles can reach, a reception with a compiled kernel, and ``start`` (N+1,) (if any)
+    below ``D2 - h delta``."""
     obj = _Lagrangian(p, surrogate=True)
     if not (obj.surrogate and obj.kernel):
         return False
@@ -531,11 +533,9 @@ def solve_budget(
         on recursively), interpolate its samples and scale its multiplier by the sample
         ratio: the fine solve then starts a few barrier stages from the end.
     surrogate : bool, optional
-        Maximise the closed-form ``s/d`` Lagrangian although profiles can reach ``D2``
-        (:class:`_Lagrangian`; every risk measured is still the exact tent risk). By
-        default on when the risk is ``s/d``, ``D2`` is in reach of profiles, the reception
-        has a compiled kernel and ``start`` (if any) stays below ``D2 - h delta``; its
-        interior start then closes toward ``D1`` instead of opening.
+        Maximise the closed-form ``s/d`` Lagrangian although profiles reach ``D2``
+        (:class:`_Lagrangian`; risks measured exactly), cold, from a start closing toward
+        ``D1``. Default: :func:`_surrogate_default`.
 
     Returns
     -------
