@@ -354,10 +354,22 @@ def _num(v: Any) -> float:
         return math.nan
 
 
+def _ipopt_start(row: dict[str, Any], start: str) -> tuple[float, str, float]:
+    """Seconds, IPOPT status and value of one start of a ``casadi-ipopt`` row, read back
+    from its ``detail`` (nan, "", nan when it has none)."""
+    import re
+
+    m = re.search(rf"{start}: ([0-9.e+-]+) s [0-9]+ it (\S+) ([0-9.e+-]+)",
+                  str(row.get("detail", "")))
+    return (float(m.group(1)), m.group(2), float(m.group(3))) if m else (math.nan, "", math.nan)
+
+
 def _longt_ratios(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """Per geometry, N and optnav method (``optnav-solve`` first, then the certificates): its
     time over CasADi+IPOPT's best-of-starts time (build and every start, without optnav's
-    phase search), over IPOPT's first start (retreat), and the value differences."""
+    phase search), over IPOPT's first start (build + retreat) and over IPOPT from the phase
+    profile alone (build + that start: "IPOPT given the same warm start"), and the value
+    differences."""
     key = {(r["geometry"], int(r["N"]), r["method"]): r for r in rows}
     out = []
     for (g, N, m), r in key.items():
@@ -367,10 +379,14 @@ def _longt_ratios(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
         t, ti, v, vi = (_num(r["seconds"]), _num(ip["seconds"]), _num(r["value"]),
                         _num(ip["value"]))
         t1 = _num(ip.get("first_start_seconds"))
+        tp, sp, vp = _ipopt_start(ip, "phase")
+        tp += _num(ip.get("build_seconds"))
         out.append({"geometry": g, "N": N, "method": m, "optnav_s": t, "ipopt_s": ti,
-                    "ipopt_first_start_s": t1,
+                    "ipopt_first_start_s": t1, "ipopt_phase_start_s": tp,
                     "time_ratio_optnav_over_ipopt": t / ti,
                     "time_ratio_optnav_over_ipopt_first_start": t / t1,
+                    "time_ratio_optnav_over_ipopt_phase_start": t / tp,
+                    "ipopt_phase_start_status": sp, "ipopt_phase_start_value": vp,
                     "value": v, "ipopt_value": vi, "ipopt_status": ip["status"],
                     "ipopt_best_start": ip.get("best_start", ""),
                     "ipopt_feasible": ip["feasible"],
