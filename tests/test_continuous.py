@@ -273,6 +273,8 @@ def test_all_backends_failing_falls_back_to_a_certified_start(monkeypatch: pytes
     reference = solve_continuous(p)
     for name in list(solve_mod.BACKENDS):
         monkeypatch.setitem(solve_mod.BACKENDS, name, broken)
+    # the Newton-first attempt of the auto route calls Newton directly: break it too
+    monkeypatch.setattr(solve_mod, "_newton_first", lambda *a, **k: None)
     plan = solve_continuous(p)
     plan.verify()
     assert "infeasible_inaccurate" in plan.message

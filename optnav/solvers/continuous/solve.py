@@ -556,7 +556,9 @@ def _newton_first(p: DistanceProblem, inner_tol: float, max_iterations: int, dea
     from optnav.solvers.continuous.backends.newton import _Lagrangian
     from optnav.solvers.continuous.certificate.tangent import split_tangent_bound
 
-    if not _Lagrangian(p).compiled:
+    # the compiled kernels: exact below D2, or the surrogate for long horizons whose
+    # profiles (not necessarily the optimum) can reach D2
+    if not _Lagrangian(p, surrogate=True).kernel:
         return None
     from optnav.solvers.continuous.backends.newton import solve_budget
 
@@ -575,7 +577,19 @@ def _newton_first(p: DistanceProblem, inner_tol: float, max_iterations: int, dea
     # (6.5 s at a long horizon N = 1e3), and then the band DP route is the better bet
     bound = split_tangent_bound(p, x, float(res.lam), max_envelope_stages=16).value
     proved = (bound - value) / max(abs(value), 1e-300) <= tol
-    info["newton_first"] = (f"{res.message}; split-tangent gap {(bound - value) / value:.3g}"
+    if not proved and HAVE_BAND and float(np.max(x)) + rate_limit(p) < p.D2:
+        # long horizons kept below D2: the rounded-down band bound with the hold skipped
+        # (0.05-3.4 s from N = 1e3 to 1e6); certify() finds the same bound again
+        from optnav.solvers.continuous.certificate.band import long_horizon_bound
+
+        try:
+            long, _K = long_horizon_bound(p, x, float(res.lam), value, tol,
+                                          _as_deadline(deadline))
+        except DeadlineReached:
+            long = math.inf
+        bound = min(bound, long)
+        proved = (bound - value) / max(abs(value), 1e-300) <= tol
+    info["newton_first"] = (f"{res.message}; first bound gap {(bound - value) / value:.3g}"
                             + ("" if proved else " above tol: band DP route"))
     if proved:
         info["backends"].append({"backend": "newton", "status": res.message})
@@ -668,15 +682,17 @@ def _primal(
             return warm[0], warm[1], warm[2], errors
     elif x_given is not None:
         x_start = _admissible_start(p, x_given, info)
+    first: tuple[FloatArray, float, int, bool] | None = None
+    if x_start is None and backend == "auto" and HAVE_BAND:
+        # before the phase route: when D2 is in reach of profiles but not of the optimum the
+        # surrogate Newton and the long-horizon band bound prove tol at any N
+        first = _newton_first(p, inner_tol, max_iterations, deadline, tol, info)
+        if first is not None and first[3]:  # the cheap bound already proves tol
+            return first[0], first[1], first[2], errors
     if x_start is None and backend == "auto":
         two = _phase_route(p, deadline, info)
         if two is not None:
             return two[0], two[1], 0, errors
-    first: tuple[FloatArray, float, int, bool] | None = None
-    if x_start is None and backend == "auto" and HAVE_BAND and p.N <= 20_000:
-        first = _newton_first(p, inner_tol, max_iterations, deadline, tol, info)
-        if first is not None and first[3]:  # the cheap bound already proves tol
-            return first[0], first[1], first[2], errors
     if x_start is None and backend == "auto" and HAVE_BAND and p.N <= 20_000:
         dp = _dp_route(p, inner_tol, max_iterations, deadline, info)
         if first is not None and _value(p, first[0]) > _value(p, dp[0]):
