@@ -14,7 +14,8 @@ Lagrangian), this module does, by exact search in a corridor:
   point: ``c = (2 G(m) - G(a) - G(b))/h`` from one table of the antiderivative);
 * a bisection on ``lam`` for the budget, then the splice of the best within-budget path with
   the nearest over-budget one (their convex combinations are admissible; the largest step
-  within the budget by bisection), and the corridor re-centred on the result, a few times.
+  within the budget by bisection), and the corridor re-centred on the result, a few times,
+  alternating with a narrow corridor (4 lattice steps) where no stage is pinned.
 
 The corridor keeps the two-level time share away (a path in it cannot move its switch to
 ``D2`` by more than ``width / r`` stages), so the budget is met by a unique maximiser up to
@@ -228,7 +229,7 @@ def transit_stages(p: DistanceProblem, x: FloatArray) -> BoolArray:
 
 def corridor_polish(p: DistanceProblem, x: FloatArray, lam: float | None = None, *, K: int = 16,
                     width: float | None = None, pinned: BoolArray | None = None,
-                    rounds: int = 2, steps: int = 14,
+                    rounds: int = 8, steps: int = 14,
                     deadline: float = math.inf) -> tuple[FloatArray, float]:
     """Polish an admissible profile by exact Lagrangian search in a corridor around it.
 
@@ -249,7 +250,9 @@ def corridor_polish(p: DistanceProblem, x: FloatArray, lam: float | None = None,
         Stages whose corridor is one lattice step wide (default :func:`transit_stages` of
         ``x``): a two-level profile's move between its levels keeps its timing.
     rounds : int
-        Corridor re-centrings on the last result.
+        Rounds at most (each: the wide corridor with the pinned stages, then a narrow one, 4
+        lattice steps, with every stage free: it shifts the move between the levels by a
+        fraction of a stage and reshapes its ends), stopping when a round gains nothing.
     steps : int
         Bisection steps on the multiplier per round.
     deadline : float
@@ -270,19 +273,23 @@ def corridor_polish(p: DistanceProblem, x: FloatArray, lam: float | None = None,
         lam = multiplier_guess(p, np.asarray(x, dtype=float))
     best_x = np.asarray(x, dtype=float)
     best_v = math.fsum(np.asarray(p.reception(best_x), dtype=float))
-    half = 5.0 * rate_limit(p) if width is None else float(width)
+    r = rate_limit(p)
+    half = 5.0 * r if width is None else float(width)
     pin = transit_stages(p, best_x) if pinned is None else np.asarray(pinned, dtype=bool)
-    widths = np.where(pin, 1.01 * rate_limit(p) / K, half)
-    centre = best_x
+    wide = np.where(pin, 1.01 * r / K, half)
+    narrow = np.full(p.N + 1, 4.01 * r / K)  # everything free, within 4 lattice steps
     for _ in range(rounds):
-        if time.perf_counter() > deadline:
+        before = best_v
+        for widths in (wide, narrow):
+            if time.perf_counter() > deadline:
+                return best_x, best_v
+            try:
+                corridor = _Corridor(p, best_x, K, widths)
+            except ValueError:  # no lattice path leaves d0 inside the corridor
+                continue
+            xc, vc = _search(p, corridor, lam, deadline, steps)
+            if xc is not None and vc > best_v:
+                best_x, best_v = xc, vc
+        if best_v <= before:
             break
-        try:
-            corridor = _Corridor(p, centre, K, widths)
-        except ValueError:  # no lattice path leaves d0 inside the corridor
-            break
-        xc, vc = _search(p, corridor, lam, deadline, steps)
-        if xc is None or vc <= best_v:
-            break
-        best_x, best_v, centre = xc, vc, xc
     return best_x, best_v
