@@ -614,7 +614,7 @@ def _phase_route(p: DistanceProblem, deadline: float,
     hold, full-rate move to or from ``D2``, hold; long-T paper geometry, N = 1e3: 44.7493
     against the band DP's 44.7345 and 21 s of failing local solves before), then polished by
     the corridor search of :mod:`.certificate.corridor` up to ``CORRIDOR_MAX_N`` (its move
-    between the levels keeps its timing; N = 1e3: 44.7511). The band DP start still runs up
+    between the levels keeps its timing; N = 1e3: 44.7521). The band DP start still runs up
     to N = 2000 (0.2 s at N = 1e3), kept when better.
 
     Returns
@@ -691,6 +691,9 @@ def _primal(
             return first[0], first[1], first[2], errors
     if x_start is None and backend == "auto":
         two = _phase_route(p, deadline, info)
+        if two is not None and first is not None and _value(p, first[0]) > _value(p, two[0]):
+            info["primal"] = "Newton from the interior start (better than the phase profiles)"
+            return first[0], first[1], first[2], errors
         if two is not None:
             return two[0], two[1], 0, errors
     if x_start is None and backend == "auto" and HAVE_BAND and p.N <= 20_000:
