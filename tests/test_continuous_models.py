@@ -221,6 +221,30 @@ def test_second_order_cells_dominate_phi(name):
     assert np.all(bound[ok] >= vals.max(axis=1)[ok] - 1e-12 * np.abs(vals).max())
 
 
+@settings(max_examples=200, deadline=None, derandomize=True)
+@given(st.floats(-5.0, 5.0), st.floats(-3.0, 3.0), st.floats(0.0, 4.0), st.floats(1e-4, 2.0),
+       st.floats(0.0, 1.0))
+def test_majorant_max_is_exact_on_its_own_quadratic_and_bounds_concavity(a, b, m, w, frac):
+    """``_majorant_max`` is the exact maximum of a quadratic of curvature ``-m`` (its own
+    majorant), the endpoint value when the chord is steeper than ``m w/2``, and never below a
+    function whose curvature is ``>= -m`` (here a quadratic of curvature ``-m*frac``)."""
+    from optnav.solvers.continuous.certificate.band import _majorant_max
+
+    u = np.linspace(0.0, w, 2001)
+    for curv in (m, m * frac):
+        f = a + b * u - 0.5 * curv * u * u
+        got = float(_majorant_max(np.array([f[0]]), np.array([f[-1]]), np.array([w]),
+                                  np.array([m]))[0])
+        assert got >= f.max() - 1e-12 * (1.0 + abs(f).max())
+        if curv == m:  # exact up to the sampling of f and a few ulps
+            assert got <= f.max() + 1e-6 * (1.0 + abs(b) * w + m * w * w)
+    if abs(b) > m * w:  # steep: the larger endpoint, no curvature term
+        f = a + b * u - 0.5 * m * frac * u * u
+        got = float(_majorant_max(np.array([f[0]]), np.array([f[-1]]), np.array([w]),
+                                  np.array([m]))[0])
+        assert got <= max(f[0], f[-1]) + 0.5 * m * w * w * 1e-9 + 1e-12 * (1.0 + abs(f).max())
+
+
 # -- solver properties ---------------------------------------------------------------------
 def _random_feasible(p: DistanceProblem, rng: np.random.Generator, tries: int = 30) -> float:
     """Best value among random rate-feasible walks, each scaled toward the retreat profile

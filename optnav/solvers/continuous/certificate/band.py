@@ -439,10 +439,12 @@ def second_order_cells(p: DistanceProblem, lam: float, lo: FloatArray, up: Float
     t_in = np.broadcast_to(np.asarray(t_in, float), lo.shape)
     t_out = np.broadcast_to(np.asarray(t_out, float), lo.shape)
     top = np.maximum(phi_lo, phi_up)
+    split = np.zeros(lo.shape, dtype=bool)  # a candidate point inside the cell
     for where, valid, jump in _candidates(p, t_in, t_out):
         b = np.broadcast_to(np.asarray(where, float), lo.shape)
         inside = np.asarray(valid) & (b > lo) & (b < up)
         if inside.any():
+            split |= inside
             bi = b[inside]
             Pb = np.asarray(P(lo[inside] if jump else bi), float)
             phi_b = Pb - lam * (_A_t(p, bi, t_in[inside]) + _A_t(p, bi, t_out[inside]))
@@ -460,8 +462,34 @@ def second_order_cells(p: DistanceProblem, lam: float, lo: FloatArray, up: Float
             with np.errstate(invalid="ignore"):
                 curv = curv + lam * np.where(t > 0.0, (sup - C1_lo) / p.h, 0.0)
     with np.errstate(invalid="ignore"):
-        second = top + (up - lo) ** 2 / 8.0 * np.maximum(curv, 0.0)
+        M = np.maximum(curv, 0.0)
+        second = top + (up - lo) ** 2 / 8.0 * M
+        whole = ~split
+        if whole.any():
+            second[whole] = np.minimum(second[whole], _majorant_max(
+                phi_lo[whole], phi_up[whole], (up - lo)[whole], M[whole]))
     return np.where(np.isfinite(second), second, np.inf)
+
+
+def _majorant_max(f_a: FloatArray, f_b: FloatArray, w: FloatArray, M: FloatArray) -> FloatArray:
+    """The maximum over ``[0, w]`` of ``q(u) = f_a + sig u + (M/2) u (w - u)``, ``sig = (f_b -
+    f_a)/w``: a bound of any ``phi`` with ``phi(0) = f_a``, ``phi(w) = f_b`` and ``phi'' >= -M``
+    on the interval (``phi - q`` is convex and vanishes at both ends). It is ``f_b`` exactly
+    when the chord rises faster than ``M w/2`` (``f_a`` when it falls that fast), so a cell on
+    which ``phi`` is steep costs no curvature term at all; at most ``max(f_a, f_b) + M w^2/8``.
+    All arrays (n,); ``M >= 0``, ``w >= 0`` (``inf`` entries give ``inf`` or ``nan``, which the
+    caller replaces)."""
+    out = np.maximum(f_a, f_b)
+    live = (w > 0.0) & (M > 0.0)
+    if live.any():
+        a, b, ww, m = f_a[live], f_b[live], w[live], M[live]
+        sig = (b - a) / ww
+        u = np.clip(0.5 * ww + sig / m, 0.0, ww)
+        q = a + sig * u + 0.5 * m * u * (ww - u)
+        # rounding: q is computed in floating point; add a few ulps of the terms' scale
+        scale = np.abs(a) + np.abs(b) + np.abs(m) * ww * ww
+        out[live] = np.maximum(q + 8.0 * np.spacing(scale), np.maximum(a, b))
+    return out
 
 
 def _A_t(p: DistanceProblem, x: FloatArray, t: FloatArray) -> FloatArray:
