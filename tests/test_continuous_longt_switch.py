@@ -203,7 +203,8 @@ def test_three_buckets_relax_the_hold_at_d1_to_second_order():
     """The optimum holds at D1. Five buckets let a relaxed path zig-zag there with tents
     split off their apex (per-stage excess over the exact best hold about 4.5e-5 at K = 4);
     three buckets split every non-full-rate tent at delta/2, a hold's exact apex, leaving
-    only the cell bounds' second-order term (about 5.8e-7 at K = 4, 3.3e-8 at K = 8)."""
+    only the cell bounds' own error (about 2.2e-7 at K = 4 and 4e-9 at K = 8 since the
+    cells take the exact maximum of their quadratic majorant; 5.8e-7 and 3.3e-8 before)."""
     p = long_t(1000)
     lam = 0.809
     five = _low_rate(p, lam, 4, 5, 500)
@@ -238,3 +239,36 @@ def test_switch_certify_default_gap_on_long_t_paper():
     sw = switch_certify(p, x0, math.fsum(p.reception(x0)))
     gap = (sw.bound.value - sw.value) / sw.value
     assert 0.0 <= gap < 1e-4
+
+
+@settings(max_examples=100, deadline=None, derandomize=True)
+@given(st.lists(st.floats(-3.0, 3.0), min_size=1, max_size=4), st.floats(0.0, 2.0),
+       st.lists(st.floats(-2.0, 2.0), min_size=3, max_size=9, unique=True))
+def test_floor_never_above_the_minimum_of_a_convex_function(kinks, curv, ts):
+    """``_floor`` (the stall rule of the class minimisation) is a lower bound of the minimum
+    of any convex function consistent with the samples: a max of lines plus a quadratic."""
+    from optnav.solvers.continuous.certificate.switch import _floor
+
+    def f(t: float) -> float:
+        return max(abs(t - a) * (1.0 + i) for i, a in enumerate(kinks)) + curv * t * t
+
+    t = sorted(ts)
+    v = [f(x) for x in t]
+    i = int(np.argmin(v))
+    if i in (0, len(t) - 1):
+        return
+    grid = np.linspace(t[i - 1], t[i + 1], 20001)
+    true_min = min(f(x) for x in grid)
+    assert _floor(t, v, i) <= true_min + 1e-9
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not HAVE_NUMBA, reason="needs the compiled kernels (the fast extra)")
+def test_solve_certifies_long_t_paper_at_one_million_stages():
+    """``optnav.solve`` on the long-T paper geometry at N = 1e6 (T = 1e6 s): optimal within
+    1e-6 (the holds at D1 and D2 cost the cell bounds nothing since they take the exact
+    maximum of their quadratic majorant; gap 6.6e-7, about 25 s on 2 cores)."""
+    p = long_t(1_000_000)
+    plan = optnav.solve(p, method="continuous", tol=1e-6)
+    assert plan.status == "optimal"
+    assert plan.value <= plan.upper_bound <= plan.value * (1.0 + 1e-6)

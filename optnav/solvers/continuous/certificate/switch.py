@@ -423,11 +423,13 @@ def switch_bound(p: DistanceProblem, x: FloatArray, value: float, *, tol: float 
         return cache[lm]
 
     at(lam)
+    done: set[int] = set()
     for _ in range(L):  # the worst class next, until all are at the target or no DPs left
         c = int(np.argmax(best))
-        if best[c] <= target or not math.isfinite(best_lam[c]):
+        if best[c] <= target or not math.isfinite(best_lam[c]) or c in done:
             break
         _minimise_class(at, c, float(best_lam[c]), target)
+        done.add(c)
         if dps >= max_dps or time.perf_counter() > deadline:
             break
     c = int(np.argmax(best))
@@ -458,13 +460,54 @@ def _v_vertex(t: list[float], f: list[float], i: int) -> float | None:
     return None
 
 
+def _floor(t: list[float], f: list[float], i: int) -> float:
+    """A lower bound of ``min f`` for a convex ``f`` sampled at the sorted ``t`` whose least
+    sample ``i`` is interior: on ``[t[i-1], t[i]]`` ``f`` lies above the chords through
+    ``i-2, i-1`` and through ``i, i+1`` extended (convexity), on ``[t[i], t[i+1]]`` above those
+    through ``i-1, i`` and ``i+1, i+2``; the least of the two pieces' lowest crossings
+    (``-inf`` when a side has too few samples)."""
+    def line(a: int, b: int) -> tuple[float, float] | None:
+        if min(a, b) < 0 or max(a, b) >= len(t):
+            return None
+        s = (f[b] - f[a]) / (t[b] - t[a])
+        return s, f[a] - s * t[a]
+
+    def low(l1: tuple[float, float] | None, l2: tuple[float, float] | None, x0: float,
+            x1: float) -> float:
+        if l1 is None or l2 is None:
+            return -math.inf
+        (s1, c1), (s2, c2) = l1, l2
+
+        def up(x: float) -> float:
+            return max(s1 * x + c1, s2 * x + c2)
+
+        cands = [x0, x1]
+        if s1 != s2:
+            x = (c2 - c1) / (s1 - s2)
+            if x0 < x < x1:
+                cands.append(x)
+        return min(up(x) for x in cands)
+
+    lo, hi = max(i - 2, 0), min(i + 2, len(t) - 1)
+    gaps = [t[k + 1] - t[k] for k in range(lo, hi)]
+    if min(gaps) <= 0.0:
+        return -math.inf
+    # rounding: a chord's slope is off by about ulp(f)/gap, extrapolated over the bracket
+    err = 8.0 * np.spacing(max(abs(v) for v in f[lo:hi + 1])) * (
+        1.0 + (t[i + 1] - t[i - 1]) / min(gaps))
+    return min(low(line(i - 2, i - 1), line(i, i + 1), t[i - 1], t[i]),
+               low(line(i - 1, i), line(i + 1, i + 2), t[i], t[i + 1])) - float(err)
+
+
 def _minimise_class(at: Callable[[float], FloatArray], c: int, lam: float,
-                    target: float, iters: int = 14) -> None:
+                    target: float, iters: int = 14, stall: float = 0.01) -> None:
     """Minimise the convex ``g_c`` over ``log lam`` from ``lam``: walk downhill with doubling
     steps until the minimum is bracketed, then take the vertex of the two-piece linear fit
     (exact for a "V", the usual shape: two maximisers meet at the class's multiplier), a
-    golden step when no fit applies; stops at the target, after ``iters`` steps or when the
-    bracket is 1e-10 wide."""
+    golden step when no fit applies; stops at the target, after ``iters`` steps, when the
+    bracket is 1e-10 wide, or when convexity shows that no multiplier can lower the class's
+    bound by more than ``stall`` times its distance to the target (:func:`_floor`: further
+    DPs could not change the outcome by more than that)."""
     g = lambda t: float(at(math.exp(t))[c])  # noqa: E731
     pts: dict[float, float] = {}
 
@@ -488,6 +531,8 @@ def _minimise_class(at: Callable[[float], FloatArray], c: int, lam: float,
             ev(ts[0] - step if i == 0 else ts[-1] + step)
             continue
         if ts[i + 1] - ts[i - 1] < 1e-10:
+            return
+        if fs[i] - _floor(ts, fs, i) <= stall * (fs[i] - target):
             return
         x = _v_vertex(ts, fs, i)
         if x is None:
