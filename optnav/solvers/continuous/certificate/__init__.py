@@ -16,6 +16,10 @@
 - :mod:`~optnav.solvers.continuous.certificate.switch` and
   :mod:`~optnav.solvers.continuous.certificate.phases`: the mode-class bound and the phase
   profiles (long horizons reaching ``D2``);
+- :mod:`~optnav.solvers.continuous.certificate.corridor`: the exact lattice polish of a
+  profile in a corridor around it (primal, long horizons);
+- :mod:`~optnav.solvers.continuous.certificate.tent_dp`: the kernels of the exact Lagrangian
+  DP over lattice paths that the band DP start and the corridor share;
 - :mod:`~optnav.solvers.continuous.certificate.policy`: :func:`certify`, which bounds are
   tried in which order.
 """

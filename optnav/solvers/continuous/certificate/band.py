@@ -38,6 +38,7 @@ from optnav._types import FloatArray, IntArray
 from optnav.problem import DistanceProblem
 from optnav.solvers._deadline import Deadline, ambient, stage_chunk
 from optnav.solvers._jit import HAVE_NUMBA, jit
+from optnav.solvers.continuous.certificate.tent_dp import grid_dp
 from optnav.solvers.continuous.reduction import antiderivative, rate_limit
 
 __all__ = ["HAVE_NUMBA", "Grid", "band_bound", "band_search", "dp_start", "grid_path",
@@ -96,40 +97,6 @@ class Grid:
         return np.asarray(self.base + self.s * np.arange(self.M), dtype=np.float64)
 
 
-@jit
-def _grid_dp(Pg: FloatArray, Gh: FloatArray, j0: int, K: int, k_lo: int, k_hi: int,
-             lam: float, h: float, back: NDArray[np.int8], V: FloatArray,
-             W: FloatArray) -> None:  # pragma: no cover - numba kernel
-    """Forward DP of ``L_lam`` over grid profiles for the stages ``k_lo .. k_hi - 1`` (a
-    chunk; ``V`` (M,) holds the scores of stage ``k_lo - 1`` on entry, ``-inf`` but
-    ``Pg[j0]`` at ``j0`` before stage 1, and of stage ``k_hi - 1`` on return; ``W`` (M,) is
-    work space, ``-inf`` initially); ``back[k, j]`` the best offset into ``j``."""
-    M = Pg.size
-    ninf = -np.inf
-    scale = lam / h
-    for k in range(k_lo, k_hi):
-        lo = max(0, j0 - k * K)
-        hi = min(M - 1, j0 + k * K)
-        plo = max(0, j0 - (k - 1) * K)
-        phi = min(M - 1, j0 + (k - 1) * K)
-        for j in range(lo, hi + 1):
-            best = ninf
-            barg = 0
-            g2j = Gh[2 * j]
-            for i in range(max(plo, j - K), min(phi, j + K) + 1):
-                v = V[i]
-                if v == ninf:
-                    continue
-                v -= scale * (2.0 * Gh[i + j + K] - Gh[2 * i] - g2j)
-                if v > best:
-                    best = v
-                    barg = i - j
-            W[j] = best + Pg[j]
-            back[k, j] = barg
-        for j in range(lo, hi + 1):
-            V[j] = W[j]
-
-
 def _check(deadline: Deadline | None, where: str) -> None:
     """:meth:`Deadline.check` of ``deadline``, else of the solver call's ambient deadline
     (:func:`optnav.solvers._deadline.ambient`), when there is one."""
@@ -174,7 +141,7 @@ def grid_path(p: DistanceProblem, lam: float, K: int,
     step = stage_chunk(g.M * (2 * K + 1), p.N)
     for k_lo in range(1, p.N + 1, step):
         _check(deadline, "band DP start")
-        _grid_dp(Pg, Gh, g.j0, K, k_lo, min(p.N + 1, k_lo + step), float(lam), p.h, back, V, W)
+        grid_dp(Pg, Gh, g.j0, K, k_lo, min(p.N + 1, k_lo + step), float(lam), p.h, back, V, W)
     j = int(np.argmax(V))
     value = float(V[j])
     idx = np.empty(p.N + 1, dtype=np.int64)

@@ -30,11 +30,10 @@ import math
 import time
 
 import numpy as np
-from numpy.typing import NDArray
 
-from optnav._types import BoolArray, FloatArray, IntArray
+from optnav._types import BoolArray, FloatArray
 from optnav.problem import DistanceProblem
-from optnav.solvers._jit import jit
+from optnav.solvers.continuous.certificate.tent_dp import corridor_dp
 from optnav.solvers.continuous.reduction import (
     antiderivative,
     rate_limit,
@@ -43,56 +42,6 @@ from optnav.solvers.continuous.reduction import (
 )
 
 __all__ = ["corridor_polish", "transit_stages"]
-
-
-@jit
-def _corridor_dp(Pl: FloatArray, Gh: FloatArray, lo: IntArray, hi: IntArray, K: int,
-                 lam: float, h: float, back: NDArray[np.int8], V: FloatArray,
-                 W: FloatArray) -> int:  # pragma: no cover - numba kernel
-    """Forward DP of ``L_lam`` over corridor lattice paths from stage 2; returns the best
-    final index.
-
-    ``Pl[g]``: ``P`` at lattice point ``g``; ``Gh[q]``: ``G`` at half-lattice point ``q``
-    (lattice point ``g`` is ``q = 2g``, the apex of ``g1, g2`` is ``q = g1 + g2 + K``);
-    ``lo[k]..hi[k]``: the corridor of stage ``k``; ``V`` (M,): the scores of stage 1 on entry
-    (``-inf`` elsewhere), ``-inf`` on return; ``back[k, g - lo[k]]``: the best predecessor's
-    offset ``g_prev - g``; ``W`` (M,): work, ``-inf``."""
-    N = lo.size - 1
-    scale = lam / h
-    ninf = -np.inf
-    for k in range(2, N + 1):
-        a = lo[k]
-        b = hi[k]
-        pa = lo[k - 1]
-        pb = hi[k - 1]
-        for g in range(a, b + 1):
-            best = ninf
-            barg = 0
-            g2 = Gh[2 * g]
-            for i in range(max(pa, g - K), min(pb, g + K) + 1):
-                v = V[i]
-                if v == ninf:
-                    continue
-                v -= scale * (2.0 * Gh[i + g + K] - Gh[2 * i] - g2)
-                if v > best:
-                    best = v
-                    barg = i - g
-            W[g] = best + Pl[g]
-            back[k, g - a] = barg
-        for i in range(pa, pb + 1):
-            V[i] = ninf
-        for g in range(a, b + 1):
-            V[g] = W[g]
-            W[g] = ninf
-    best = ninf
-    arg = lo[N]
-    for g in range(lo[N], hi[N] + 1):
-        if V[g] > best:
-            best = V[g]
-            arg = g
-    for g in range(lo[N], hi[N] + 1):
-        V[g] = ninf
-    return arg
 
 
 class _Corridor:
@@ -142,7 +91,7 @@ class _Corridor:
     def path(self, lam: float) -> FloatArray:
         """The corridor path maximising ``L_lam`` (N+1,), metres."""
         self.V[self.first_g] = self.first_P - lam * self.first_c
-        g = _corridor_dp(self.Pl, self.Gh, self.lo, self.hi, self.K, float(lam), self.p.h,
+        g = corridor_dp(self.Pl, self.Gh, self.lo, self.hi, self.K, float(lam), self.p.h,
                          self.back, self.V, self.W)
         if self.p.N == 1:
             g = int(self.first_g[np.argmax(self.first_P - lam * self.first_c)])
