@@ -245,6 +245,48 @@ def test_majorant_max_is_exact_on_its_own_quadratic_and_bounds_concavity(a, b, m
         assert got <= max(f[0], f[-1]) + 0.5 * m * w * w * 1e-9 + 1e-12 * (1.0 + abs(f).max())
 
 
+@pytest.mark.skipif(not HAVE_NUMBA, reason="needs the compiled kernels (the fast extra)")
+def test_tube_search_stops_when_first_order_cells_cannot_reach_tol(monkeypatch):
+    """A risk callable without derivative bounds gets first-order cells only, whose gap falls
+    as 1/m: the tube search stops once even its finest grid cannot reach tol (it refined to
+    ``m_max`` before, 15 minutes at N = 1e3) and says so; the bound stays above the plan."""
+    from optnav.solvers.continuous.certificate import tube
+
+    calls: list[int] = []
+    real = tube.tube_bound
+
+    def counted(*args: Any, **kwargs: Any) -> Any:
+        calls.append(int(kwargs.get("m", 64)))
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(tube, "tube_bound", counted)
+    risk = optnav.CallableRisk(lambda d: 10.0 / np.asarray(d, float) ** 2,
+                               derivative=lambda d: -20.0 / np.asarray(d, float) ** 3,
+                               name="inv-square")
+    p = long_t("paper", 300, risk=risk)
+    plan = optnav.solve(p, method="continuous", tol=1e-6)
+    assert plan.status == "bracketed"
+    assert plan.upper_bound >= plan.value
+    assert max(calls) <= 64  # never refined toward m_max = 1024
+    details = " ".join(str(b["detail"]) for b in plan.info["bounds"])
+    assert "first-order cells" in details
+
+
+@pytest.mark.skipif(not HAVE_NUMBA, reason="needs the compiled kernels (the fast extra)")
+def test_step_risk_plan_is_polished_in_a_corridor():
+    """On a step risk the band DP start holds on grid points 0.1 m off both of its levels
+    (just above the jump and D1); the plan is the corridor-polished profile (N = 300: 10.4842
+    -> 10.5201, +0.34 %), and a further polish finds nothing."""
+    from optnav.solvers.continuous.certificate.corridor import corridor_polish
+
+    p = long_t("step", 300)
+    plan = optnav.solve(p, method="continuous", tol=1e-6)
+    assert "corridor" in str(plan.info.get("primal", ""))
+    _x, again = corridor_polish(p, plan.distance)
+    assert again <= plan.value * (1.0 + 1e-9)
+    assert plan.value <= plan.upper_bound
+
+
 # -- solver properties ---------------------------------------------------------------------
 def _random_feasible(p: DistanceProblem, rng: np.random.Generator, tries: int = 30) -> float:
     """Best value among random rate-feasible walks, each scaled toward the retreat profile

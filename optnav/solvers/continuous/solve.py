@@ -604,6 +604,25 @@ PHASE_ROUTE_MIN_N = 200
 CORRIDOR_MAX_N = 5000
 
 
+def _corridor(p: DistanceProblem, x: FloatArray, deadline: float, info: dict[str, Any],
+              where: str) -> FloatArray:
+    """``x`` polished by the corridor search of :mod:`.certificate.corridor` when that is
+    better (up to ``CORRIDOR_MAX_N`` samples and while time is left); ``info["primal"]``
+    records it, ``where`` naming the profile polished."""
+    if p.N > CORRIDOR_MAX_N or not HAVE_BAND or time.perf_counter() >= deadline:
+        return x
+    from optnav.solvers.continuous.certificate.corridor import corridor_polish
+
+    before = _value(p, x)
+    xc, _ = corridor_polish(p, x, deadline=deadline)
+    xc = repair(p, xc)
+    if _value(p, xc) > before:
+        info["primal"] = f"{where} polished in a corridor: {before:.12g} -> {_value(p, xc):.12g}"
+        info["corridor"] = True
+        return xc
+    return x
+
+
 def _phase_route(p: DistanceProblem, deadline: float,
                  info: dict[str, Any]) -> tuple[FloatArray, float | None] | None:
     """The primal of a long horizon that can reach ``D2``: the best phase profile.
@@ -615,7 +634,8 @@ def _phase_route(p: DistanceProblem, deadline: float,
     against the band DP's 44.7345 and 21 s of failing local solves before), then polished by
     the corridor search of :mod:`.certificate.corridor` up to ``CORRIDOR_MAX_N`` (its move
     between the levels keeps its timing; N = 1e3: 44.7521). The band DP start still runs up
-    to N = 2000 (0.2 s at N = 1e3), kept when better.
+    to N = 2000 (0.2 s at N = 1e3); the better of the two is the one polished (a step risk
+    at N = 1e3: the band DP start, 44.2753 -> 44.5764).
 
     Returns
     -------
@@ -637,15 +657,6 @@ def _phase_route(p: DistanceProblem, deadline: float,
     info["start"] = f"phase profile ({family}, hold level {a:.9g} m)"
     info["backends"].append({"backend": "phases",
                              "status": f"phase profile ({family}) {value:.12g}"})
-    if p.N <= CORRIDOR_MAX_N and HAVE_BAND and time.perf_counter() < deadline:
-        from optnav.solvers.continuous.certificate.corridor import corridor_polish
-
-        xc, _ = corridor_polish(p, x, deadline=deadline)
-        xc = repair(p, xc)
-        if _value(p, xc) > _value(p, x):
-            info["primal"] = (f"phase profile ({family}) polished in a corridor: "
-                              f"{value:.12g} -> {_value(p, xc):.12g}")
-            x = xc
     lam: float | None = None
     if HAVE_BAND and p.N <= 2000 and time.perf_counter() < deadline:
         x_dp, lam_dp = dp_start(p, deadline=_as_deadline(deadline))
@@ -655,6 +666,8 @@ def _phase_route(p: DistanceProblem, deadline: float,
         if _value(p, x_dp) > _value(p, x):
             x = x_dp
             info["primal"] = "band DP start (better than the phase profiles)"
+    where = str(info.get("primal", f"phase profile ({family})"))
+    x = _corridor(p, x, deadline, info, where)
     return x, lam
 
 
@@ -779,6 +792,12 @@ def _solve_continuous(
             upper = b_near if math.isnan(upper) else min(upper, max(b_near, value_out))
     x_out = _budget_pull(p, x_out, info)
     value_out = max(value_out, _value(p, x_out))
+    if not info.get("corridor") and not (upper - value_out) / max(abs(value_out), 1e-300) <= tol:
+        # a gap the bounds could not close: the primal may be what is short (a step risk's
+        # band DP start held 0.1 m off both its levels, 0.7 % below the polished profile)
+        xc = _corridor(p, x_out, deadline, info, str(info.get("primal", "the profile")))
+        if xc is not x_out:
+            x_out, value_out = xc, _value(p, xc)
     expired = time.perf_counter() > deadline
     if expired:
         info["stopped"] = "time limit"

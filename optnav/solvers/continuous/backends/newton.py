@@ -248,7 +248,8 @@ def _newton_step(
     """
     g, diag, off = obj.derivatives(y, lam, mu)
     dy, _shift = _newton_direction(g, diag, off)
-    dec = float(g @ dy)
+    with np.errstate(over="ignore", invalid="ignore"):  # a huge direction: not finite, centred
+        dec = float(g @ dy)
     if dec <= max(1e-9 * mu * y.size, floor) or not math.isfinite(dec):
         return None
     alpha = _max_step(obj, y, dy)

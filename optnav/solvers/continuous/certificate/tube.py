@@ -360,10 +360,15 @@ def tube_search(p: DistanceProblem, lam: float, x_split: FloatArray, value: floa
 
     The fine pass's error is first order in the spacing on the stages where the rate bound
     is active (and second order elsewhere), so the next ``m`` is predicted from the last
-    gap as ``m * gap / (0.4 tol)``. Returns the smallest bound and its detail.
+    gap as ``m * gap / (0.4 tol)``. When the models give no curvature bounds every cell is
+    first order, the gap falls only as ``1/m``, and the search stops once even ``m_max``
+    cannot reach ``tol`` (a 1/d^2 callable at N = 1e3: gap 1.2e-3 at r/16 in about 3 s per
+    pass, where refining to ``m_max`` took over 15 minutes). Returns the smallest bound and
+    its detail.
     """
     K_c = 2 if p.N <= 200_000 else 1
     target = value + 0.5 * tol * abs(value)
+    first_order = not _second_order_ok(p)
     m = m0
     best, detail, last = math.inf, "", math.inf
     down = False
@@ -386,6 +391,10 @@ def tube_search(p: DistanceProblem, lam: float, x_split: FloatArray, value: floa
         gap = (best - value) / max(abs(value), 1e-300)
         if gap <= tol or m >= m_max or gap > 0.7 * last:
             return best, detail
+        if first_order and gap * m / m_max > tol:
+            # first-order cells (models without curvature bounds): the gap falls only as
+            # 1/m, so even m_max misses tol; a finer pass would cost m_max/m times this one
+            return best, f"{detail}; first-order cells: tol out of reach at r/{K_c * m_max}"
         last = gap
         m_new = min(m_max, max(2 * m, math.ceil(m * gap / (0.4 * tol))))
         if time.perf_counter() + (time.perf_counter() - t) * m_new / m > deadline:
