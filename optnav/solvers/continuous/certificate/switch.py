@@ -424,12 +424,19 @@ def switch_bound(p: DistanceProblem, x: FloatArray, value: float, *, tol: float 
 
     at(lam)
     done: set[int] = set()
-    for _ in range(L):  # the worst class next, until all are at the target or no DPs left
+    for _ in range(4 * L):  # the worst class next, until all are at the target or no DPs left
         c = int(np.argmax(best))
         if best[c] <= target or not math.isfinite(best_lam[c]) or c in done:
             break
-        _minimise_class(at, c, float(best_lam[c]), target)
-        done.add(c)
+        # a class need only fall below the next worst (the bound is their maximum); every
+        # DP so far bounds every class, so its samples start where the others left off
+        others = max((float(best[j]) for j in range(L) if j != c), default=-math.inf)
+        known = {math.log(lm): float(v[c]) for lm, v in cache.items()
+                 if lm > 0.0 and math.isfinite(v[c])}
+        spent = dps
+        settled = _minimise_class(at, known, c, float(best_lam[c]), max(target, others))
+        if settled or dps == spent:
+            done.add(c)
         if dps >= max_dps or time.perf_counter() > deadline:
             break
     c = int(np.argmax(best))
@@ -499,15 +506,17 @@ def _floor(t: list[float], f: list[float], i: int) -> float:
                low(line(i - 1, i), line(i + 1, i + 2), t[i], t[i + 1])) - float(err)
 
 
-def _minimise_class(at: Callable[[float], FloatArray], c: int, lam: float,
-                    target: float, iters: int = 14, stall: float = 0.01) -> None:
+def _minimise_class(at: Callable[[float], FloatArray], known: dict[float, float], c: int,
+                    lam: float, target: float, iters: int = 14, stall: float = 0.01) -> bool:
     """Minimise the convex ``g_c`` over ``log lam`` from ``lam``: walk downhill with doubling
     steps until the minimum is bracketed, then take the vertex of the two-piece linear fit
     (exact for a "V", the usual shape: two maximisers meet at the class's multiplier), a
     golden step when no fit applies; stops at the target, after ``iters`` steps, when the
     bracket is 1e-10 wide, or when convexity shows that no multiplier can lower the class's
     bound by more than ``stall`` times its distance to the target (:func:`_floor`: further
-    DPs could not change the outcome by more than that)."""
+    DPs could not change the outcome by more than that). ``known``: samples ``log lam ->
+    g_c`` already evaluated. Returns ``False`` when it stopped at the target, ``True`` when
+    the class is settled (stalled, converged or out of steps)."""
     g = lambda t: float(at(math.exp(t))[c])  # noqa: E731
     pts: dict[float, float] = {}
 
@@ -516,30 +525,39 @@ def _minimise_class(at: Callable[[float], FloatArray], c: int, lam: float,
             pts[t] = g(t)
         return pts[t]
 
+    pts.update(known)
     t0 = math.log(lam)
     step = 2e-3
-    for t in (t0 - step, t0, t0 + step):
-        ev(t)
+    if len(pts) < 3:
+        for t in (t0 - step, t0, t0 + step):
+            ev(t)
     for _ in range(iters):
         ts = sorted(pts)
         fs = [pts[t] for t in ts]
-        if not all(math.isfinite(v) for v in fs) or min(fs) <= target:
-            return
+        if not all(math.isfinite(v) for v in fs):
+            return True
+        if min(fs) <= target:
+            return False
         i = int(np.argmin(fs))
         if i == 0 or i == len(ts) - 1:  # not bracketed: step outward, doubling
             step *= 2.0
+            a, b = (0, 1) if i == 0 else (-1, -2)  # the end and its neighbour
+            slope = abs((fs[a] - fs[b]) / (ts[a] - ts[b]))
+            if slope > 0.0:  # convexity: the tangent's target crossing is never past g's
+                step = max(step, min((fs[a] - target) / slope, 64.0 * step))
             ev(ts[0] - step if i == 0 else ts[-1] + step)
             continue
         if ts[i + 1] - ts[i - 1] < 1e-10:
-            return
+            return True
         if fs[i] - _floor(ts, fs, i) <= stall * (fs[i] - target):
-            return
+            return True
         x = _v_vertex(ts, fs, i)
         if x is None:
             wide = (ts[i - 1], ts[i]) if ts[i] - ts[i - 1] > ts[i + 1] - ts[i] else (ts[i],
                                                                                   ts[i + 1])
             x = 0.5 * (wide[0] + wide[1])
         ev(x)
+    return True
 
 
 # --- direction-bucketed relaxation: split times from the path's own moves -----------------
