@@ -35,7 +35,7 @@ def test_exhaustive_certifies_the_d2_window() -> None:
     ex = optnav.solve(p, method="continuous", exhaustive=True)
     assert std.gap > 1e-4
     assert ex.status == optnav.Status.OPTIMAL and ex.gap <= 1e-6
-    assert ex.value >= std.value
+    assert ex.value >= std.value * (1.0 - 1e-12)  # the same optimum, to rounding
     disc = optnav.solve(p, method="exact", n_e=8, N_e=5)
     assert ex.upper_bound >= disc.value >= 0.9 * ex.value
     assert ex.upper_bound >= std.value

@@ -287,6 +287,38 @@ def test_step_risk_plan_is_polished_in_a_corridor():
     assert plan.value <= plan.upper_bound
 
 
+@pytest.mark.skipif(not HAVE_NUMBA, reason="needs the compiled kernels (the fast extra)")
+def test_table_risk_short_horizon_reaches_the_better_basin():
+    """A piecewise-linear table risk at N = 100 (long T): the local routes hold in a basin
+    that dips before approaching (2.2447); the optimum's basin retreats first (scipy SLSQP run
+    apart from two starts: 2.25452). The budget lattice's path, polished in a corridor, then
+    by SLSQP, reaches it; the plan stays admissible and below its bound."""
+    p = long_t("table-risk", 100)
+    plan = optnav.solve(p, method="continuous", tol=1e-6)
+    assert plan.value >= 2.2540
+    assert plan.value <= plan.upper_bound
+    t, v = path_knots(p, plan.distance)
+    ev = evaluate_path(p, t, v)
+    assert ev.feasible
+    assert "SLSQP" in str(plan.info.get("primal", ""))
+
+
+def test_slsqp_polish_is_admissible_and_declines_long_horizons():
+    """The dense polish returns an admissible profile (rates, D1, budget) from a start that
+    is not, and declines above its horizon cap."""
+    from optnav.solvers.continuous.backends.slsqp import SLSQP_MAX_N, slsqp_polish
+
+    p = long_t("inv-square", 40)
+    start = np.maximum(p.D1, p.d0 - np.arange(p.N + 1.0))  # too fast and over budget
+    out = slsqp_polish(p, start, max_iter=30)
+    assert out is not None
+    x, value = out
+    t, v = path_knots(p, x)
+    assert evaluate_path(p, t, v).feasible
+    assert value == pytest.approx(math.fsum(p.reception(x)), rel=1e-12)
+    assert slsqp_polish(long_t("inv-square", SLSQP_MAX_N + 1), start) is None
+
+
 # -- solver properties ---------------------------------------------------------------------
 def _random_feasible(p: DistanceProblem, rng: np.random.Generator, tries: int = 30) -> float:
     """Best value among random rate-feasible walks, each scaled toward the retreat profile

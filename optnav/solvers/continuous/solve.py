@@ -52,12 +52,15 @@ _repair = repair
 
 
 def _newton(problem: DistanceProblem, start: FloatArray | None, tol: float,
-            max_iterations: int, deadline: float) -> LocalResult:
-    """The Newton backend: ``max_iterations`` bounds the multiplier values (at least 20)."""
+            max_iterations: int, deadline: float,
+            max_newton_steps: int | None = None) -> LocalResult:
+    """The Newton backend: ``max_iterations`` bounds the multiplier values (at least 20),
+    ``max_newton_steps`` the Newton steps (``SolverError`` ``"step-limit"`` past them)."""
     from optnav.solvers.continuous.backends.newton import solve_budget
 
     return solve_budget(problem, start=start, tol=tol, deadline=deadline,
-                        max_lam_steps=max(20, max_iterations))
+                        max_lam_steps=max(20, max_iterations),
+                        max_newton_steps=max_newton_steps)
 
 
 def _cvxpy(solver: str) -> Callable[..., LocalResult]:
@@ -511,19 +514,35 @@ def _value(p: DistanceProblem, x: FloatArray) -> float:
     return _sum(p.reception(x))
 
 
+#: Newton steps (at least; ``3 N`` when more) the band DP route's polish may take: the model
+#: families certified through this route need 130-870 at N = 1e2 to 1e3, a piecewise-linear
+#: table risk and the beyond-D2 geometry at N = 100 took 8124 and 14487 for a bracketed answer.
+_DP_ROUTE_NEWTON_STEPS = 3000
+
+
 def _dp_route(p: DistanceProblem, inner_tol: float, max_iterations: int, deadline: float,
               info: dict[str, Any]) -> tuple[FloatArray, float | None, int]:
     """Global start from the band DP (multiplier bisection, splice), polished by Newton.
 
     Returns the (repaired) samples (N+1,), the multiplier (``None`` when Newton failed,
-    then the samples are the DP start itself) and the Newton steps.
+    then the samples are the DP start itself; the DP start's own multiplier when Newton ran
+    out of steps, so that no local solve follows) and the Newton steps.
     """
     x_dp, lam_dp = dp_start(p, deadline=_as_deadline(deadline))
     x_dp = repair(p, x_dp)
     info["start"] = f"band DP start (grid r/2, lam {lam_dp:.6g})"
     info["dp_multiplier"] = lam_dp
-    x, lam, its, _errors = _local_solve(p, "newton", x_dp, inner_tol, max_iterations,
-                                        deadline, info, fallbacks=False)
+    try:  # bounded: a kinked risk can take 1e4 steps (the corridor and SLSQP polish after)
+        res = BACKENDS["newton"](p, x_dp, inner_tol, max_iterations, deadline,
+                                 max_newton_steps=max(_DP_ROUTE_NEWTON_STEPS, 3 * p.N))
+    except (SolverError, InvalidParameterError) as exc:
+        status = getattr(exc, "status", "invalid")
+        info["backends"].append({"backend": "newton", "status": status, "detail": str(exc)})
+        if status == "step-limit":  # the DP start stands (no slower local solve after it)
+            return x_dp, lam_dp, 0
+        return x_dp, None, 0
+    info["backends"].append({"backend": "newton", "status": res.message})
+    x, lam, its = res.x, res.lam, res.nit
     if lam is None:
         return x_dp, None, 0
     x = repair(p, np.asarray(x, dtype=float))
@@ -621,6 +640,22 @@ def _corridor(p: DistanceProblem, x: FloatArray, deadline: float, info: dict[str
         info["corridor"] = True
         return xc
     return x
+
+
+def _dense_polish(p: DistanceProblem, x: FloatArray, value: float, deadline: float,
+                  info: dict[str, Any]) -> tuple[FloatArray, float]:
+    """``x`` polished by SLSQP (:mod:`.backends.slsqp`, short horizons only) when that is
+    better; ``info["primal"]`` records it."""
+    from optnav.solvers.continuous.backends.slsqp import SLSQP_MAX_N, slsqp_polish
+
+    if p.N > SLSQP_MAX_N:
+        return x, value
+    out = slsqp_polish(p, x, max_iter=100, deadline=deadline)
+    if out is None or not out[1] > value:
+        return x, value
+    where = str(info.get("primal", "the profile"))
+    info["primal"] = f"{where}, then SLSQP: {value:.12g} -> {out[1]:.12g}"
+    return out
 
 
 def _phase_route(p: DistanceProblem, deadline: float,
@@ -798,6 +833,7 @@ def _solve_continuous(
         xc = _corridor(p, x_out, deadline, info, str(info.get("primal", "the profile")))
         if xc is not x_out:
             x_out, value_out = xc, _value(p, xc)
+        x_out, value_out = _dense_polish(p, x_out, value_out, deadline, info)
     expired = time.perf_counter() > deadline
     if expired:
         info["stopped"] = "time limit"

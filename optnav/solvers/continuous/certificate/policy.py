@@ -154,10 +154,10 @@ def certify(problem: DistanceProblem, x: FloatArray, lam: float, *, tol: float,
         bounds.append(_grid_search(p, lam, deadline))
         best = min(best, bounds[-1].value)
     if _gap(best, value) > tol and N <= 200 and HAVE_NUMBA and live():
-        xl, vl = _lattice_primal(p)
+        xl, vl, how = _lattice_primal(p, deadline)
         if xl is not None and vl > value:
             x, value = xl, vl
-            primal = f"budget-lattice path {vl:.10g}"
+            primal = f"budget-lattice path{how} {vl:.10g}"
         lams = [b.lam for b in bounds if math.isfinite(b.lam) and math.isfinite(b.value)]
         bounds.append(_lattice_search(p, lam, value, deadline, lam_max=max(lams, default=0.0)))
         best = min(b.value for b in bounds)
@@ -205,16 +205,31 @@ def _switch(p: DistanceProblem, x: FloatArray, value: float, primal: str, tol: f
     return x, value, primal, [sw.bound]
 
 
-def _lattice_primal(p: DistanceProblem) -> tuple[FloatArray | None, float]:
-    """The best admissible lattice path, repaired, and its ``sum P`` (``None, -inf``: none)."""
+def _lattice_primal(p: DistanceProblem,
+                    deadline: float = math.inf) -> tuple[FloatArray | None, float, str]:
+    """The best admissible lattice path, repaired, polished in a corridor around it when
+    that is better, with its ``sum P`` and a note (``None, -inf, ""``: none).
+
+    The lattice is coarse (the budget in risk units), but its path is a global search: it
+    may lie in a better basin than the local answer (a table risk at N = 100: the path
+    retreats first where the local answer dips first; 2.1881 as it is, 2.2515 polished,
+    against the local answer's 2.2447)."""
     N = p.N
     Kp = max(2, min(8, int(400 / N)))
     Bp = int(min(2000, 3e7 / (N * (2 * N * Kp + 3))))  # parent table <= 30 MB
     _, xl = lattice_budget(p, Kp, max(Bp, 50), primal=True)
     if xl is None:
-        return None, -math.inf
+        return None, -math.inf, ""
     xl = repair(p, xl)
-    return xl, math.fsum(p.reception(xl))
+    vl = math.fsum(p.reception(xl))
+    if not HAVE_BAND or time.perf_counter() > deadline:
+        return xl, vl, ""
+    from optnav.solvers.continuous.certificate.corridor import corridor_polish
+
+    xc, _ = corridor_polish(p, xl, deadline=deadline)
+    xc = repair(p, xc)
+    vc = math.fsum(p.reception(xc))
+    return (xc, vc, " polished in a corridor") if vc > vl else (xl, vl, "")
 
 
 def _grid_search(p: DistanceProblem, lam: float, deadline: float) -> Bound:
