@@ -158,7 +158,7 @@ def test_buckets_partition_the_offsets():
             assert np.all((mid >= olo) & (mid <= ohi))
 
 
-@pytest.mark.parametrize("geometry", [{}, {"d0": 100.0}])
+@pytest.mark.parametrize("geometry", [{}, {"d0": 100.0}, {"d0": 130.0}, {"d0": 111.0}])
 def test_phase_primal_admissible_and_better_than_retreat(geometry):
     """Phase profiles keep the budget and the rate bound, their values are their sums, and
     the best beats the retreat profile."""
@@ -172,8 +172,22 @@ def test_phase_primal_admissible_and_better_than_retreat(geometry):
         assert total_risk(p, x) <= p.eps * (1 + 1e-12)
         assert value == pytest.approx(math.fsum(p.reception(x)), rel=1e-12)
     assert out[0][0] > math.fsum(p.reception(retreat_profile(p)))
-    x = phase_profile(p, "low-high", 12.0, 500.0)
-    assert x[500] == pytest.approx(12.0) and x[-1] == pytest.approx(p.D2)
+    if p.d0 <= p.D2:
+        x = phase_profile(p, "low-high", 12.0, 500.0)
+        assert x[500] == pytest.approx(12.0) and x[-1] == pytest.approx(p.D2)
+
+
+@pytest.mark.parametrize("family", ["low-high", "high-low", "hold"])
+def test_phase_profiles_from_beyond_d2_start_at_d0(family):
+    """A start beyond D2 (d0 = 130 m, D2 = 110 m): every phase profile starts at d0 and keeps
+    the rate bound (the two-level shapes were capped at D2 from stage 0, a profile that did
+    not start at d0: a held-out check found plans pulled all the way to the retreat)."""
+    p = long_t(2000, d0=130.0)
+    r = rate_limit(p)
+    for a, s in ((p.D1, 0.0), (p.D1, 900.0), (40.0, 1500.0)):
+        x = phase_profile(p, family, a, s)
+        assert x[0] == p.d0
+        assert np.all(np.abs(np.diff(x)) <= r * (1 + 1e-12))
 
 
 def test_switch_closes_most_of_the_duality_gap_on_beyond_d2():

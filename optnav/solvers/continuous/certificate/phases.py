@@ -9,7 +9,8 @@ admissible and its risk is the exact tent risk):
 * ``low-high``: to ``a``, hold, from the (fractional) stage ``s`` up to ``D2`` at the full
   rate, hold; for each ``a`` the largest ``s`` within budget by bisection, ``a`` by golden
   section;
-* ``high-low``: up to ``D2``, hold, from ``s`` down to ``a`` at the full rate, hold.
+* ``high-low``: to ``D2`` (up, or down from a start beyond it), hold, from ``s`` down to
+  ``a`` at the full rate, hold.
 
 A profile's value and risk are computed from its few non-constant stretches plus the counts of
 its holds, ``O(transition length)`` per profile, so ``N = 1e6`` costs no more than ``N = 1e3``.
@@ -24,8 +25,9 @@ from collections.abc import Callable
 import numpy as np
 
 from optnav._types import FloatArray
+from optnav.evaluate import RATE_RTOL
 from optnav.problem import DistanceProblem
-from optnav.solvers.continuous.reduction import rate_limit, tent_risk
+from optnav.solvers.continuous.reduction import rate_limit, repair, tent_risk
 
 __all__ = ["phase_primal", "phase_profile", "two_level_promising"]
 
@@ -43,12 +45,24 @@ def _shape(p: DistanceProblem, family: str, a: float, s: float) -> Shape:
     def to_a(k: FloatArray) -> FloatArray:
         return np.maximum(d0 - r * k, a) if d0 >= a else np.minimum(d0 + r * k, a)
 
+    def to_top(k: FloatArray) -> FloatArray:  # to D2 at the full rate, from either side
+        return np.minimum(d0 + r * k, top) if d0 <= top else np.maximum(d0 - r * k, top)
+
     if family == "hold":
         return to_a
-    if family == "low-high":
-        return lambda k: np.minimum(np.maximum(to_a(k), a + r * (k - s)), top)
-    return lambda k: np.maximum(np.minimum(np.minimum(d0 + r * k, top), top - r * (k - s)),
-                                np.minimum(a, top))
+    if family == "low-high":  # (the cap at D2 only once the path is below it: d0 may not be)
+        return lambda k: np.minimum(np.maximum(to_a(k), a + r * (k - s)),
+                                    np.maximum(to_a(k), top))
+    s = max(s, _s_min(p, family))  # from beyond D2 the descent starts once D2 is reached
+    return lambda k: np.maximum(np.minimum(to_top(k), top - r * (k - s)), np.minimum(a, top))
+
+
+def _s_min(p: DistanceProblem, family: str) -> float:
+    """The least switch stage of ``family``: a ``high-low`` profile from ``d0`` beyond ``D2``
+    cannot start down from ``D2`` before it has reached it."""
+    if family == "high-low" and p.d0 > p.D2:
+        return min(float(p.N), (p.d0 - p.D2) / rate_limit(p))
+    return 0.0
 
 
 def _knots(p: DistanceProblem, family: str, a: float, s: float) -> FloatArray:
@@ -91,7 +105,7 @@ def _best_s(p: DistanceProblem, family: str, a: float) -> tuple[float, float] | 
     budget."""
     low_first = family == "low-high"
     ok = lambda s: _stats(p, family, a, s)[1] <= p.eps  # noqa: E731
-    lo, hi = 0.0, float(p.N)
+    lo, hi = _s_min(p, family), float(p.N)
     if low_first:  # more time low = more risk: the largest s within budget
         if not ok(lo):
             return None
@@ -157,6 +171,20 @@ def two_level_promising(p: DistanceProblem) -> bool:
     return False
 
 
+def _admissible(p: DistanceProblem, value: float, family: str, x: FloatArray,
+                a: float) -> tuple[float, str, FloatArray, float]:
+    """The candidate as returned: a guard that it starts at ``d0``, stays at or above ``D1``
+    and keeps the rate bound (to the evaluator's tolerance), else ``x`` through
+    :func:`~.reduction.repair` with its value recomputed (the budget holds by construction:
+    :func:`_best_s`, :func:`_hold_level`)."""
+    r = rate_limit(p)
+    if (x[0] == p.d0 and float(np.min(x)) >= p.D1
+            and float(np.max(np.abs(np.diff(x)))) <= r * (1.0 + RATE_RTOL)):
+        return value, family, x, a
+    y = repair(p, x)
+    return math.fsum(np.asarray(p.reception(y), float)), family, y, a
+
+
 def phase_primal(p: DistanceProblem, iters: int = 30) -> list[tuple[float, str, FloatArray, float]]:
     """The best profile of each phase family.
 
@@ -189,6 +217,7 @@ def phase_primal(p: DistanceProblem, iters: int = 30) -> list[tuple[float, str, 
         best = _best_s(p, family, a)
         if best is not None:
             out.append((best[1], family, phase_profile(p, family, a, best[0]), a))
+    out = [_admissible(p, v, f, x, a) for v, f, x, a in out]
     out.sort(key=lambda c: -c[0])
     if len(_CACHE) >= 4:
         _CACHE.pop(next(iter(_CACHE)))
