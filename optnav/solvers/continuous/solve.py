@@ -814,7 +814,8 @@ def _solve_continuous(
         info["primal"] = cert.primal
     info["bounds"] = [{"method": b.method, "value": b.value, "lam": b.lam, "detail": b.detail}
                       for b in cert.bounds]
-    upper, x_out, value_out = cert.upper_bound, cert.x, cert.value
+    upper, x_out = cert.upper_bound, repair(p, np.asarray(cert.x, dtype=float))
+    value_out = _value(p, x_out)
     near = info.pop("least_risk", None)
     if near is not None:  # the least-risk candidate and its bound (budget near the least risk)
         x_near, v_near, b_near = near
@@ -827,9 +828,20 @@ def _solve_continuous(
             upper = b_near if math.isnan(upper) else min(upper, max(b_near, value_out))
     x_out = _budget_pull(p, x_out, info)
     value_out = max(value_out, _value(p, x_out))
+    if not (upper - value_out) / max(abs(value_out), 1e-300) <= tol:
+        # a gap the bounds could not close: the primal may be what is short. The discrete
+        # (5, 5) optimum is a cheap global guard (its samples are admissible: tents are no
+        # riskier than its straight pieces)
+        x_d, note = _discrete_start(p, _as_deadline(min(deadline, time.perf_counter() + 5.0)))
+        if x_d is not None and time.perf_counter() < deadline:
+            x_d = repair(p, x_d)
+            if _value(p, x_d) > value_out:
+                x_out, value_out = x_d, _value(p, x_d)
+                info["primal"] = f"{note} (better than the route's profile)"
+                info.pop("corridor", None)
     if not info.get("corridor") and not (upper - value_out) / max(abs(value_out), 1e-300) <= tol:
-        # a gap the bounds could not close: the primal may be what is short (a step risk's
-        # band DP start held 0.1 m off both its levels, 0.7 % below the polished profile)
+        # (a step risk's band DP start held 0.1 m off both its levels, 0.7 % below the
+        # polished profile)
         xc = _corridor(p, x_out, deadline, info, str(info.get("primal", "the profile")))
         if xc is not x_out:
             x_out, value_out = xc, _value(p, xc)
