@@ -117,8 +117,28 @@ class InfeasibleError(OptnavError):
         self.min_risk = min_risk
         super().__init__(
             f"risk budget eps={eps:.10g} is infeasible in {where}: the smallest achievable "
-            f"risk is {min_risk:.10g}; choose eps >= {min_risk:.10g}"
+            f"risk is {min_risk:.17g}; choose eps >= {_round_up(min_risk)}"
         )
+
+
+def _round_up(x: float, digits: int = 10) -> str:
+    """``x`` printed with ``digits`` significant digits, rounded up (the printed budget is
+    then itself feasible; the exact value is in the message and in ``min_risk``)."""
+    import math
+
+    if not math.isfinite(x) or x == 0.0:
+        return f"{x:.{digits}g}"
+    text = f"{x:.{digits}g}"
+    if float(text) >= x:
+        return text
+    exp = math.floor(math.log10(abs(x))) - (digits - 1)
+    step = 10.0 ** exp
+    up = math.ceil(x / step) * step
+    text = f"{up:.{digits}g}"
+    while float(text) < x:  # guard the decimal rounding of the product
+        up += step
+        text = f"{up:.{digits}g}"
+    return text
 
 
 class SolverError(OptnavError):

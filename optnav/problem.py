@@ -123,7 +123,7 @@ class DistanceProblem:
             raise ProblemTooLargeError(
                 "sampling intervals N", self.N, MAX_SAMPLES, "plan over shorter windows (N <= 1e7)"
             )
-        for name in ("T", "D1", "h", "eps"):
+        for name in ("T", "D1", "D2", "h", "eps"):
             if getattr(self, name) <= 0:
                 raise InvalidParameterError(name, getattr(self, name), "must be > 0")
         if not self.D1 < self.D2:

@@ -152,8 +152,9 @@ def test_infeasible_error_names_a_feasible_budget(method):
         _solve(method, 3, 3, problem=problem)
     err = info.value
     assert err.eps == 0.5 and err.min_risk > 0.5
-    assert f"choose eps >= {err.min_risk:.10g}" in str(err)
-    plan = _solve(method, 3, 3, problem=problem.replace(eps=err.min_risk * (1 + 1e-9)))
+    advised = float(str(err).rsplit("choose eps >= ", 1)[1])
+    assert err.min_risk <= advised <= err.min_risk * (1 + 1e-9)  # rounded up, so feasible
+    plan = _solve(method, 3, 3, problem=problem.replace(eps=advised))
     plan.verify()
 
 

@@ -218,8 +218,8 @@ class _TableMixin:
         if np.any(d < 0):
             raise InvalidParameterError(f"{role}.distance", distance, "must be >= 0 (metres)")
         if np.any(v < 0) or (self._upper is not None and np.any(v > self._upper)):
-            bound = f"[0, {self._upper:g}]" if self._upper is not None else ">= 0"
-            raise InvalidParameterError(f"{role}.value", value, f"must be in {bound}")
+            bound = f"be in [0, {self._upper:g}]" if self._upper is not None else "be >= 0"
+            raise InvalidParameterError(f"{role}.value", value, f"must {bound}")
         if extrapolation not in EXTRAPOLATIONS:
             raise InvalidParameterError(
                 f"{role}.extrapolation", extrapolation, f"must be one of {list(EXTRAPOLATIONS)}"

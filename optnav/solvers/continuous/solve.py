@@ -127,7 +127,11 @@ def _as_samples(problem: DistanceProblem, start: Any) -> tuple[FloatArray | None
         if isinstance(lam_info, (int, float)) and math.isfinite(lam_info) and lam_info > 0:
             lam = float(lam_info)
     else:
-        x = np.asarray(start, dtype=float)
+        try:
+            x = np.asarray(start, dtype=float)
+        except (TypeError, ValueError):
+            raise InvalidParameterError(
+                "start", start, f"must be a Plan or {problem.N + 1} finite samples") from None
     if x.shape != (problem.N + 1,) or not np.all(np.isfinite(x)):
         raise InvalidParameterError("start", start, f"must be a Plan or {problem.N + 1} finite samples")
     return x, lam
@@ -203,7 +207,10 @@ def _fallback_start(problem: DistanceProblem, x_start: FloatArray | None,
     for x, text in candidates:
         y = repair(problem, x)
         v = math.fsum(problem.reception(y))
-        if total_risk(problem, y) <= problem.eps and v > best_value:
+        # the evaluator's feasibility tolerance: a budget of exactly the least risk must
+        # admit the retreat profile, whose risk a model's lazily extended quadrature table
+        # may recompute an ulp higher
+        if total_risk(problem, y) <= problem.eps * (1.0 + FEASIBILITY_RTOL) and v > best_value:
             best, best_note, best_value = y, text, v
     if best is None:  # cannot happen once eps >= the retreat risk has been checked
         raise SolverError("fallback", "no-admissible-start", "not even the retreat profile fits")
