@@ -344,10 +344,12 @@ class _TableMixin:
         i_hi = np.clip(np.searchsorted(xs, bc, side="left") - 1, 0, xs.size - 2)
         inside = ac <= bc
         for off in range(int(np.max(i_hi - i_lo, initial=0)) + 1):
-            i = np.minimum(i_lo + off, xs.size - 2)
-            use = inside & (i_lo + off <= i_hi)
-            u0 = np.maximum(ac, xs[i]) - xs[i]
-            u1 = np.minimum(bc, xs[i + 1]) - xs[i]
+            idx = np.flatnonzero(inside & (i_lo + off <= i_hi))  # the intervals meeting piece
+            if idx.size == 0:                                     # i_lo + off (most: off = 0)
+                continue
+            i = np.minimum(i_lo[idx] + off, xs.size - 2)
+            u0 = np.maximum(ac[idx], xs[i]) - xs[i]
+            u1 = np.minimum(bc[idx], xs[i + 1]) - xs[i]
             c0, c1, c2 = c[0, i], c[1, i], c[2, i]
             if order == 1:
                 vals = [3 * c0 * u * u + 2 * c1 * u + c2 for u in (u0, u1)]
@@ -358,8 +360,8 @@ class _TableMixin:
             else:
                 vals = [6 * c0 * u + 2 * c1 for u in (u0, u1)]
             for v in vals:
-                out_lo = np.where(use, np.minimum(out_lo, v), out_lo)
-                out_hi = np.where(use, np.maximum(out_hi, v), out_hi)
+                out_lo[idx] = np.minimum(out_lo[idx], v)
+                out_hi[idx] = np.maximum(out_hi[idx], v)
         # a few ulps of the polynomial evaluations, outward
         pad = 1e-12 * np.maximum(np.abs(out_lo), np.abs(out_hi)) + 1e-300
         shape = np.broadcast(np.asarray(lo), np.asarray(hi)).shape
