@@ -99,7 +99,9 @@ class Plan:
         """Relative optimality gap ``(upper_bound - value) / value`` (``nan`` if no bound)."""
         if math.isnan(self.upper_bound):
             return math.nan
-        return max(0.0, (self.upper_bound - self.value) / abs(self.value)) if self.value else math.inf
+        if not self.value:  # a zero value: no gap only when the bound is zero too
+            return 0.0 if self.upper_bound <= 1e-300 else math.inf
+        return max(0.0, (self.upper_bound - self.value) / abs(self.value))
 
     @property
     def success(self) -> bool:

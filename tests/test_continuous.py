@@ -488,3 +488,14 @@ def test_split_tangent_declines_past_its_envelope_stage_cap() -> None:
     assert math.isfinite(full.value) and full.value >= plan.value
     capped = split_tangent_bound(p, np.asarray(plan.distance), lam, max_envelope_stages=0)
     assert capped.value == math.inf and "not concave" in capped.detail
+
+
+def test_zero_value_everywhere_reachable_is_optimal_with_zero_gap() -> None:
+    """Reception 0 at every reachable distance (a table ending at 0 before D1): the plan's
+    value is 0 and its bound is 0 to the float floor, so it is optimal with gap 0 (it came
+    back bracketed with an infinite gap)."""
+    p = optnav.paper_problem(reception=optnav.TableReception([1.0, 5.0], [1.0, 0.0]), eps=0.95)
+    plan = optnav.solve(p, method="continuous")
+    assert plan.value == 0.0
+    assert plan.status == optnav.Status.OPTIMAL
+    assert plan.gap == 0.0

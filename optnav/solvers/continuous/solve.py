@@ -859,7 +859,7 @@ def _solve_continuous(
     if math.isnan(upper):
         # past the deadline a plan without any bound is still a bracket: [value, inf]
         status, upper = (Status.BRACKETED, math.inf) if expired else (Status.LOCAL, upper)
-    elif (upper - value_out) / max(abs(value_out), 1e-300) <= tol:
+    elif upper - value_out <= max(tol * abs(value_out), 1e-300):  # (a zero value: bound 0)
         status = Status.OPTIMAL
     else:
         status = Status.BRACKETED
@@ -914,7 +914,7 @@ def _plan(p: DistanceProblem, x: FloatArray, t0: float, status: Status, upper: f
             info["pulled"] = f"toward the retreat profile by {hi_f:.3g} (evaluator's knots)"
     if not math.isnan(upper):
         upper = max(upper, ev.value)
-        if status is Status.OPTIMAL and (upper - ev.value) / max(abs(ev.value), 1e-300) > tol:
+        if status is Status.OPTIMAL and upper - ev.value > max(tol * abs(ev.value), 1e-300):
             status = Status.BRACKETED
     plan = Plan(
         problem=p, method="continuous", status=status, value=ev.value, risk=ev.risk,
