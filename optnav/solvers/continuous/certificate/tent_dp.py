@@ -24,10 +24,12 @@ __all__ = ["corridor_dp", "grid_dp", "relax_stage"]
 def grid_dp(Pg: FloatArray, Gh: FloatArray, j0: int, K: int, k_lo: int, k_hi: int,
              lam: float, h: float, back: NDArray[np.int8], V: FloatArray,
              W: FloatArray) -> None:  # pragma: no cover - numba kernel
-    """Forward DP of ``L_lam`` over grid profiles for the stages ``k_lo .. k_hi - 1`` (a
-    chunk; ``V`` (M,) holds the scores of stage ``k_lo - 1`` on entry, ``-inf`` but
-    ``Pg[j0]`` at ``j0`` before stage 1, and of stage ``k_hi - 1`` on return; ``W`` (M,) is
-    work space, ``-inf`` initially); ``back[k, j]`` the best offset into ``j``."""
+    """Forward DP of ``L_lam`` over grid profiles, one chunk of stages.
+
+    The stages are ``k_lo`` to ``k_hi - 1``. ``V`` (M,) holds the scores of stage
+    ``k_lo - 1`` on entry (``-inf`` but ``Pg[j0]`` at ``j0`` before stage 1) and of stage
+    ``k_hi - 1`` on return; ``W`` (M,) is work space, ``-inf`` initially; ``back[k, j]`` the
+    best offset into ``j``."""
     M = Pg.size
     scale = lam / h
     for k in range(k_lo, k_hi):
@@ -44,7 +46,8 @@ def grid_dp(Pg: FloatArray, Gh: FloatArray, j0: int, K: int, k_lo: int, k_hi: in
 def relax_stage(V: FloatArray, Pg: FloatArray, Gh: FloatArray, K: int, scale: float, plo: int,
                 phi: int, lo: int, hi: int, W: FloatArray, back: NDArray[np.int8],
                 off: int) -> None:  # pragma: no cover - numba kernel
-    """One stage of the exact Lagrangian DP on a lattice (spacing ``r/K``):
+    """One stage of the exact Lagrangian DP on a lattice of spacing ``r/K``.
+
     ``W[j] = Pg[j] + max_i (V[i] - scale (2 G(apex) - G(g_i) - G(g_j)))`` over the
     predecessors ``i`` in ``plo..phi`` within ``K`` steps of ``j``, for ``j`` in ``lo..hi``,
     and ``back[j - off]`` the best offset ``i - j``.
@@ -74,7 +77,7 @@ def relax_stage(V: FloatArray, Pg: FloatArray, Gh: FloatArray, K: int, scale: fl
 def corridor_dp(Pl: FloatArray, Gh: FloatArray, lo: IntArray, hi: IntArray, K: int,
                  lam: float, h: float, back: NDArray[np.int8], V: FloatArray,
                  W: FloatArray) -> int:  # pragma: no cover - numba kernel
-    """Forward DP of ``L_lam`` over corridor lattice paths from stage 2; returns the best
+    """Forward DP of ``L_lam`` over corridor lattice paths from stage 2, returning the best
     final index.
 
     ``Pl[g]``: ``P`` at lattice point ``g``; ``Gh[q]``: ``G`` at half-lattice point ``q``
