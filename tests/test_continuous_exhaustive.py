@@ -57,7 +57,8 @@ def test_the_mode_class_bound_narrows_a_long_horizon_duality_gap_by_default() ->
     assert std.gap < 1e-3 and std.upper_bound >= std.value
     ex = optnav.solve(p, method="continuous", exhaustive=True)
     assert ex.value == std.value and ex.upper_bound == std.upper_bound
-    assert sum(b["method"] == "switch" for b in ex.info["bounds"]) == 1
+    runs = sum(b["method"] == "switch" for b in std.info["bounds"])
+    assert sum(b["method"] == "switch" for b in ex.info["bounds"]) == runs  # not run again
 
 
 @pytest.mark.slow

@@ -286,3 +286,16 @@ def test_solve_certifies_long_t_paper_at_one_million_stages():
     plan = optnav.solve(p, method="continuous", tol=1e-6)
     assert plan.status == "optimal"
     assert plan.value <= plan.upper_bound <= plan.value * (1.0 + 1e-6)
+
+
+@pytest.mark.skipif(not HAVE_NUMBA, reason="needs the compiled kernels (the fast extra)")
+def test_mode_classes_follow_a_profile_that_stays_far_above_d1():
+    """Paper models, N = 259, T = 207 s, d0 = 73 m (a held-out check): the plan descends
+    slowly and never comes below 33 m, D2 = 137 m is in reach, and the Lagrangian duality gap
+    is about 0.1. With the low region at 5 % of [D1, D2] the mode-class bound left 3.9e-2;
+    with it just below the profile's own depth, below 2e-3 (6.6e-4 measured)."""
+    p = paper_problem(d0=73.09807296990267, D1=5.220826646157851, D2=136.80432813203723,
+                      h=0.8039510015052912, N=259, T=206.839043217463, eps=4.573147265047282)
+    plan = optnav.solve(p, method="continuous", tol=1e-6)
+    assert plan.value <= plan.upper_bound <= plan.value * (1.0 + 2e-3)
+    assert sum(b["method"] == "switch" for b in plan.info["bounds"]) >= 2

@@ -45,7 +45,7 @@ from optnav.solvers.continuous.certificate.grid import budget_grid_bound, grid_b
 from optnav.solvers.continuous.certificate.jump import decline_reason, jump_certify
 from optnav.solvers.continuous.certificate.lagrange import lagrange_certify
 from optnav.solvers.continuous.certificate.lattice import HAVE_NUMBA, lattice_budget
-from optnav.solvers.continuous.certificate.switch import switch_certify
+from optnav.solvers.continuous.certificate.switch import switch_bound, switch_certify
 from optnav.solvers.continuous.certificate.tangent import split_tangent_bound
 from optnav.solvers.continuous.reduction import rate_limit, repair
 
@@ -202,7 +202,21 @@ def _switch(p: DistanceProblem, x: FloatArray, value: float, primal: str, tol: f
     sw = switch_certify(p, x, value, tol=tol, deadline=deadline)
     if sw.value > value:
         x, value, primal = sw.x, sw.value, sw.primal or "phase profile"
-    return x, value, primal, [sw.bound]
+    bounds = [sw.bound]
+    # a profile that stays well above D1: its two maximisers are "the profile's own depth"
+    # and D2, so the low region is put just below that depth (any regions give a valid
+    # bound; paper models, N = 259, minimum 33 m of [5, 137]: gap 3.9e-2 -> 6.6e-4)
+    f = (float(np.min(x)) - p.D1) / (p.D2 - p.D1)
+    if f > 0.05 and _gap(min(b.value for b in bounds), value) > tol:
+        for low in (f + 0.01, f + 0.035, f + 0.07):
+            if not low < 0.99 or time.perf_counter() > deadline:
+                break
+            res = switch_bound(p, x, value, tol=tol, K=4 if p.N <= 2000 else 8, low=low,
+                               switches=1, max_dps=24, deadline=deadline)
+            bounds.append(res.bound)
+            if _gap(res.bound.value, value) <= tol:
+                break
+    return x, value, primal, bounds
 
 
 def _lattice_primal(p: DistanceProblem,
