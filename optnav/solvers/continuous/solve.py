@@ -665,6 +665,32 @@ def _dense_polish(p: DistanceProblem, x: FloatArray, value: float, deadline: flo
     return out
 
 
+def _polish_bracketed(p: DistanceProblem, x: FloatArray, value: float, deadline: float,
+                      info: dict[str, Any]) -> tuple[FloatArray, float]:
+    """A gap the bounds could not close: the primal may be what is short. In turn, each kept
+    only when better:
+
+    1. the discrete (5, 5) optimum's samples, a cheap global guard (admissible: tents are no
+       riskier than its straight pieces; at most 5 s);
+    2. the corridor polish, unless the route's profile already had it (a step risk's band DP
+       start held 0.1 m off both its levels, 0.7 % below the polished profile);
+    3. SLSQP on short horizons (:func:`_dense_polish`).
+
+    Returns the samples (N+1,) and their ``sum P``."""
+    x_d, note = _discrete_start(p, _as_deadline(min(deadline, time.perf_counter() + 5.0)))
+    if x_d is not None and time.perf_counter() < deadline:
+        x_d = repair(p, x_d)
+        if _value(p, x_d) > value:
+            x, value = x_d, _value(p, x_d)
+            info["primal"] = f"{note} (better than the route's profile)"
+            info.pop("corridor", None)
+    if not info.get("corridor"):
+        xc = _corridor(p, x, deadline, info, str(info.get("primal", "the profile")))
+        if xc is not x:
+            x, value = xc, _value(p, xc)
+    return _dense_polish(p, x, value, deadline, info)
+
+
 def _phase_route(p: DistanceProblem, deadline: float,
                  info: dict[str, Any]) -> tuple[FloatArray, float | None] | None:
     """The primal of a long horizon that can reach ``D2``: the best phase profile.
@@ -836,23 +862,7 @@ def _solve_continuous(
     x_out = _budget_pull(p, x_out, info)
     value_out = max(value_out, _value(p, x_out))
     if not (upper - value_out) / max(abs(value_out), 1e-300) <= tol:
-        # a gap the bounds could not close: the primal may be what is short. The discrete
-        # (5, 5) optimum is a cheap global guard (its samples are admissible: tents are no
-        # riskier than its straight pieces)
-        x_d, note = _discrete_start(p, _as_deadline(min(deadline, time.perf_counter() + 5.0)))
-        if x_d is not None and time.perf_counter() < deadline:
-            x_d = repair(p, x_d)
-            if _value(p, x_d) > value_out:
-                x_out, value_out = x_d, _value(p, x_d)
-                info["primal"] = f"{note} (better than the route's profile)"
-                info.pop("corridor", None)
-    if not info.get("corridor") and not (upper - value_out) / max(abs(value_out), 1e-300) <= tol:
-        # (a step risk's band DP start held 0.1 m off both its levels, 0.7 % below the
-        # polished profile)
-        xc = _corridor(p, x_out, deadline, info, str(info.get("primal", "the profile")))
-        if xc is not x_out:
-            x_out, value_out = xc, _value(p, xc)
-        x_out, value_out = _dense_polish(p, x_out, value_out, deadline, info)
+        x_out, value_out = _polish_bracketed(p, x_out, value_out, deadline, info)
     expired = time.perf_counter() > deadline
     if expired:
         info["stopped"] = "time limit"
