@@ -544,9 +544,11 @@ def _dp_route(p: DistanceProblem, inner_tol: float, max_iterations: int, deadlin
                                  max_newton_steps=max(_DP_ROUTE_NEWTON_STEPS, 3 * p.N))
     except (SolverError, InvalidParameterError) as exc:
         status = getattr(exc, "status", "invalid")
-        info["backends"].append({"backend": "newton", "status": status, "detail": str(exc)})
         if status == "step-limit":  # the DP start stands (no slower local solve after it)
+            info["backends"].append({"backend": "newton", "detail": str(exc), "status":
+                                     "newton polish stopped at its step limit (band DP start)"})
             return x_dp, lam_dp, 0
+        info["backends"].append({"backend": "newton", "status": status, "detail": str(exc)})
         return x_dp, None, 0
     info["backends"].append({"backend": "newton", "status": res.message})
     x, lam, its = res.x, res.lam, res.nit
