@@ -124,8 +124,6 @@ class InfeasibleError(OptnavError):
 def _round_up(x: float, digits: int = 10) -> str:
     """``x`` printed with ``digits`` significant digits, rounded up (the printed budget is
     then itself feasible; the exact value is in the message and in ``min_risk``)."""
-    import math
-
     if not math.isfinite(x) or x == 0.0:
         return f"{x:.{digits}g}"
     text = f"{x:.{digits}g}"

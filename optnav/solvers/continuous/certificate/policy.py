@@ -45,7 +45,7 @@ from optnav.solvers.continuous.certificate.grid import budget_grid_bound, grid_b
 from optnav.solvers.continuous.certificate.jump import decline_reason, jump_certify
 from optnav.solvers.continuous.certificate.lagrange import lagrange_certify
 from optnav.solvers.continuous.certificate.lattice import HAVE_NUMBA, lattice_budget
-from optnav.solvers.continuous.certificate.switch import switch_bound, switch_certify
+from optnav.solvers.continuous.certificate.switch import switch_certify
 from optnav.solvers.continuous.certificate.tangent import split_tangent_bound
 from optnav.solvers.continuous.reduction import rate_limit, repair
 
@@ -211,10 +211,9 @@ def _switch(p: DistanceProblem, x: FloatArray, value: float, primal: str, tol: f
         for low in (f + 0.01, f + 0.035, f + 0.07):
             if not low < 0.99 or time.perf_counter() > deadline:
                 break
-            res = switch_bound(p, x, value, tol=tol, K=4 if p.N <= 2000 else 8, low=low,
-                               switches=1, max_dps=24, deadline=deadline)
-            bounds.append(res.bound)
-            if _gap(res.bound.value, value) <= tol:
+            extra = switch_certify(p, x, value, tol=tol, low=low, deadline=deadline).bound
+            bounds.append(extra)
+            if _gap(extra.value, value) <= tol:
                 break
     return x, value, primal, bounds
 

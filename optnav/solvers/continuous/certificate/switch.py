@@ -798,7 +798,7 @@ class SwitchCertificate:
 
 def switch_certify(p: DistanceProblem, x: FloatArray, value: float, *, tol: float = 1e-6,
                    K: int | None = None, switches: int = 1, buckets: int = 3, max_dps: int = 24,
-                   deadline: float = math.inf) -> SwitchCertificate:
+                   low: float = 0.05, deadline: float = math.inf) -> SwitchCertificate:
     """Phase primal plus mode-class bound: the long-T certificate when ``D2`` is in reach.
 
     Parameters
@@ -815,7 +815,7 @@ def switch_certify(p: DistanceProblem, x: FloatArray, value: float, *, tol: floa
         fast as 8: long-T paper geometry, excess over the primal 8.4e-3 against 9.6e-3 at
         N = 300, 0.0200 against 0.0213 at N = 1e3), 8 above (the holds' second-order cell
         error, 5.8e-7 per stage at ``K = 4`` and 3.3e-8 at 8, takes over).
-    switches, buckets, max_dps
+    switches, buckets, max_dps, low
         As in :func:`switch_bound`.
     deadline : float
         ``time.perf_counter()`` value.
@@ -833,5 +833,5 @@ def switch_certify(p: DistanceProblem, x: FloatArray, value: float, *, tol: floa
         break
     K = (4 if p.N <= 2000 else 8) if K is None else K
     res = switch_bound(p, xb, vb, tol=tol, K=K, switches=switches, buckets=buckets,
-                       max_dps=max_dps, deadline=deadline)
+                       max_dps=max_dps, low=low, deadline=deadline)
     return SwitchCertificate(res.bound, xb, vb, note, res)
